@@ -1,0 +1,1 @@
+"""Browser view (viser) of the simulator, the belief and the attention."""
