@@ -1,0 +1,47 @@
+"""Shared fixtures: where the real maps are, and small OSM files written on the fly."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parent.parent
+SUMMIT_DIR = ROOT.parent / "shared" / "maps" / "summit"
+# (name, traffic is left-hand) of the paper's three places.
+SUMMIT_MAPS = (("magic", True), ("meskel_square", False), ("highway", True))
+
+
+@pytest.fixture(scope="session")
+def summit_dir() -> Path:
+    """The SUMMIT OpenStreetMap extracts, or a skip where they are absent."""
+    if not (SUMMIT_DIR / "magic.osm").is_file():
+        pytest.skip(f"real OSM extracts not found at {SUMMIT_DIR} (../shared/maps/summit beside the checkout)")
+    return SUMMIT_DIR
+
+
+def write_osm(path: Path, nodes: dict[int, tuple[float, float]], ways: list[tuple[list[int], dict[str, str]]]) -> Path:
+    """Write a small OSM XML file.
+
+    Args:
+        nodes: id -> (x, y) in metres around (lat 1.3, lon 103.8); converted
+            with an equirectangular approximation.
+        ways: (node ids, tags) per way.
+    """
+    import math
+
+    lat0, lon0 = 1.3, 103.8
+    m_per_deg = 111_320.0
+    lines = ['<?xml version="1.0" encoding="UTF-8"?>', '<osm version="0.6" generator="tests">']
+    for nid, (x, y) in nodes.items():
+        lat = lat0 + y / m_per_deg
+        lon = lon0 + x / (m_per_deg * math.cos(math.radians(lat0)))
+        lines.append(f'  <node id="{nid}" lat="{lat:.8f}" lon="{lon:.8f}" version="1"/>')
+    for k, (refs, tags) in enumerate(ways, start=1):
+        lines.append(f'  <way id="{k}" version="1">')
+        lines += [f'    <nd ref="{r}"/>' for r in refs]
+        lines += [f'    <tag k="{a}" v="{b}"/>' for a, b in tags.items()]
+        lines.append("  </way>")
+    lines.append("</osm>")
+    path.write_text("\n".join(lines) + "\n", encoding="utf-8")
+    return path
