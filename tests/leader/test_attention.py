@@ -1,0 +1,50 @@
+"""Uniform, belief and time-to-collision attention."""
+
+import numpy as np
+import pytest
+
+from leader.attention import (BeliefAttention, TTCAttention, UniformAttention, positions_along,
+                              time_to_collision)
+from obs_factory import line, make_obs
+
+
+def crossing_scene():
+    # An agent 20 m ahead and 15 m to the left, heading south at 4 m/s: its
+    # "cross" intention runs over the ego's path, "away" turns off to the west.
+    start = np.array([20.0, 15.0])
+    cross = line(start, (20.0, -25.0))
+    away = line(start, (-20.0, 15.0))
+    far = ((60.0, 40.0), 0.0, 3.0, [line((60, 40), (100, 40))])
+    return make_obs([(start, -np.pi / 2, 4.0, [away, cross]), far])
+
+
+def test_positions_along_by_hand():
+    pts = np.array([[[0.0, 0.0], [10.0, 0.0], [10.0, 10.0], [10.0, 10.0]]])
+    out = positions_along(pts, np.array([3]), np.array([5.0]), np.array([2.0]), np.array([1.0, 5.0, 100.0]))
+    np.testing.assert_allclose(out[0], [[7.0, 0.0], [10.0, 5.0], [10.0, 10.0]])
+
+
+def test_time_to_collision():
+    times = np.arange(1, 11) * 1.0
+    ego = np.column_stack([times, np.zeros(10)])
+    exo = np.stack([np.column_stack([np.full(10, 5.0), 5.0 - times]),   # meets at t = 5
+                    np.column_stack([times, np.full(10, 30.0)])])       # never
+    ttc = time_to_collision(ego, exo, np.array([1.0, 1.0]), times)
+    assert ttc[0] == 5.0 and np.isinf(ttc[1])
+
+
+def test_ttc_attends_to_the_crossing_intention():
+    obs = crossing_scene()
+    b = np.array([[0.9, 0.1, 0.0], [1.0, 0.0, 0.0], [0, 0, 0], [0, 0, 0]])
+    q = TTCAttention()(b, obs)
+    assert q[0, 1] > 0.85  # the crossing path, however unlikely under b
+    assert q[0, 0] > 0.0  # the floor keeps the other alive
+    assert q[0, 2] == 0.0 and np.all(q[2:] == 0.0)
+    np.testing.assert_allclose(q[:2].sum(axis=1), 1.0)
+
+
+def test_uniform_and_belief():
+    obs = crossing_scene()
+    b = np.array([[0.9, 0.1, 0.0], [1.0, 0.0, 0.0], [0, 0, 0], [0, 0, 0]])
+    np.testing.assert_allclose(UniformAttention()(b, obs)[0], [0.5, 0.5, 0.0])
+    np.testing.assert_allclose(BeliefAttention()(b, obs), b)
