@@ -1,0 +1,1 @@
+"""LEADER's learning: the attention generator, the critic, and the minimax training loop."""

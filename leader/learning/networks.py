@@ -1,0 +1,135 @@
+"""The attention generator G(b, z, eps) and the critic C(b, z, q) (paper section 5, appendix B).
+
+Generator: [b, z, eps] -> 10 fully connected ReLU layers -> GRU cell (history
+within an episode) -> 2 fully connected layers -> per-agent masked softmax -> q.
+Critic: [b, z, q] -> 6 fully connected ReLU layers -> GRU cell -> 3 fully
+connected layers -> one value.
+
+Widths: every hidden layer and GRU state is ``hidden`` wide (default 128): G's
+inference is well under a millisecond on one CPU core at 20 slots x 6
+intentions (``bench/train.py`` measures it).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch
+from torch import nn
+
+from leader.learning.encoding import belief_dim, obs_dim
+
+
+@dataclass(frozen=True)
+class NetConfig:
+    """Sizes of both networks.
+
+    Attributes:
+        num_slots: exo-agent slots N.
+        num_intentions: intentions per agent M.
+        hidden: width of every hidden layer and GRU state.
+        noise_dim: size of the reparameterisation noise eps ~ N(0, I).
+        generator_layers: fully connected layers before G's GRU (paper: 10).
+        critic_layers: fully connected layers before C's GRU (paper: 6).
+    """
+
+    num_slots: int = 20
+    num_intentions: int = 6
+    hidden: int = 128
+    noise_dim: int = 16
+    generator_layers: int = 10
+    critic_layers: int = 6
+
+    def __post_init__(self):
+        for name in ("num_slots", "num_intentions", "hidden", "generator_layers", "critic_layers"):
+            if getattr(self, name) < 1:
+                raise ValueError(f"{name} must be at least 1")
+        if self.noise_dim < 0:
+            raise ValueError("noise_dim must be non-negative")
+
+    @property
+    def b_dim(self) -> int:
+        return belief_dim(self.num_slots, self.num_intentions)
+
+    @property
+    def z_dim(self) -> int:
+        return obs_dim(self.num_slots, self.num_intentions)
+
+    @property
+    def q_dim(self) -> int:
+        return self.num_slots * self.num_intentions
+
+
+def _mlp(sizes: list[int], last_relu: bool) -> nn.Sequential:
+    layers: list[nn.Module] = []
+    for k, (a, b) in enumerate(zip(sizes, sizes[1:])):
+        layers.append(nn.Linear(a, b))
+        if last_relu or k < len(sizes) - 2:
+            layers.append(nn.ReLU())
+    return nn.Sequential(*layers)
+
+
+def masked_softmax(logits: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
+    """Softmax over the last axis on ``mask``-ed entries only; all-masked rows give zeros."""
+    neg = torch.finfo(logits.dtype).min
+    z = torch.where(mask, logits, torch.full_like(logits, neg))
+    z = z - z.max(dim=-1, keepdim=True).values
+    e = torch.exp(z) * mask
+    total = e.sum(dim=-1, keepdim=True)
+    return torch.where(total > 0, e / total.clamp_min(1e-30), torch.zeros_like(e))
+
+
+class Generator(nn.Module):
+    """G(b, z, eps) -> q, with a GRU cell that carries history within an episode."""
+
+    def __init__(self, config: NetConfig):
+        super().__init__()
+        self.config = config
+        c = config
+        self.body = _mlp([c.b_dim + c.z_dim + c.noise_dim] + [c.hidden] * c.generator_layers, last_relu=True)
+        self.gru = nn.GRUCell(c.hidden, c.hidden)
+        self.head = _mlp([c.hidden, c.hidden, c.q_dim], last_relu=False)
+
+    def initial_state(self, batch: int = 1) -> torch.Tensor:
+        return torch.zeros(batch, self.config.hidden)
+
+    def forward(self, b: torch.Tensor, z: torch.Tensor, eps: torch.Tensor, mask: torch.Tensor,
+                h: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """Attention and the next GRU state.
+
+        Args:
+            b: (B, b_dim) encoded belief.
+            z: (B, z_dim) encoded observation.
+            eps: (B, noise_dim) standard normal noise.
+            mask: (B, N, M) bool, valid intentions.
+            h: (B, hidden) GRU state.
+
+        Returns:
+            q (B, N, M), and the new GRU state (B, hidden).
+        """
+        x = self.body(torch.cat([b, z, eps], dim=-1))
+        h = self.gru(x, h)
+        logits = self.head(h).view(-1, self.config.num_slots, self.config.num_intentions)
+        return masked_softmax(logits, mask), h
+
+
+class Critic(nn.Module):
+    """C(b, z, q) -> the planner's value, with its own GRU cell."""
+
+    def __init__(self, config: NetConfig):
+        super().__init__()
+        self.config = config
+        c = config
+        self.body = _mlp([c.b_dim + c.z_dim + c.q_dim] + [c.hidden] * c.critic_layers, last_relu=True)
+        self.gru = nn.GRUCell(c.hidden, c.hidden)
+        self.head = _mlp([c.hidden, c.hidden, c.hidden, 1], last_relu=False)
+
+    def initial_state(self, batch: int = 1) -> torch.Tensor:
+        return torch.zeros(batch, self.config.hidden)
+
+    def forward(self, b: torch.Tensor, z: torch.Tensor, q: torch.Tensor,
+                h: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """Value (B,) and the new GRU state (B, hidden); q is (B, N, M) or (B, N*M)."""
+        x = self.body(torch.cat([b, z, q.reshape(q.shape[0], -1)], dim=-1))
+        h = self.gru(x, h)
+        return self.head(h).squeeze(-1), h
