@@ -16,7 +16,7 @@ $(BIN)/activate:
 
 $(VENV)/.installed: $(BIN)/activate pyproject.toml
 	$(BIN)/pip install -q "$(TORCH)"
-	$(BIN)/pip install -q -e ".[osm,dev]"
+	$(BIN)/pip install -q -e ".[osm,dev,ray]"
 	touch $@
 
 demo: $(VENV)/.installed
