@@ -1,0 +1,76 @@
+"""Checkpoints: plain tensors and JSON metadata, written atomically, loaded without running code.
+
+A checkpoint is one file written with ``torch.save`` of a dict holding only
+tensors and a JSON string, and read back with ``torch.load(weights_only=True)``,
+which refuses anything that would execute code. It is written to a temporary
+file in the same folder and renamed into place, so a kill mid-write leaves the
+previous checkpoint intact.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+from pathlib import Path
+
+import numpy as np
+import torch
+
+FORMAT = "leader-checkpoint-v1"
+
+
+class CheckpointError(ValueError):
+    """A checkpoint file that cannot be used; the message names the file and the reason."""
+
+    def __init__(self, path, reason: str):
+        self.path = str(path)
+        super().__init__(f"{path}: {reason}")
+
+
+def save_checkpoint(path: str | os.PathLike, tensors: dict[str, object], meta: dict) -> Path:
+    """Write tensors (torch tensors, numpy arrays, numbers) and JSON metadata atomically."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    payload = {}
+    for k, v in tensors.items():
+        if isinstance(v, torch.Tensor):
+            payload[k] = v.detach().cpu().clone()
+        else:
+            payload[k] = torch.as_tensor(np.asarray(v))
+    payload["__meta__"] = json.dumps({"format": FORMAT, **meta}, sort_keys=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(fd, "wb") as f:
+            torch.save(payload, f)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    finally:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+    return path
+
+
+def load_checkpoint(path: str | os.PathLike) -> tuple[dict[str, torch.Tensor], dict]:
+    """Read a checkpoint: (tensors, metadata).
+
+    Raises:
+        CheckpointError: missing, truncated or corrupt file, or not a checkpoint of this project.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise CheckpointError(path, "no such file")
+    try:
+        payload = torch.load(path, map_location="cpu", weights_only=True)
+    except Exception as exc:  # torch raises many types for broken files
+        raise CheckpointError(path, f"cannot be read as a checkpoint ({type(exc).__name__}: {exc})") from None
+    if not isinstance(payload, dict) or "__meta__" not in payload:
+        raise CheckpointError(path, "not a LEADER checkpoint (no metadata)")
+    try:
+        meta = json.loads(payload.pop("__meta__"))
+    except (TypeError, ValueError) as exc:
+        raise CheckpointError(path, f"metadata is not JSON: {exc}") from None
+    if meta.get("format") != FORMAT:
+        raise CheckpointError(path, f"format {meta.get('format')!r}, expected {FORMAT!r}")
+    return payload, meta

@@ -1,0 +1,146 @@
+"""The learner: fit the critic to the planner's values, train the generator against it.
+
+Critic: minimise (C(b, z, q) - V-hat)^2 (paper eq. 8). Generator: minimise
+C(b, z, G(b, z, eps)) with the critic frozen (eq. 9, with the noise eps of the
+reparameterisation). GRU states come from the replay samples (see
+``leader.learning.replay``).
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+
+import numpy as np
+import torch
+
+from leader.learning.networks import Critic, Generator, NetConfig
+
+
+@dataclass(frozen=True)
+class LearnerConfig:
+    """Optimisation settings.
+
+    Attributes:
+        lr_critic: Adam learning rate of the critic (reference code: 1e-4).
+        lr_generator: Adam learning rate of the generator.
+        batch: samples per update.
+        value_scale: V-hat is divided by this before fitting (keeps the
+            critic's targets of order one; collisions cost hundreds).
+        grad_clip: clip each network's gradient norm at this.
+    """
+
+    lr_critic: float = 1e-4
+    lr_generator: float = 1e-4
+    batch: int = 128
+    value_scale: float = 10.0
+    grad_clip: float = 10.0
+
+    def __post_init__(self):
+        if not (self.lr_critic > 0 and self.lr_generator > 0 and self.value_scale > 0 and self.grad_clip > 0):
+            raise ValueError("learning rates, value_scale and grad_clip must be positive")
+        if self.batch < 1:
+            raise ValueError("batch must be at least 1")
+
+
+class Learner:
+    """Both networks and their optimisers."""
+
+    def __init__(self, net: NetConfig, config: LearnerConfig, seed: int):
+        self.net_config = net
+        self.config = config
+        torch.manual_seed(seed)
+        self.generator = Generator(net)
+        self.critic = Critic(net)
+        self.opt_generator = torch.optim.Adam(self.generator.parameters(), lr=config.lr_generator)
+        self.opt_critic = torch.optim.Adam(self.critic.parameters(), lr=config.lr_critic)
+        self.noise = torch.Generator().manual_seed(seed + 1)
+        self.updates = 0
+
+    def update(self, batch: dict[str, np.ndarray], train_generator: bool) -> dict[str, float]:
+        """One critic step, and one generator step unless in warm-up."""
+        t = {k: torch.from_numpy(np.ascontiguousarray(v)) for k, v in batch.items()}
+        target = t["value"].float() / self.config.value_scale
+        v, _ = self.critic(t["b"], t["z"], t["q"], t["h_critic"])
+        critic_loss = torch.mean((v - target) ** 2)
+        self.opt_critic.zero_grad()
+        critic_loss.backward()
+        torch.nn.utils.clip_grad_norm_(self.critic.parameters(), self.config.grad_clip)
+        self.opt_critic.step()
+        out = {"critic_loss": float(critic_loss.detach())}
+        if train_generator:
+            for p in self.critic.parameters():
+                p.requires_grad_(False)
+            eps = torch.randn(len(target), self.net_config.noise_dim, generator=self.noise)
+            q, _ = self.generator(t["b"], t["z"], eps, t["mask"], t["h_gen"])
+            value, _ = self.critic(t["b"], t["z"], q, t["h_critic"])
+            gen_loss = value.mean()
+            self.opt_generator.zero_grad()
+            gen_loss.backward()
+            torch.nn.utils.clip_grad_norm_(self.generator.parameters(), self.config.grad_clip)
+            self.opt_generator.step()
+            for p in self.critic.parameters():
+                p.requires_grad_(True)
+            out["generator_loss"] = float(gen_loss.detach())
+        self.updates += 1
+        return out
+
+    def generator_weights(self) -> dict[str, np.ndarray]:
+        """The generator's weights as numpy arrays (what actors load)."""
+        return {k: v.detach().cpu().numpy().copy() for k, v in self.generator.state_dict().items()}
+
+    def tensors(self) -> dict[str, torch.Tensor]:
+        """Everything a checkpoint needs, as flat named tensors."""
+        out = {f"generator.{k}": v for k, v in self.generator.state_dict().items()}
+        out.update({f"critic.{k}": v for k, v in self.critic.state_dict().items()})
+        for name, opt in (("opt_generator", self.opt_generator), ("opt_critic", self.opt_critic)):
+            for pid, st in opt.state_dict()["state"].items():
+                for k, v in st.items():
+                    out[f"{name}.{pid}.{k}"] = torch.as_tensor(v)
+        out["noise_state"] = self.noise.get_state()
+        return out
+
+    def meta(self) -> dict:
+        return {"net": asdict(self.net_config), "learner": asdict(self.config), "updates": self.updates}
+
+    def load(self, tensors: dict[str, torch.Tensor], meta: dict, source: str = "checkpoint") -> None:
+        """Restore from :meth:`tensors` / :meth:`meta`; a size mismatch is a clear error."""
+        from leader.learning.checkpoint import CheckpointError
+
+        if meta.get("net") != asdict(self.net_config):
+            raise CheckpointError(source, f"network sizes {meta.get('net')} do not match {asdict(self.net_config)}")
+        for prefix, module in (("generator.", self.generator), ("critic.", self.critic)):
+            state = {k[len(prefix):]: v for k, v in tensors.items() if k.startswith(prefix)}
+            try:
+                module.load_state_dict(state)
+            except RuntimeError as exc:
+                raise CheckpointError(source, f"{prefix[:-1]} weights do not fit: {exc}") from None
+        for name, opt in (("opt_generator", self.opt_generator), ("opt_critic", self.opt_critic)):
+            sd = opt.state_dict()
+            state = {}
+            for key, v in tensors.items():
+                if key.startswith(name + "."):
+                    _, pid, k = key.split(".", 2)
+                    state.setdefault(int(pid), {})[k] = v
+            sd["state"] = state
+            opt.load_state_dict(sd)
+        if "noise_state" in tensors:
+            self.noise.set_state(tensors["noise_state"])
+        self.updates = int(meta.get("updates", 0))
+
+
+def load_generator(tensors: dict[str, torch.Tensor], meta: dict, source: str = "checkpoint") -> Generator:
+    """Only the generator of a checkpoint (what planning at test time needs)."""
+    from leader.learning.checkpoint import CheckpointError
+
+    try:
+        net = NetConfig(**meta["net"])
+    except (KeyError, TypeError, ValueError) as exc:
+        raise CheckpointError(source, f"no usable network sizes in the metadata ({exc})") from None
+    gen = Generator(net)
+    state = {k[len("generator."):]: v for k, v in tensors.items() if k.startswith("generator.")}
+    try:
+        gen.load_state_dict(state)
+    except RuntimeError as exc:
+        raise CheckpointError(source, f"generator weights do not fit: {exc}") from None
+    gen.eval()
+    return gen
