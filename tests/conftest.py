@@ -2,12 +2,14 @@
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 import pytest
 
 ROOT = Path(__file__).resolve().parent.parent
-SUMMIT_DIR = ROOT.parent / "shared" / "maps" / "summit"
+# The real extracts live beside the checkout (../shared/maps/summit); LEADER_SUMMIT_DIR points elsewhere.
+SUMMIT_DIR = Path(os.environ.get("LEADER_SUMMIT_DIR", ROOT.parent / "shared" / "maps" / "summit"))
 # (name, traffic is left-hand) of the paper's three places.
 SUMMIT_MAPS = (("magic", True), ("meskel_square", False), ("highway", True))
 
@@ -16,7 +18,8 @@ SUMMIT_MAPS = (("magic", True), ("meskel_square", False), ("highway", True))
 def summit_dir() -> Path:
     """The SUMMIT OpenStreetMap extracts, or a skip where they are absent."""
     if not (SUMMIT_DIR / "magic.osm").is_file():
-        pytest.skip(f"real OSM extracts not found at {SUMMIT_DIR} (../shared/maps/summit beside the checkout)")
+        pytest.skip(f"real OSM extracts not found at {SUMMIT_DIR} "
+                    "(../shared/maps/summit beside the checkout, or set LEADER_SUMMIT_DIR)")
     return SUMMIT_DIR
 
 
