@@ -270,6 +270,14 @@ class LaneGraph:
                 h.add_edge(i, j, weight=self.graph.nodes[i]["length"])
         return h
 
+    def route_graph(self, change_cost: float) -> nx.DiGraph:
+        """``next`` edges weighted by lane length, and lane changes costing ``change_cost`` [m]."""
+        h = self.next_graph.copy()
+        for i, j, k in self.graph.edges(data="kind"):
+            if k in (LEFT, RIGHT):
+                h.add_edge(i, j, weight=change_cost)
+        return h
+
     def main_component(self) -> set[int]:
         """The largest set of lanes that all reach each other by driving on."""
         return max(nx.strongly_connected_components(self.next_graph), key=len)
@@ -357,30 +365,48 @@ class LaneGraph:
                         float(np.copysign(dist[k], cross)), float(dist[k]))
 
     def path_points(self, lanes, s_start: float = 0.0, length: float | None = None,
-                    lead_in: np.ndarray | None = None) -> Polyline:
+                    lead_in: np.ndarray | None = None, change_length: float = 12.0) -> Polyline:
         """Geometry of a chain of lanes, from ``s_start`` on the first.
 
         Args:
-            lanes: lane indices, each a successor of the one before.
+            lanes: lane indices; each is a successor (``next``) of the one
+                before, or its neighbour (``left`` / ``right``): a lane change,
+                made over ``change_length`` from where the path is on the lane.
             s_start: start on ``lanes[0]`` [m].
             length: cut the path after this length [m] (None: whole chain).
             lead_in: optional (2,) point the path starts from (a lane change).
+            change_length: distance over which a lane change is made [m].
         """
         parts = []
         if lead_in is not None:
             parts.append(np.asarray(lead_in, dtype=np.float64).reshape(1, 2))
+        s_on = float(s_start)  # where the path enters the current lane
         for k, lane in enumerate(lanes):
             poly = self.polyline(lane)
-            if k == 0 and s_start > 0.0:
-                s0 = min(s_start, poly.length - 1e-6)
-                parts.append(poly.point_at(s0)[None])
-                parts.append(poly.points[poly.s > s0])
+            if k > 0 and self.graph.edges[lanes[k - 1], lane]["kind"] != NEXT:
+                prev_len = self.graph.nodes[lanes[k - 1]]["length"]
+                s_on = s_on * poly.length / max(prev_len, 1e-6) + change_length
+                if parts:
+                    # the change starts where the path is on the previous lane
+                    parts[-1] = parts[-1][self._upto(lanes[k - 1], parts[-1], s_on - change_length)]
+            elif k > 0:
+                s_on = 0.0
+            if s_on > 0.0:
+                s0 = min(s_on, poly.length - 1e-6)
+                parts.append(np.vstack([poly.point_at(s0)[None], poly.points[poly.s > s0]]))
             else:
                 parts.append(poly.points)
         line = Polyline.from_points(np.concatenate(parts))
         if length is not None and length < line.length:
             line = line.slice(0.0, length)
         return line
+
+    def _upto(self, lane: int, pts: np.ndarray, s_cut: float) -> np.ndarray:
+        # Rows of ``pts`` (a piece of ``lane``) that lie before arc length s_cut on it.
+        poly = self.polyline(lane)
+        keep = np.array([poly.project(p)[0] <= s_cut + 1e-9 for p in pts])
+        keep[0] = True
+        return keep
 
     def candidate_paths(self, lane: int, s: float, *, length: float = 50.0,
                         lane_changes: bool = True, change_length: float = 12.0,
@@ -438,42 +464,37 @@ class LaneGraph:
         return done
 
     def route(self, start_xy, goal_xy, *, start_heading: float | None = None,
-              goal_heading: float | None = None) -> LanePath:
+              goal_heading: float | None = None, change_length: float = 12.0,
+              change_penalty: float = 20.0) -> LanePath:
         """The shortest drive (by length) from one point to another, as a path.
 
-        Starts on the lane at ``start_xy`` or a parallel lane of its road edge,
-        and ends on the lane at ``goal_xy`` or a parallel one, whichever pair
-        gives the shortest drive.
+        Drives on through junction lanes and changes lanes where it must (a
+        lane change costs ``change_penalty`` metres, so the route changes only
+        where that pays). Starts on the lane at ``start_xy`` and ends on the
+        lane at ``goal_xy``, or, where that lane cannot be reached, on a
+        parallel lane of the same road edge.
 
         Raises:
             MapError: a point far from any lane, or no drive between them.
         """
         p0 = self.locate(start_xy, start_heading)
         p1 = self.locate(goal_xy, goal_heading)
-        starts = self._parallel(p0.lane)
-        goals = set(self._parallel(p1.lane))
-        g = self.next_graph
-        best = None
-        for a in starts:
-            try:
-                dist, paths = nx.single_source_dijkstra(g, a, weight="weight")
-            except nx.NodeNotFound:
-                continue
-            for b in goals:
-                if b in dist and (best is None or dist[b] < best[0]):
-                    best = (dist[b], paths[b])
-        if best is None:
-            raise MapError(self.source, f"no drive from ({p0.lane}) to ({p1.lane}): "
-                           "the goal is not reachable from the start")
-        chain = best[1]
-        s0 = self._scaled_s(p0, chain[0])
+        g = self.route_graph(change_penalty)
+        dist, paths = nx.single_source_dijkstra(g, p0.lane, weight="weight")
+        goals = [b for b in self._parallel(p1.lane) if b in dist]
+        if not goals:
+            raise MapError(self.source, f"no drive from lane {self.lane_ids[p0.lane]} to lane "
+                           f"{self.lane_ids[p1.lane]}: the goal is not reachable from the start")
+        chain = paths[p1.lane if p1.lane in dist else min(goals, key=lambda b: dist[b])]
         s1 = self._scaled_s(p1, chain[-1])
-        offset = self.graph.nodes[chain[0]]["length"] - s0
-        total = s1 if len(chain) == 1 else offset + sum(self.graph.nodes[j]["length"] for j in chain[1:-1]) + s1
-        if len(chain) == 1 and s1 <= s0:
-            raise MapError(self.source, "the goal lies behind the start on the same lane")
-        return LanePath(tuple(chain), s0, self.path_points(chain, s0, total - (s0 if len(chain) == 1 else 0.0)),
-                        "route")
+        if len(chain) == 1:
+            if s1 <= p0.s:
+                raise MapError(self.source, "the goal lies behind the start on the same lane")
+            return LanePath(tuple(chain), p0.s, self.path_points(chain, p0.s, s1 - p0.s,
+                                                                 change_length=change_length), "route")
+        line = self.path_points(chain, p0.s, change_length=change_length)
+        tail = self.graph.nodes[chain[-1]]["length"] - s1
+        return LanePath(tuple(chain), p0.s, line.slice(0.0, max(line.length - tail, 1.0)), "route")
 
     def _parallel(self, lane: int) -> list[int]:
         edge = self.graph.nodes[lane]["edge"]

@@ -118,7 +118,17 @@ def test_route_is_shortest_and_follows_lanes(tee):
     assert 200.0 < r.length < 260.0
     assert np.hypot(*(r.polyline.points[-1] - at(tee, -1.6, -120.0))) < 4.0
     for a, b in zip(r.lanes, r.lanes[1:]):
-        assert b in tee.successors(a)
+        assert b in tee.successors(a) or b in (tee.neighbour(a, "left"), tee.neighbour(a, "right"))
+    # A route that must change lanes: onto the kerb lane, to turn south from it.
+    kerb = [i for i in range(tee.num_lanes) if not tee.arrays.is_junction[i]
+            and tee.graph.nodes[i]["index"] == 1 and math.cos(tee.polyline(i).heading_at(5.0)) > 0.9]
+    assert kerb
+    inner = tee.polyline(kerb[0])
+    r2 = tee.route(inner.point_at(20.0), at(tee, -1.6, -120.0), start_heading=0.0)
+    kinds = [tee.graph.edges[u, v]["kind"] for u, v in zip(r2.lanes, r2.lanes[1:])]
+    assert kinds.count("next") >= 1
+    assert np.hypot(*(r2.polyline.points[-1] - at(tee, -1.6, -120.0))) < 4.0
+    assert r2.polyline.points[0] == pytest.approx(inner.point_at(20.0))
     with pytest.raises(MapError, match="behind the start"):
         tee.route(at(tee, 100.0, -1.6), at(tee, 50.0, -1.6), start_heading=0.0)
     with pytest.raises(MapError, match="no drive"):

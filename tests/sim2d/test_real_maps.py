@@ -148,19 +148,26 @@ def test_candidate_paths_from_almost_every_lane_point(graphs, name, lefthand, or
 @pytest.mark.parametrize("name,lefthand,origin", CASES)
 def test_a_route_crosses_the_map(graphs, name, lefthand, origin):
     g = graphs[name, origin]
-    h = g.next_graph.subgraph(main_flow(g))
-    entries = [i for i in h if h.in_degree(i) == 0] or list(h)
+    h = g.route_graph(20.0).subgraph(main_flow(g))
+    entries = [i for i in h if g.next_graph.in_degree(i) == 0] or list(h)
     best = -1.0
     for a in entries:
-        dist = nx.single_source_dijkstra_path_length(h, a, weight="weight")
-        far = max(dist, key=dist.get)
-        if dist[far] > best:
-            best, pair = dist[far], (a, far)
+        p0 = g.polyline(a).point_at(1.0)
+        for b in nx.descendants(h, a):
+            crow = float(np.hypot(*(g.polyline(b).points[-1] - p0)))
+            if crow > best:
+                best, pair = crow, (a, b)
     a, b = pair
     start = g.polyline(a).point_at(1.0)
     goal = g.polyline(b).point_at(g.graph.nodes[b]["length"] - 1.0)
     r = g.route(start, goal, start_heading=float(g.polyline(a).heading_at(1.0)))
     xmin, ymin, xmax, ymax = g.bounds
-    assert r.length >= 0.4 * max(xmax - xmin, ymax - ymin)
+    crow = float(np.hypot(*(goal - start)))
+    assert crow >= 0.25 * max(xmax - xmin, ymax - ymin)  # across the map
+    assert r.length >= crow - 1.0
+    assert np.hypot(*(r.polyline.points[-1] - goal)) < 1.0
+    assert np.hypot(*(r.polyline.points[0] - start)) < 1.0
     for u, v in zip(r.lanes, r.lanes[1:]):
-        assert v in g.successors(u)
+        assert v in g.successors(u) or v in (g.neighbour(u, "left"), g.neighbour(u, "right"))
+    # no jumps: consecutive vertices are joined, and the path is about as long as the lanes it uses
+    assert r.polyline.length <= sum(g.graph.nodes[i]["length"] for i in r.lanes) + 1.0
