@@ -20,7 +20,7 @@ $(VENV)/.installed: $(BIN)/activate pyproject.toml
 	touch $@
 
 demo: $(VENV)/.installed
-	$(BIN)/leader maps info maps/magic.net.xml
+	$(BIN)/leader maps info maps/magic.toml
 
 test: $(VENV)/.installed
 	$(BIN)/python -m pytest -q
