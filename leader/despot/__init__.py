@@ -1,0 +1,1 @@
+"""IS-DESPOT: an online POMDP planner in numba."""

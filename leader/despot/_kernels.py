@@ -1,0 +1,288 @@
+"""Search kernels: root set-up, expansion, rollouts and anytime trials.
+
+This file is a template, never imported as itself. :mod:`leader.despot.search`
+copies it into a generated module, with the line marked ``# MODEL`` replaced by
+imports of one model's ``step``, ``default_action`` and ``upper_bound``, so that
+numba inlines the model into the search and can cache the result on disk (its
+module docstring says why this way).
+
+Scenarios: row ``k`` of ``root_states`` (K, state_dim) with ``weights[k]``, and
+rows ``k`` of the random tables ``rand`` and ``prand`` (K, depth + rollout_depth):
+``rand[k, t]`` drives the step at depth t, ``prand[k, t]`` the default policy's
+choice there. A node's states are not stored: expanding a node replays its
+scenarios from the root along the node's action path, which costs depth steps
+per scenario against the rollouts' num_actions * rollout_depth, and keeps the
+tree's memory at one int64 per scenario per node.
+"""
+
+import numba as nb
+import numpy as np
+
+from leader.despot import tree as T
+
+_model_step = _model_default_action = _model_upper_bound = None  # MODEL
+
+STATUS_BUDGET = 0  # ran the trials asked for
+STATUS_GAP = 1  # the root gap fell under the target
+STATUS_ROOM = 2  # a pending expansion needs room: grow the tree, then resume
+STATUS_WORK = 3  # the work budget ran out before an expansion: resume when the clock allows
+
+
+@nb.njit(cache=True)
+def _rollout(row, depth, k, rand, prand, data, discount, rollout_depth):
+    """Discounted return of the default policy from ``row`` at ``depth`` (row is
+    advanced in place), using scenario ``k``'s random numbers."""
+    value = 0.0
+    scale = 1.0
+    for t in range(rollout_depth):
+        col = depth + t
+        action = _model_default_action(row, col, prand[k, col], data)
+        reward, _, terminal = _model_step(row, action, rand[k, col], data)
+        value += scale * reward
+        scale *= discount
+        if terminal:
+            break
+    return value
+
+
+@nb.njit(cache=True)
+def _rollout_values(states, depth, rand, prand, data, discount, rollout_depth):
+    """Rollout value of every row of ``states`` (K, state_dim) as scenario k (tests)."""
+    out = np.empty(states.shape[0])
+    row = np.empty(states.shape[1])
+    for k in range(states.shape[0]):
+        row[:] = states[k]
+        out[k] = _rollout(row, depth, k, rand, prand, data, discount, rollout_depth)
+    return out
+
+
+@nb.njit(cache=True)
+def _init_root(b_int, b_float, scen, counts, root_states, weights, rand, prand, data,
+               discount, lam, rollout_depth):
+    """Reset the tree to one root holding every scenario of positive weight."""
+    counts[:] = 0
+    row = np.empty(root_states.shape[1])
+    weight = 0.0
+    default = 0.0
+    utility = 0.0
+    n = 0
+    for k in range(root_states.shape[0]):
+        w = weights[k]
+        if w <= 0.0:
+            continue
+        scen[n] = k
+        n += 1
+        weight += w
+        utility += w * _model_upper_bound(root_states[k], 0, discount, data)
+        row[:] = root_states[k]
+        default += w * _rollout(row, 0, k, rand, prand, data, discount, rollout_depth)
+    b_int[0, T.B_PARENT] = -1
+    b_int[0, T.B_DEPTH] = 0
+    b_int[0, T.B_SCEN_START] = 0
+    b_int[0, T.B_SCEN_COUNT] = n
+    b_int[0, T.B_FIRST_CHILD] = -1
+    b_int[0, T.B_OBS] = -1
+    b_int[0, T.B_CLOSED] = 0
+    T._init_leaf(b_float, 0, weight, default, utility, lam)
+    counts[T.C_BELIEF] = 1
+    counts[T.C_SCEN] = n
+
+
+@nb.njit(cache=True)
+def _has_room(b_int, q_int, scen, counts, b, num_actions):
+    """Whether the tables can take the expansion of ``b``; if not, write what it needs."""
+    n = b_int[b, T.B_SCEN_COUNT]
+    need_b = counts[T.C_BELIEF] + num_actions * n
+    need_q = counts[T.C_ACTION] + num_actions
+    need_s = counts[T.C_SCEN] + num_actions * n
+    if need_b <= b_int.shape[0] and need_q <= q_int.shape[0] and need_s <= scen.shape[0]:
+        return True
+    counts[T.C_NEED_BELIEF] = need_b
+    counts[T.C_NEED_ACTION] = need_q
+    counts[T.C_NEED_SCEN] = need_s
+    return False
+
+
+@nb.njit(cache=True)
+def _expand(b_int, b_float, q_int, q_float, scen, counts, b, root_states, weights, rand,
+            prand, data, num_actions, discount, lam, rollout_depth, base, work, row, obs, term,
+            live, path):
+    """Give leaf ``b`` one action node per action and, under each, one child per
+    observation its scenarios produce; bound every child. Needs the room that
+    :func:`_has_room` checks."""
+    n = b_int[b, T.B_SCEN_COUNT]
+    start = b_int[b, T.B_SCEN_START]
+    depth = b_int[b, T.B_DEPTH]
+
+    # The node's action path, deepest first.
+    x = b
+    for i in range(depth):
+        q = b_int[x, T.B_PARENT]
+        path[i] = q_int[q, T.Q_ACTION]
+        x = q_int[q, T.Q_PARENT]
+    for i in range(n):
+        k = scen[start + i]
+        base[i] = root_states[k]
+        for t in range(depth):
+            _model_step(base[i], path[depth - 1 - t], rand[k, t], data)
+
+    scale = discount**depth
+    child_scale = scale * discount
+    first_q = counts[T.C_ACTION]
+    for a in range(num_actions):
+        q = counts[T.C_ACTION]
+        counts[T.C_ACTION] = q + 1
+        step_sum = 0.0
+        m = 0
+        for i in range(n):
+            k = scen[start + i]
+            work[i] = base[i]
+            reward, o, terminal = _model_step(work[i], a, rand[k, depth], data)
+            step_sum += weights[k] * reward
+            obs[i] = o
+            term[i] = terminal
+            if not terminal:
+                live[m] = i
+                m += 1
+        # Group the surviving scenarios by observation, in key order; the common
+        # case of one observation for all keeps the scenarios' order.
+        same = True
+        for j in range(1, m):
+            if obs[live[j]] != obs[live[0]]:
+                same = False
+                break
+        if not same:
+            keys = np.empty(m, np.int64)
+            for j in range(m):
+                keys[j] = obs[live[j]]
+            order = np.argsort(keys, kind="mergesort")
+            sorted_live = np.empty(m, np.int64)
+            for j in range(m):
+                sorted_live[j] = live[order[j]]
+            live[:m] = sorted_live
+
+        step = scale * step_sum - lam
+        q_int[q, T.Q_PARENT] = b
+        q_int[q, T.Q_ACTION] = a
+        q_int[q, T.Q_FIRST_CHILD] = counts[T.C_BELIEF]
+        q_int[q, T.Q_NUM_CHILDREN] = 0
+        lower = step
+        upper = step
+        utility = step + lam
+        j = 0
+        while j < m:
+            key = obs[live[j]]
+            c = counts[T.C_BELIEF]
+            counts[T.C_BELIEF] = c + 1
+            c_start = counts[T.C_SCEN]
+            weight = 0.0
+            default = 0.0
+            bound = 0.0
+            while j < m and obs[live[j]] == key:
+                i = live[j]
+                k = scen[start + i]
+                scen[counts[T.C_SCEN]] = k
+                counts[T.C_SCEN] += 1
+                w = weights[k]
+                weight += w
+                bound += w * _model_upper_bound(work[i], depth + 1, discount, data)
+                row[:] = work[i]
+                default += w * _rollout(row, depth + 1, k, rand, prand, data, discount,
+                                        rollout_depth)
+                j += 1
+            b_int[c, T.B_PARENT] = q
+            b_int[c, T.B_DEPTH] = depth + 1
+            b_int[c, T.B_SCEN_START] = c_start
+            b_int[c, T.B_SCEN_COUNT] = counts[T.C_SCEN] - c_start
+            b_int[c, T.B_FIRST_CHILD] = -1
+            b_int[c, T.B_OBS] = key
+            b_int[c, T.B_CLOSED] = 0
+            T._init_leaf(b_float, c, weight, child_scale * default, child_scale * bound, lam)
+            lower += b_float[c, T.B_LOWER]
+            upper += b_float[c, T.B_UPPER]
+            utility += b_float[c, T.B_UTILITY]
+            q_int[q, T.Q_NUM_CHILDREN] += 1
+        q_float[q, T.Q_STEP] = step
+        q_float[q, T.Q_LOWER] = lower
+        q_float[q, T.Q_UPPER] = upper
+        q_float[q, T.Q_UTILITY] = utility
+    b_int[b, T.B_FIRST_CHILD] = first_q
+    counts[T.C_EXPANSIONS] += 1
+
+
+@nb.njit(cache=True)
+def _run_trials(b_int, b_float, q_int, q_float, scen, counts, root_states, weights, rand,
+                prand, data, num_actions, depth_limit, rollout_depth, discount, xi, lam,
+                target_gap, max_trials, max_work, hard_work, resume):
+    """Run up to ``max_trials`` trials (Ye et al. 2017, Explore and Backup).
+
+    A trial descends from the root along the action of highest upper bound and
+    the observation of largest weighted excess uncertainty, expanding leaves,
+    until the depth limit, a node not worth exploring, or a pruned node; then
+    it backs up the path.
+
+    Work is counted in scenarios expanded (an expansion of a node with n
+    scenarios costs n). The kernel stops before an expansion, mid-trial if need
+    be, once ``max_work`` is spent (after at least one expansion) or where the
+    expansion would pass ``hard_work``; so the caller reads the clock between
+    expansions rather than between whole trials, and never starts one it has
+    no time left for.
+
+    Returns (status, trials run, node to resume at or -1, work done): with
+    STATUS_ROOM or STATUS_WORK the caller calls again with ``resume`` (after
+    growing the tables, for ROOM), which finishes the interrupted trial as if
+    nothing had happened, or backs up the path from ``resume`` to give up.
+    """
+    num_scen = root_states.shape[0]
+    dim = root_states.shape[1]
+    base = np.empty((num_scen, dim))
+    work = np.empty((num_scen, dim))
+    row = np.empty(dim)
+    obs = np.empty(num_scen, np.int64)
+    term = np.empty(num_scen, np.bool_)
+    live = np.empty(num_scen, np.int64)
+    path = np.empty(depth_limit + 1, np.int64)
+    done = 0
+    spent = 0
+    while done < max_trials:
+        if resume >= 0:
+            cur = resume
+            resume = -1
+            checked = True
+        else:
+            if T._gap(b_float, 0) <= target_gap:
+                return STATUS_GAP, done, -1, spent
+            cur = 0
+            checked = False
+        while True:
+            depth = b_int[cur, T.B_DEPTH]
+            if not checked:
+                if depth >= depth_limit:
+                    T._close(b_int, b_float, cur)
+                    break
+                if T._prune(b_int, b_float, q_int, q_float, cur, num_actions, lam):
+                    break
+                if cur != 0 and T._weu(b_float, cur, xi) <= 0.0:
+                    break
+            checked = False
+            if b_int[cur, T.B_FIRST_CHILD] < 0:
+                n = b_int[cur, T.B_SCEN_COUNT]
+                if (spent > 0 and spent + n > max_work) or spent + n > hard_work:
+                    return STATUS_WORK, done, cur, spent
+                if not _has_room(b_int, q_int, scen, counts, cur, num_actions):
+                    return STATUS_ROOM, done, cur, spent
+                spent += n
+                _expand(b_int, b_float, q_int, q_float, scen, counts, cur, root_states, weights,
+                        rand, prand, data, num_actions, discount, lam, rollout_depth, base, work,
+                        row, obs, term, live, path)
+            q = T._best_upper_action(b_int, q_float, cur, num_actions)
+            nxt = T._best_weu_child(q_int, b_float, q, xi)
+            if nxt < 0:
+                break
+            cur = nxt
+        if b_int[cur, T.B_DEPTH] > counts[T.C_MAX_DEPTH]:
+            counts[T.C_MAX_DEPTH] = b_int[cur, T.B_DEPTH]
+        T._backup(b_int, b_float, q_int, q_float, cur, num_actions, lam)
+        done += 1
+        counts[T.C_TRIALS] += 1
+    return STATUS_BUDGET, done, -1, spent

@@ -1,0 +1,91 @@
+"""The model interface the search is compiled against.
+
+A model is a POMDP written as three numba functions over one state row (a
+1-D float64 array) and a tuple of read-only arrays, its *data*:
+
+``step(state, action, rand, data) -> (reward, obs, terminal)``
+    Advances ``state`` in place by one step of ``action`` (int64), using the
+    uniform number ``rand`` in [0, 1) as the only source of chance, and returns
+    the reward (float64), the observation as an int64 key (equal keys mean
+    equal observations; the tree branches on it), and whether the state is
+    terminal (bool). Same inputs, same outputs: the scenario's random number
+    makes the step deterministic.
+
+``default_action(state, depth, rand, data) -> action``
+    The default (rollout) policy, an int64 in [0, num_actions). ``depth`` is
+    the step's index from the root, ``rand`` a uniform number of the scenario
+    at that depth drawn apart from the step's. The rollout value is a lower
+    bound only if the policy uses what the agent knows: keep the agent's
+    information (its belief, or the parts of the state it observes) in the row
+    and decide on that, never on hidden parts of the row.
+
+``upper_bound(state, depth, discount, data) -> value``
+    An upper bound (float64) on the discounted value from ``state`` onwards,
+    not discounted to the root (the search does that).
+
+All three must be module-level ``@numba.njit(cache=True)`` functions: the
+search is compiled once per model by generating a module that imports them by
+name (see :mod:`leader.despot.search`). ``data`` is passed to every call; it may
+change between searches (the next planning step's lanes, say) as long as its
+arrays keep their dtypes and dimensions, or numba compiles again.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Any
+
+import numpy as np
+
+
+@dataclasses.dataclass(frozen=True)
+class Model:
+    """A POMDP for the search: its numba functions, sizes and read-only data."""
+
+    name: str
+    """Short name, used in messages and generated module names."""
+
+    num_actions: int
+    """Actions are 0 .. num_actions - 1."""
+
+    state_dim: int
+    """Length of a state row [floats]."""
+
+    step: Any
+    """numba dispatcher: ``step(state, action, rand, data) -> (reward, obs, terminal)``."""
+
+    default_action: Any
+    """numba dispatcher: ``default_action(state, depth, rand, data) -> action``."""
+
+    upper_bound: Any
+    """numba dispatcher: ``upper_bound(state, depth, discount, data) -> value``."""
+
+    data: tuple[np.ndarray, ...] = ()
+    """Read-only arrays handed to every model call."""
+
+    discount: float | None = None
+    """The discount the model's bounds were computed for, or None where they
+    take it from the planner; a planner with another discount refuses the model."""
+
+    def __post_init__(self) -> None:
+        if self.num_actions < 1:
+            raise ValueError(f"model {self.name!r}: num_actions must be at least 1")
+        if self.state_dim < 1:
+            raise ValueError(f"model {self.name!r}: state_dim must be at least 1")
+        for field in ("step", "default_action", "upper_bound"):
+            fn = getattr(self, field)
+            if not hasattr(fn, "py_func"):
+                raise TypeError(f"model {self.name!r}: {field} must be a numba @njit function")
+            if "<locals>" in fn.py_func.__qualname__:
+                raise TypeError(
+                    f"model {self.name!r}: {field} must be defined at module level, "
+                    f"not inside a function ({fn.py_func.__qualname__})"
+                )
+        if not isinstance(self.data, tuple) or not all(
+            isinstance(a, np.ndarray) for a in self.data
+        ):
+            raise TypeError(f"model {self.name!r}: data must be a tuple of numpy arrays")
+
+    def with_data(self, data: tuple[np.ndarray, ...]) -> Model:
+        """The same model with new read-only data (same dtypes and dimensions)."""
+        return dataclasses.replace(self, data=data)

@@ -1,0 +1,1 @@
+"""Benchmark problems for the planner."""

@@ -1,0 +1,283 @@
+"""Tag (Pineau, Gordon and Thrun 2003): catch an opponent that runs away.
+
+The floor has 29 cells: a 10 x 2 corridor (x 0..9, y 0..1) with a 3 x 3 room
+on top of it (x 5..7, y 2..4). The robot moves North, East, South or West
+(-1 each; into a wall it stays) or tags (+10 and the end if the opponent is
+in its cell, -10 otherwise). The opponent moves away from the robot's cell
+before the robot's move: 0.4 along x away from the robot (0.2 each way when
+they share a column), 0.4 along y likewise, 0.2 stays; a move into a wall
+leaves it where it was. Discount 0.95. The robot knows its own cell and sees
+the opponent only when they share one.
+
+State row: ``[robot, opponent, flag, buffers[0..57]]``: the cells' indices,
+then the robot's exact belief over the opponent's cell (unnormalised, in one of
+two buffers: see :func:`_advance_belief`), which only depends on the robot's
+actions and observations. Carrying it in the row lets the default
+policy act on the belief, not on the hidden opponent: it moves along the MDP
+policy towards the belief's most likely cell (the DESPOT code's MODE-MDP), so
+its rollouts are a true lower bound. The upper bound is the shortest-path one
+of the DESPOT code: with d the distance to the opponent, d moves and a tag,
+-(1 - gamma**d) / (1 - gamma) + 10 gamma**d.
+
+Observation key: the robot's new cell, plus NUM_CELLS if it sees the opponent.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numba as nb
+import numpy as np
+
+from leader.despot import importance
+from leader.despot.episode import Problem
+from leader.despot.model import Model
+
+NORTH, EAST, SOUTH, WEST, TAG = range(5)
+NUM_ACTIONS = 5
+REWARD_MOVE = -1.0
+REWARD_TAG = 10.0
+REWARD_MISS = -10.0
+DISCOUNT = 0.95
+_DIRECTIONS = ((0, 1), (1, 0), (0, -1), (-1, 0))
+
+
+def floor_cells() -> np.ndarray:
+    """(29, 2) int64 (x, y) of every cell, in index order (by y, then x)."""
+    cells = [(x, y) for y in range(2) for x in range(10)]
+    cells += [(x, y) for y in range(2, 5) for x in range(5, 8)]
+    return np.array(cells, dtype=np.int64)
+
+
+NUM_CELLS = len(floor_cells())
+BELIEF_FLAG = 2  # which of the row's two belief buffers is current
+B0 = 3  # first column of the belief buffers
+STATE_DIM = B0 + 2 * NUM_CELLS
+OBS_SEEN = NUM_CELLS  # added to the robot's cell when it sees the opponent
+
+
+def _tables(discount: float) -> tuple[np.ndarray, ...]:
+    """The model's data: moves, opponent transitions, distances, MDP policy."""
+    cells = floor_cells()
+    index = {tuple(c): i for i, c in enumerate(cells)}
+    n = len(cells)
+    move = np.empty((n, NUM_ACTIONS), np.int64)
+    for i, (x, y) in enumerate(cells):
+        for a, (dx, dy) in enumerate(_DIRECTIONS):
+            move[i, a] = index.get((x + dx, y + dy), i)
+        move[i, TAG] = i
+
+    # Opponent outcomes per (robot, opponent): up to five (cell, probability).
+    opp_cells = np.zeros((n, n, 5), np.int64)
+    opp_prob = np.zeros((n, n, 5))
+    for r, (rx, ry) in enumerate(cells):
+        for o, (ox, oy) in enumerate(cells):
+            outcomes = []
+            for axis, (own, other) in enumerate(((ox, rx), (oy, ry))):
+                steps = ((1, 0.2), (-1, 0.2)) if own == other else ((1 if own > other else -1, 0.4),)
+                for sign, p in steps:
+                    target = (ox + sign, oy) if axis == 0 else (ox, oy + sign)
+                    outcomes.append((index.get(target, o), p))
+            outcomes.append((o, 0.2))
+            for j, (c, p) in enumerate(outcomes):
+                opp_cells[r, o, j] = c
+                opp_prob[r, o, j] = p
+    opp_cdf = np.cumsum(opp_prob, axis=2)
+    opp_cdf[:, :, -1] = 2.0  # every uniform number in [0, 1) finds an outcome
+    trans = np.zeros((n, n, n))  # trans[robot, opponent, next opponent]
+    for j in range(5):
+        for r in range(n):
+            for o in range(n):
+                trans[r, o, opp_cells[r, o, j]] += opp_prob[r, o, j]
+    # The belief update gathers, for each cell, from the cells the opponent
+    # reaches it from: in_cells[robot, cell, j] with in_prob the transition's
+    # probability, zero-padded.
+    width = int((trans > 0.0).sum(axis=1).max())
+    in_cells = np.zeros((n, n, width), np.int64)
+    in_prob = np.zeros((n, n, width))
+    for r in range(n):
+        for c in range(n):
+            origins = np.flatnonzero(trans[r, :, c])
+            in_cells[r, c, :len(origins)] = origins
+            in_prob[r, c, :len(origins)] = trans[r, origins, c]
+
+    # Shortest-path distances by breadth-first search.
+    dist = np.full((n, n), -1, np.int64)
+    for s in range(n):
+        dist[s, s] = 0
+        frontier = [s]
+        while frontier:
+            nxt = []
+            for c in frontier:
+                for a in range(4):
+                    d = move[c, a]
+                    if dist[s, d] < 0:
+                        dist[s, d] = dist[s, c] + 1
+                        nxt.append(d)
+            frontier = nxt
+
+    # Fully observable MDP by value iteration, for the default policy.
+    value = np.zeros((n, n))
+    same = np.eye(n, dtype=bool)
+    for _ in range(2000):
+        q = np.empty((NUM_ACTIONS, n, n))
+        for a in range(NUM_ACTIONS):
+            after = value[move[:, a]]  # after[r, o'] = value(robot's next cell, o')
+            future = np.einsum("rop,rp->ro", trans, after)
+            reward = REWARD_MOVE if a != TAG else np.where(same, REWARD_TAG, REWARD_MISS)
+            q[a] = reward + discount * np.where(same & (a == TAG), 0.0, future)
+        new = q.max(axis=0)
+        if np.max(np.abs(new - value)) < 1e-10:
+            value = new
+            break
+        value = new
+    mdp_action = np.argmax(q, axis=0).astype(np.int64)
+    return move, in_cells, in_prob, opp_cdf, dist, mdp_action, opp_cells
+
+
+@nb.njit(cache=True)
+def _advance_belief(state, robot, action, new_robot, seen, in_cells, in_prob):
+    """Advance the row's belief over the opponent past ``action`` from ``robot``:
+    the episode went on (so a tag missed), the opponent moved, and the robot
+    saw it at ``new_robot`` or did not.
+
+    The belief is kept unnormalised (the policy only needs its mode) in one of
+    two buffers of the row, ``state[BELIEF_FLAG]`` saying which; the update
+    writes the other and flips the flag, so a step allocates nothing."""
+    cur = B0 + NUM_CELLS * int(state[BELIEF_FLAG])
+    nxt = B0 + NUM_CELLS * (1 - int(state[BELIEF_FLAG]))
+    state[BELIEF_FLAG] = 1.0 - state[BELIEF_FLAG]
+    if seen:
+        state[nxt:nxt + NUM_CELLS] = 0.0
+        state[nxt + new_robot] = 1.0
+        return
+    sources = in_cells[robot]
+    probs = in_prob[robot]
+    if action == TAG:
+        state[cur + robot] = 0.0
+    total = 0.0
+    for c in range(NUM_CELLS):
+        mass = 0.0
+        for j in range(sources.shape[1]):
+            p = probs[c, j]
+            if p == 0.0:
+                break
+            mass += p * state[cur + sources[c, j]]
+        state[nxt + c] = mass
+        total += mass
+    total -= state[nxt + new_robot]
+    state[nxt + new_robot] = 0.0
+    if total <= 0.0:  # the row had ruled out the truth (only a malformed row): start afresh
+        state[nxt:nxt + NUM_CELLS] = 1.0
+        state[nxt + new_robot] = 0.0
+    elif total < 1e-100:
+        for c in range(NUM_CELLS):
+            state[nxt + c] /= total
+
+
+@nb.njit(cache=True)
+def _belief_view(state):
+    """The row's current (unnormalised) belief buffer."""
+    cur = B0 + NUM_CELLS * int(state[BELIEF_FLAG])
+    return state[cur:cur + NUM_CELLS]
+
+
+@nb.njit(cache=True)
+def step(state, action, rand, data):
+    robot = int(state[0])
+    opponent = int(state[1])
+    if action == TAG and robot == opponent:
+        return REWARD_TAG, np.int64(robot + OBS_SEEN), True
+    reward = REWARD_MISS if action == TAG else REWARD_MOVE
+    opp_cdf = data[3]
+    j = 0
+    while rand >= opp_cdf[robot, opponent, j]:
+        j += 1
+    new_opponent = data[6][robot, opponent, j]
+    new_robot = data[0][robot, action]
+    seen = new_robot == new_opponent
+    _advance_belief(state, robot, action, new_robot, seen, data[1], data[2])
+    state[0] = new_robot
+    state[1] = new_opponent
+    return reward, np.int64(new_robot + OBS_SEEN if seen else new_robot), False
+
+
+@nb.njit(cache=True)
+def default_action(state, depth, rand, data):
+    mdp_action = data[5]
+    robot = int(state[0])
+    belief = _belief_view(state)
+    mode = 0
+    for c in range(1, belief.shape[0]):
+        if belief[c] > belief[mode]:
+            mode = c
+    return mdp_action[robot, mode]
+
+
+@nb.njit(cache=True)
+def upper_bound(state, depth, discount, data):
+    d = data[4][int(state[0]), int(state[1])]
+    moves = float(d) if discount == 1.0 else (1.0 - discount**d) / (1.0 - discount)
+    return REWARD_MOVE * moves + REWARD_TAG * discount**d
+
+
+def make_model(discount: float = DISCOUNT) -> Model:
+    """The Tag model; ``discount`` shapes the default policy (the MDP's)."""
+    return Model(
+        name="tag",
+        num_actions=NUM_ACTIONS,
+        state_dim=STATE_DIM,
+        step=step,
+        default_action=default_action,
+        upper_bound=upper_bound,
+        data=_tables(discount),
+    )
+
+
+@dataclasses.dataclass(frozen=True)
+class TagBelief:
+    """Exact belief: the robot's cell and a distribution over the opponent's."""
+
+    robot: int
+    opponent: np.ndarray
+    """(NUM_CELLS,) probabilities."""
+    data: tuple[np.ndarray, ...]
+
+    def sample(self, num, rng, proposal=None):
+        """State rows with the opponent drawn from ``proposal`` ((1, NUM_CELLS)
+        probabilities, or None for the belief), weighted p/q."""
+        values, weights = importance.sample_independent(self.opponent[None, :], num, rng,
+                                                        proposal)
+        rows = np.repeat(self.row(0)[None, :], num, axis=0)
+        rows[:, 1] = values[:, 0]
+        return rows, weights
+
+    def row(self, opponent: int) -> np.ndarray:
+        """A state row with this belief and the opponent in cell ``opponent``."""
+        row = np.zeros(STATE_DIM)
+        row[0] = self.robot
+        row[1] = opponent
+        row[B0:B0 + NUM_CELLS] = self.opponent
+        return row
+
+    def update(self, action, obs):
+        seen = obs >= OBS_SEEN
+        new_robot = int(obs - OBS_SEEN if seen else obs)
+        row = self.row(0)
+        _advance_belief(row, self.robot, action, new_robot, seen, self.data[1], self.data[2])
+        belief = _belief_view(row).copy()
+        return dataclasses.replace(self, robot=new_robot, opponent=belief / belief.sum())
+
+
+def make_problem(max_steps: int = 90) -> Problem:
+    """Episodes of Tag: robot and opponent in uniformly random cells; the robot
+    knows its own and nothing of the opponent's."""
+    model = make_model()
+
+    def initial(rng: np.random.Generator):
+        robot, opponent = rng.integers(NUM_CELLS, size=2)
+        belief = TagBelief(int(robot), np.full(NUM_CELLS, 1.0 / NUM_CELLS), model.data)
+        return belief.row(int(opponent)), belief
+
+    return Problem(name="tag", model=model, discount=DISCOUNT, max_steps=max_steps,
+                   initial=initial)

@@ -1,0 +1,314 @@
+"""IS-DESPOT search: the planner, its answer, and how it is compiled per model.
+
+:class:`Planner` holds a model, a :class:`~leader.despot.config.PlannerConfig`
+and a preallocated :class:`~leader.despot.tree.Tree`; :meth:`Planner.search`
+takes K start states with their normalised importance weights and a
+``numpy.random.Generator``, draws the K x (depth + rollout_depth) random tables
+from it, and runs anytime trials until the budget is spent.
+
+Compiling against a model. The search calls the model's numba functions in
+its innermost loops, so they must be known when the search compiles. Three
+ways were measured (numba 0.68, the Tag search, 2 shared cores):
+
+- a closure over the model's dispatchers: numba compiles it, but never caches
+  a closure (every process pays the full compile, about 8 s here);
+- the model's functions as first-class arguments: the dispatcher becomes part
+  of the argument types and numba misses its cache on every run as well;
+- a generated module: the template :mod:`leader.despot._kernels` is copied to a
+  file whose first lines import the model's functions under fixed names. numba
+  inlines them and caches the result like any module's, so a warm process
+  loads the search from disk (about 1 s) instead of compiling it.
+
+The generated file sits in a cache folder (``LEADER_DESPOT_CACHE``, else the
+package's ``__pycache__``, else the system's temporary folder) under a name
+that holds a hash of the template, :mod:`leader.despot.tree` and the model's
+module source: numba only checks the generated file's own date, so a changed
+model must change the file.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import importlib
+import importlib.util
+import os
+import sys
+import tempfile
+import time
+import types
+from pathlib import Path
+
+import numba
+import numpy as np
+
+from leader.despot import tree as tree_mod
+from leader.despot.config import PlannerConfig
+from leader.despot.model import Model
+
+_TEMPLATE = Path(__file__).with_name("_kernels.py")
+_MARK = "_model_step = _model_default_action = _model_upper_bound = None  # MODEL"
+_MODEL_FUNCTIONS = (
+    ("_model_step", "step"),
+    ("_model_default_action", "default_action"),
+    ("_model_upper_bound", "upper_bound"),
+)
+_compiled: dict[tuple, types.ModuleType] = {}
+
+# Python-side batching: a kernel call aims at this much work [s], so the
+# clock is read often enough to keep the budget while the call overhead (tens
+# of microseconds) stays small; and no expansion starts that the cost estimate
+# says would take more than this share of the time left.
+_BATCH_SECONDS = 0.004
+_SAFETY = 0.8
+
+
+@dataclasses.dataclass(frozen=True)
+class SearchResult:
+    """What one search found, and what it cost."""
+
+    action: int
+    """The root action with the best lower bound."""
+    value: float
+    """V-hat: that action's lower bound, an expected discounted return."""
+    lower: float
+    """Root lower bound."""
+    upper: float
+    """Root upper bound."""
+    action_lower: np.ndarray
+    """(num_actions,) lower bound per root action."""
+    action_upper: np.ndarray
+    """(num_actions,) upper bound per root action."""
+    trials: int
+    nodes: int
+    """Belief nodes in the tree."""
+    expansions: int
+    """Belief nodes expanded (each adds num_actions action nodes)."""
+    max_depth: int
+    """Deepest node a trial reached."""
+    time_s: float
+    """Wall-clock time of the search [s], random tables and root included."""
+    stop: str
+    """Why it stopped: "trials", "time", "gap" (root gap under target) or "full"."""
+
+
+class Planner:
+    """An IS-DESPOT planner for one model and one configuration.
+
+    Construction compiles the search for the model (or loads it from numba's
+    cache), so that the first search is timed like every other.
+    """
+
+    def __init__(self, model: Model, config: PlannerConfig) -> None:
+        if model.discount is not None and not np.isclose(model.discount, config.discount):
+            raise ValueError(
+                f"model {model.name!r} has bounds for discount {model.discount}, "
+                f"the planner uses {config.discount}"
+            )
+        self.model = model
+        self.config = config
+        self.kernels = compile_model(model)
+        self.tree = tree_mod.Tree(config.belief_capacity, model.num_actions, config.num_scenarios)
+        self._compile_signatures(model.data)
+
+    def search(
+        self,
+        states: np.ndarray,
+        weights: np.ndarray,
+        rng: np.random.Generator,
+        data: tuple[np.ndarray, ...] | None = None,
+    ) -> SearchResult:
+        """Plan from K scenarios' start states.
+
+        Args:
+            states: (K, state_dim) float64 start states, sampled from the
+                proposal q (from the belief p itself for plain DESPOT).
+            weights: (K,) importance weights p/q, non-negative, summing to one.
+            rng: the generator the random tables are drawn from.
+            data: the model's read-only arrays for this search; default
+                ``model.data``.
+
+        Returns:
+            The chosen action, its value and the search's statistics.
+        """
+        t_start = time.perf_counter()
+        cfg = self.config
+        model = self.model
+        data = model.data if data is None else data
+        states = np.ascontiguousarray(states, dtype=np.float64)
+        weights = np.ascontiguousarray(weights, dtype=np.float64)
+        if states.ndim != 2 or states.shape[1] != model.state_dim or states.shape[0] < 1:
+            raise ValueError(
+                f"states must be (K, {model.state_dim}) with K >= 1, got {states.shape}"
+            )
+        if weights.shape != (states.shape[0],):
+            raise ValueError(f"weights must be ({states.shape[0]},), got {weights.shape}")
+        if not np.all(np.isfinite(weights)) or np.any(weights < 0.0):
+            raise ValueError("weights must be finite and non-negative")
+        if abs(weights.sum() - 1.0) > 1e-6:
+            raise ValueError(f"weights must sum to one, they sum to {weights.sum()}")
+
+        columns = cfg.depth + cfg.rollout_depth
+        rand = rng.random((states.shape[0], columns))
+        prand = rng.random((states.shape[0], columns))
+        tree = self.tree
+        if tree.scen.shape[0] < states.shape[0]:
+            tree.counts[tree_mod.C_NEED_SCEN] = states.shape[0]
+            tree.reserve(cfg.max_belief_nodes)
+        k = self.kernels
+        discount, xi, lam = float(cfg.discount), float(cfg.xi), float(cfg.regularization)
+        k._init_root(tree.b_int, tree.b_float, tree.scen, tree.counts, states, weights, rand,
+                     prand, data, discount, lam, cfg.rollout_depth)
+
+        deadline = None if cfg.time_per_move is None else t_start + cfg.time_per_move
+        unlimited = np.iinfo(np.int64).max
+        max_work, hard_work = (unlimited, unlimited) if deadline is None else (1, unlimited)
+        unit_cost = None  # seconds per scenario expanded
+        resume = -1
+        stop = ""
+        while not stop:
+            trials_left = unlimited
+            if cfg.max_trials is not None:
+                trials_left = cfg.max_trials - int(tree.counts[tree_mod.C_TRIALS])
+            t_call = time.perf_counter()
+            status, _, resume, work = k._run_trials(
+                tree.b_int, tree.b_float, tree.q_int, tree.q_float, tree.scen, tree.counts,
+                states, weights, rand, prand, data, model.num_actions, cfg.depth,
+                cfg.rollout_depth, discount, xi, lam, float(cfg.target_gap), trials_left,
+                max_work, hard_work, resume)
+            now = time.perf_counter()
+            if status == k.STATUS_ROOM and not tree.reserve(cfg.max_belief_nodes):
+                stop = "full"
+            elif status == k.STATUS_GAP:
+                stop = "gap"
+            elif status == k.STATUS_BUDGET:
+                stop = "trials"
+            elif deadline is not None:
+                if work > 0:
+                    per_unit = (now - t_call) / work
+                    unit_cost = per_unit if unit_cost is None else 0.5 * (unit_cost + per_unit)
+                remaining = deadline - now
+                if remaining <= 0.0 or (status == k.STATUS_WORK and work == 0):
+                    stop = "time"  # out of time, or the next expansion would not fit
+                else:
+                    hard_work = max(1, int(_SAFETY * remaining / unit_cost))
+                    max_work = max(1, int(min(_BATCH_SECONDS, remaining) / unit_cost))
+        if resume >= 0:  # an interrupted trial: keep what it expanded
+            tree_mod._backup(tree.b_int, tree.b_float, tree.q_int, tree.q_float, resume,
+                             model.num_actions, lam)
+        return self._answer(states, weights, prand, data, time.perf_counter() - t_start, stop)
+
+    def _answer(self, states, weights, prand, data, elapsed, stop) -> SearchResult:
+        tree = self.tree
+        num_actions = self.model.num_actions
+        first = int(tree.b_int[0, tree_mod.B_FIRST_CHILD])
+        root = tree.b_float[0]
+        if first >= 0:
+            q = tree.q_float[first:first + num_actions]
+            action_lower = q[:, tree_mod.Q_LOWER].copy()
+            action_upper = q[:, tree_mod.Q_UPPER].copy()
+            action = int(np.argmax(action_lower))
+            value = float(action_lower[action])
+        else:  # the root never got room to expand: fall back on the default policy
+            best = int(np.argmax(weights))
+            action = int(self.model.default_action(states[best], 0, prand[best, 0], data))
+            action_lower = np.full(num_actions, -np.inf)
+            action_upper = np.full(num_actions, np.inf)
+            value = float(root[tree_mod.B_LOWER])
+        c = tree.counts
+        return SearchResult(
+            action=action,
+            value=value,
+            lower=float(root[tree_mod.B_LOWER]),
+            upper=float(root[tree_mod.B_UPPER]),
+            action_lower=action_lower,
+            action_upper=action_upper,
+            trials=int(c[tree_mod.C_TRIALS]),
+            nodes=int(c[tree_mod.C_BELIEF]),
+            expansions=int(c[tree_mod.C_EXPANSIONS]),
+            max_depth=int(c[tree_mod.C_MAX_DEPTH]),
+            time_s=elapsed,
+            stop=stop,
+        )
+
+    def _compile_signatures(self, data: tuple[np.ndarray, ...]) -> None:
+        """Compile (or load from cache) the kernels for this model's argument types."""
+        tree = self.tree
+        states = np.zeros((1, self.model.state_dim))
+        vec = np.zeros(1)
+        table = np.zeros((1, 1))
+        k = self.kernels
+        _compile(k._init_root, tree.b_int, tree.b_float, tree.scen, tree.counts, states, vec,
+                 table, table, data, 0.0, 0.0, 0)
+        _compile(k._run_trials, tree.b_int, tree.b_float, tree.q_int, tree.q_float, tree.scen,
+                 tree.counts, states, vec, table, table, data, 0, 0, 0, 0.0, 0.0, 0.0, 0.0, 0, 0,
+                 0, 0)
+        _compile(tree_mod._backup, tree.b_int, tree.b_float, tree.q_int, tree.q_float, 0, 0, 0.0)
+
+
+def _compile(dispatcher, *args) -> None:
+    dispatcher.compile(tuple(numba.typeof(a) for a in args))
+
+
+def compile_model(model: Model) -> types.ModuleType:
+    """The search kernels compiled against ``model``'s functions (a module).
+
+    One module per set of model functions and process; numba caches its
+    machine code on disk across processes.
+    """
+    key = tuple(getattr(model, field) for _, field in _MODEL_FUNCTIONS)
+    module = _compiled.get(key)
+    if module is None:
+        source, name = _generated_source(model)
+        path = _cache_dir() / f"{name}.py"
+        if not path.exists() or path.read_text() != source:
+            tmp = path.with_suffix(f".{os.getpid()}.tmp")
+            tmp.write_text(source)
+            os.replace(tmp, path)
+        spec = importlib.util.spec_from_file_location(name, path)
+        module = importlib.util.module_from_spec(spec)
+        sys.modules[name] = module
+        spec.loader.exec_module(module)
+        _compiled[key] = module
+    return module
+
+
+def _generated_source(model: Model) -> tuple[str, str]:
+    template = _TEMPLATE.read_text()
+    if template.count(_MARK) != 1:
+        raise RuntimeError(f"{_TEMPLATE} lost its model marker line")
+    imports = []
+    hashed = [template, Path(tree_mod.__file__).read_text()]
+    for alias, field in _MODEL_FUNCTIONS:
+        fn = getattr(model, field)
+        module_name = fn.py_func.__module__
+        fn_name = fn.py_func.__name__
+        module = importlib.import_module(module_name)
+        if getattr(module, fn_name, None) is not fn:
+            raise TypeError(
+                f"model {model.name!r}: {field} must be reachable as {module_name}.{fn_name}"
+            )
+        imports.append(f"from {module_name} import {fn_name} as {alias}")
+        hashed.append(Path(module.__file__).read_text())
+    digest = hashlib.sha256("\0".join(hashed + imports).encode()).hexdigest()[:16]
+    stem = "".join(ch if ch.isalnum() else "_" for ch in model.name)
+    header = "\n".join(imports) + f"  # generated for model {model.name!r}, sources {digest}"
+    return template.replace(_MARK, header), f"despot_search_{stem}_{digest}"
+
+
+def _cache_dir() -> Path:
+    candidates = []
+    if os.environ.get("LEADER_DESPOT_CACHE"):
+        candidates.append(Path(os.environ["LEADER_DESPOT_CACHE"]))
+    candidates.append(Path(__file__).parent / "__pycache__" / "generated")
+    candidates.append(Path(tempfile.gettempdir()) / f"leader-despot-{os.getuid()}")
+    for folder in candidates:
+        try:
+            folder.mkdir(parents=True, exist_ok=True)
+            probe = folder / f".probe{os.getpid()}"
+            probe.write_text("")
+            probe.unlink()
+            return folder
+        except OSError:
+            continue
+    raise RuntimeError(f"no writable folder for generated search modules among {candidates}")
