@@ -110,7 +110,7 @@ class IntentionBelief:
         self._last_seen.clear()
         self._step = 0
 
-    def update(self, ids, versions, valid, observed, next_prediction) -> np.ndarray:
+    def update(self, ids, versions, valid, observed, next_prediction=None) -> np.ndarray:
         """Fold in one step of observations.
 
         Args:
@@ -120,7 +120,9 @@ class IntentionBelief:
             valid: (N, M) bool, which of the agent's intentions exist.
             observed: (N, 3) observed pose (x, y, heading) now.
             next_prediction: (N, M, 3) each intention's prediction of the
-                agent's pose at the next step, made from the observation now.
+                agent's pose at the next step, made from the observation now;
+                or None, and give it with :meth:`predict` once known (it may
+                depend on the ego's next action).
 
         Returns:
             (N, M) beliefs, zero on invalid intentions and empty slots.
@@ -128,7 +130,8 @@ class IntentionBelief:
         ids = np.asarray(ids, dtype=np.int64)
         valid = np.asarray(valid, dtype=bool)
         observed = np.asarray(observed, dtype=np.float64)
-        next_prediction = np.asarray(next_prediction, dtype=np.float64)
+        if next_prediction is not None:
+            next_prediction = np.asarray(next_prediction, dtype=np.float64)
         n, m = valid.shape
         if m != self.num_intentions_max:
             raise ValueError(f"valid has {m} intentions per agent, expected {self.num_intentions_max}")
@@ -138,18 +141,33 @@ class IntentionBelief:
             if aid < 0 or not valid[k].any():
                 continue
             version = int(versions[k])
-            if aid in self._probs and self._version[aid] == version:
+            if aid in self._probs and self._version[aid] == version and aid in self._prediction:
                 lik = likelihood(self._prediction[aid], observed[k], self.config)
                 probs = bayes_update(self._probs[aid], lik, valid[k], self.config.min_prob)
             else:
                 probs = valid[k] / valid[k].sum()
             self._probs[aid] = probs
             self._version[aid] = version
-            self._prediction[aid] = next_prediction[k].copy()
+            if next_prediction is None:
+                self._prediction.pop(aid, None)
+            else:
+                self._prediction[aid] = next_prediction[k].copy()
             self._last_seen[aid] = self._step
             out[k] = probs
         self._step += 1
         for aid in [a for a, t in self._last_seen.items() if self._step - t > self.config.forget_after]:
             for store in (self._probs, self._version, self._prediction, self._last_seen):
-                del store[aid]
+                store.pop(aid, None)
         return out
+
+    def predict(self, ids, next_prediction) -> None:
+        """Store each agent's per-intention prediction of its next pose.
+
+        Args:
+            ids: (N,) agent ids, as given to the last :meth:`update`.
+            next_prediction: (N, M, 3) predicted (x, y, heading) per intention.
+        """
+        next_prediction = np.asarray(next_prediction, dtype=np.float64)
+        for k, aid in enumerate(np.asarray(ids, dtype=np.int64)):
+            if aid >= 0 and int(aid) in self._probs:
+                self._prediction[int(aid)] = next_prediction[k].copy()

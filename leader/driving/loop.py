@@ -1,0 +1,211 @@
+"""The closed loop: observe, update the belief, attend, plan, act, step the world.
+
+:class:`Episode` drives one route of a scene with one attention and records,
+per step, exactly what the learner consumes: the belief b, the observation z,
+the attention q, the action and the planner's value V-hat (plus the reward,
+collisions, speed and decision latency that the metrics need).
+
+    ep = Episode(scene, route, make_attention("ttc"), DriveConfig(), seed=1)
+    while not ep.done:
+        record = ep.step()
+    metrics = ep.metrics()
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from leader.belief import BeliefConfig, IntentionBelief
+from leader.despot.config import PlannerConfig
+from leader.driving import model as dm
+from leader.driving.observe import observe
+from leader.driving.planner import LEADER_PLANNER, DrivingPlanner
+from leader.metrics import EpisodeMetrics, episode_metrics
+from leader.observation import DrivingObs
+from sim2d import world as world_mod
+from sim2d.scene import Route, Scene
+
+ACCELERATIONS = {dm.ACC: 3.0, dm.CUR: 0.0, dm.DEC: -3.0}
+ACTION_NAMES = {dm.ACC: "ACC", dm.CUR: "CUR", dm.DEC: "DEC"}
+
+
+@dataclass(frozen=True)
+class DriveConfig:
+    """An episode's settings.
+
+    Attributes:
+        max_steps: the episode ends after this many decisions (3 per second).
+        goal_tolerance: the episode ends when the ego is this close to its
+            route's end [m].
+        num_slots: exo-agents the planner observes (N).
+        planner: the IS-DESPOT settings (K, depth, budget, ...).
+        belief: the intention belief's likelihood.
+        sim: the simulator's settings.
+    """
+
+    max_steps: int = 240
+    goal_tolerance: float = 5.0
+    num_slots: int = 20
+    planner: PlannerConfig = LEADER_PLANNER
+    belief: BeliefConfig = BeliefConfig()
+    sim: world_mod.SimConfig = world_mod.SimConfig()
+
+    def __post_init__(self):
+        if self.max_steps < 1 or self.num_slots < 1:
+            raise ValueError("max_steps and num_slots must be at least 1")
+        if not self.goal_tolerance >= 0:
+            raise ValueError("goal_tolerance must be non-negative")
+
+    def with_trials(self, trials: int) -> "DriveConfig":
+        """The same settings with a fixed trial budget instead of the clock."""
+        return dataclasses.replace(self, planner=dataclasses.replace(self.planner, max_trials=int(trials),
+                                                                     time_per_move=None))
+
+    def with_time(self, seconds: float) -> "DriveConfig":
+        """The same settings with a wall-clock budget per decision [s]."""
+        return dataclasses.replace(self, planner=dataclasses.replace(self.planner, time_per_move=float(seconds),
+                                                                     max_trials=None))
+
+
+@dataclass(frozen=True, eq=False)
+class StepRecord:
+    """One decision of the closed loop.
+
+    Attributes:
+        t: step index.
+        belief: (N, M) b.
+        obs: z.
+        q: (N, M) the attention used.
+        action: ACC, CUR or DEC.
+        value: the planner's V-hat.
+        trials: search trials spent.
+        latency_s: time from observation to action (belief, attention, search) [s].
+        reward: the step's reward in the world (the POMDP's reward function).
+        collisions: new ego-exo collisions during the step.
+        ego_xy: (2,) ego position after the step [m].
+        speed: ego speed after the step [m/s].
+    """
+
+    t: int
+    belief: np.ndarray
+    obs: DrivingObs
+    q: np.ndarray
+    action: int
+    value: float
+    trials: int
+    latency_s: float
+    reward: float
+    collisions: int
+    ego_xy: np.ndarray
+    speed: float
+
+
+# One compiled planner per simulator settings and search shape, shared by episodes.
+_PLANNERS: dict = {}
+
+
+def planner_for(sim: world_mod.Simulator, config: DriveConfig) -> DrivingPlanner:
+    """A planner for ``sim``'s world, compiled once per settings and reused by later episodes."""
+    key = (config.sim, config.num_slots, config.planner)
+    planner = _PLANNERS.get(key)
+    if planner is None:
+        planner = _PLANNERS[key] = DrivingPlanner(sim, config.planner, config.num_slots)
+    planner.bind(sim)
+    return planner
+
+
+class Episode:
+    """One closed-loop episode of a scene's route with one attention.
+
+    Randomness: one ``SeedSequence(seed)`` spawns the world's streams and the
+    planner's; the attention carries its own.
+    """
+
+    def __init__(self, scene: Scene, route: Route, attention, config: DriveConfig = DriveConfig(), seed: int = 0,
+                 crowd: dict | None = None):
+        self.scene, self.route, self.attention, self.config = scene, route, attention, config
+        root = np.random.SeedSequence([int(seed), int(route.seed)])
+        world_seed, plan_seed = root.spawn(2)
+        self.sim = world_mod.Simulator(scene.lane_graph(), config.sim, crowd or scene.crowd_for(route))
+        self.streams = world_mod.make_streams(world_seed)
+        self.plan_rng = np.random.default_rng(plan_seed)
+        self.state = self.sim.reset(scene.route_path(route), self.streams)
+        self.planner = planner_for(self.sim, config)
+        self.belief = IntentionBelief(config.sim.max_candidates, config.belief)
+        self.attention.reset()
+        self.records: list[StepRecord] = []
+        self.start_xy = self.state.ego[[world_mod.EGO_X, world_mod.EGO_Y]].copy()
+        self._in_contact: set[int] = set()
+        self.done = False
+
+    @property
+    def route_length(self) -> float:
+        return (self.state.route_n - 1) * self.config.sim.ds
+
+    def observe(self) -> DrivingObs:
+        return observe(self.state, self.config.sim.ds, self.config.num_slots)
+
+    def step(self) -> StepRecord:
+        """One decision and one world step."""
+        if self.done:
+            raise RuntimeError("the episode is over")
+        t0 = time.perf_counter()
+        z = self.observe()
+        b = self.belief.update(z.exo_id, z.path_version, z.path_valid & z.exo_valid[:, None], z.exo_pose())
+        q = self.attention(b, z)
+        result = self.planner.plan(z, b, q, self.plan_rng)
+        self.belief.predict(z.exo_id, self.planner.predict(z, result.action))
+        latency = time.perf_counter() - t0
+        self.sim.step_inplace(self.state, ACCELERATIONS[result.action], self.streams)
+        hit_ids = set(int(a) for a in self.state.collision_ids)
+        new = len(hit_ids - self._in_contact)
+        self._in_contact = hit_ids
+        v = float(self.state.ego[world_mod.EGO_SPEED])
+        v_max = self.config.sim.ego_v_max
+        reward = (v - v_max) / v_max - (0.1 if result.action != dm.CUR else 0.0)
+        if new:
+            reward -= 20.0 * (v * v + 0.5)
+        rec = StepRecord(t=len(self.records), belief=b, obs=z, q=q, action=int(result.action),
+                         value=float(result.value), trials=int(result.trials), latency_s=latency, reward=reward,
+                         collisions=new, ego_xy=self.state.ego[[world_mod.EGO_X, world_mod.EGO_Y]].copy(), speed=v)
+        self.records.append(rec)
+        progress = float(self.state.ego[world_mod.EGO_PROGRESS])
+        if len(self.records) >= self.config.max_steps or progress >= self.route_length - self.config.goal_tolerance:
+            self.done = True
+        return rec
+
+    def run(self, progress=None) -> EpisodeMetrics:
+        """Step until done; ``progress(record)`` is called after each step."""
+        while not self.done:
+            rec = self.step()
+            if progress is not None:
+                progress(rec)
+        return self.metrics()
+
+    def metrics(self) -> EpisodeMetrics:
+        r = self.records
+        return episode_metrics(
+            actions=[x.action for x in r], rewards=[x.reward for x in r], speeds=[x.speed for x in r],
+            positions=[self.start_xy] + [x.ego_xy for x in r], collisions=[x.collisions for x in r],
+            latencies=[x.latency_s for x in r])
+
+
+def make_attention(name: str, seed: int = 0, checkpoint=None):
+    """An attention by name: ``uniform``, ``ttc``, ``belief`` or ``leader`` (the learned one)."""
+    from leader import attention as att
+
+    if name == "uniform":
+        return att.UniformAttention()
+    if name == "ttc":
+        return att.TTCAttention()
+    if name == "belief":
+        return att.BeliefAttention()
+    if name == "leader":
+        from leader.learning.shipped import load_learned_attention
+
+        return load_learned_attention(checkpoint, seed=seed)
+    raise ValueError(f"unknown planner {name!r}: choose uniform, ttc, belief or leader")

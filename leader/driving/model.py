@@ -1,0 +1,271 @@
+"""The driving POMDP of the paper's appendix C, as a model for the IS-DESPOT search.
+
+State row (float64), ``STATE_DIM = EGO_DIM + NUM_SLOTS * EXO_DIM``:
+
+- ego: x, y [m], heading [rad], speed [m/s], progress along the reference
+  path [m], steering [rad], the collided flag, the step count (``E_*``);
+- per exo slot ``i`` at ``EGO_DIM + i * EXO_DIM``: x, y, heading, speed,
+  progress along its intention path [m], and the intention (the index of the
+  candidate path it follows: the hidden part of the state) (``A_*``).
+
+Data (``model_data``): the reference path, each slot's candidate paths, the
+agents' bodies and types, the crowd's and GAMMA's parameter tables, the
+model's own parameters, and scratch buffers. The data change every planning
+step; their dtypes and dimensions never do.
+
+Transition: the same kernels as :mod:`sim2d.world`'s step, in the same order,
+on the hypothesised intentions: preferred velocities by pursuit on each
+agent's path, GAMMA velocities against each other and the ego (all pairs: at
+most 20 agents), controls with noise, ``num_substeps`` substeps of the ego's
+pure pursuit and the agents' bicycles, exact box collisions after each. The
+transition noise is drawn from the scenario's random number (a splitmix64
+stream seeded by its bits), so a step is deterministic given it.
+
+Reward (paper, appendix C): ``-20 (v^2 + 0.5)`` on collision, and the
+scenario ends; ``-0.1`` for ACC or DEC; ``(v - v_max) / v_max`` every step.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba
+import numpy as np
+
+from sim2d import collision, gamma, kinematics, paths
+from sim2d import crowd as crowd_mod
+from sim2d import world as world_mod
+
+ACC, CUR, DEC = 0, 1, 2
+NUM_ACTIONS = 3
+
+E_X, E_Y, E_H, E_V, E_S, E_STEER, E_DONE, E_T = range(8)
+EGO_DIM = 8
+A_X, A_Y, A_H, A_V, A_S, A_INTENT = range(6)
+EXO_DIM = 6
+
+# Model parameters (the last data array).
+(MP_ROUTE_N, MP_DS, MP_V_MAX, MP_ACCEL, MP_COLLISION, MP_COLLISION_BASE, MP_ACTION_COST, MP_NOISE,
+ MP_OBS_RES, MP_HEADWAY, MP_STANDOFF, MP_CORRIDOR, MP_NUM_SLOTS) = range(13)
+NUM_MP = 13
+
+# Data tuple positions.
+(D_ROUTE, D_CAND, D_CAND_N, D_KIND, D_VALID, D_SEES_EGO, D_EGO_RESP, D_LENGTH, D_WIDTH, D_PREF, D_TYPES, D_GP,
+ D_RESP, D_SP, D_EGO_SIZE, D_MP, D_XY, D_VEL, D_HEAD, D_PREFV, D_OUT, D_CTRL, D_HIT, D_EMPTY) = range(24)
+
+
+def state_dim(num_slots: int) -> int:
+    return EGO_DIM + num_slots * EXO_DIM
+
+
+# ---------------------------------------------------------------- noise from one number
+@numba.njit(cache=True, nogil=True)
+def _splitmix(x):
+    x = (x + np.uint64(0x9E3779B97F4A7C15)) & np.uint64(0xFFFFFFFFFFFFFFFF)
+    z = x
+    z = ((z ^ (z >> np.uint64(30))) * np.uint64(0xBF58476D1CE4E5B9)) & np.uint64(0xFFFFFFFFFFFFFFFF)
+    z = ((z ^ (z >> np.uint64(27))) * np.uint64(0x94D049BB133111EB)) & np.uint64(0xFFFFFFFFFFFFFFFF)
+    return x, z ^ (z >> np.uint64(31))
+
+
+@numba.njit(cache=True, nogil=True)
+def _normal_pair(seed):
+    """Two standard normals (Box-Muller) and the next seed."""
+    seed, a = _splitmix(seed)
+    seed, b = _splitmix(seed)
+    u1 = (float(a >> np.uint64(11)) + 1.0) / 9007199254740993.0
+    u2 = float(b >> np.uint64(11)) / 9007199254740992.0
+    r = math.sqrt(-2.0 * math.log(u1))
+    return seed, r * math.cos(2.0 * math.pi * u2), r * math.sin(2.0 * math.pi * u2)
+
+
+# ---------------------------------------------------------------- the model functions
+@numba.njit(cache=True, nogil=True)
+def step(state, action, rand, data):
+    route, cand, cand_n = data[D_ROUTE], data[D_CAND], data[D_CAND_N]
+    kind, valid, sees_ego, ego_resp = data[D_KIND], data[D_VALID], data[D_SEES_EGO], data[D_EGO_RESP]
+    length, width, pref_speed = data[D_LENGTH], data[D_WIDTH], data[D_PREF]
+    types, gp, resp, sp, ego_size, mp = data[D_TYPES], data[D_GP], data[D_RESP], data[D_SP], data[D_EGO_SIZE], data[D_MP]
+    xy, vel, head, prefv, out, ctrl, hit, empty = (data[D_XY], data[D_VEL], data[D_HEAD], data[D_PREFV],
+                                                    data[D_OUT], data[D_CTRL], data[D_HIT], data[D_EMPTY])
+    n = valid.shape[0]
+    ds = mp[MP_DS]
+    dt = sp[world_mod.SP_DT]
+    num_sub = int(sp[world_mod.SP_SUBSTEPS])
+    h = dt / num_sub
+    accel = mp[MP_ACCEL] if action == ACC else (-mp[MP_ACCEL] if action == DEC else 0.0)
+    seed = np.uint64(int(rand * 9007199254740992.0))
+    noise_on = mp[MP_NOISE] > 0.0
+
+    for i in range(n):
+        b = EGO_DIM + i * EXO_DIM
+        xy[i, 0], xy[i, 1], head[i] = state[b + A_X], state[b + A_Y], state[b + A_H]
+        if not valid[i]:
+            continue
+        k = int(state[b + A_INTENT])
+        c, s = math.cos(head[i]), math.sin(head[i])
+        vel[i, 0], vel[i, 1] = state[b + A_V] * c, state[b + A_V] * s
+        prefv[i, 0], prefv[i, 1] = paths.pursuit_velocity(
+            cand[i, k], cand_n[i, k], ds, state[b + A_S], xy[i, 0], xy[i, 1],
+            types[kind[i], crowd_mod.TT_LOOKAHEAD], pref_speed[i])
+    ev = state[E_V]
+    eh = state[E_H]
+    gamma.gamma_velocities(xy, vel, head, kind, length, width, prefv, valid, sees_ego, ego_resp,
+                           state[E_X], state[E_Y], ev * math.cos(eh), ev * math.sin(eh), eh, ego_size[0],
+                           ego_size[1], gp, resp, sp[world_mod.SP_MARGIN], dt, empty, empty,
+                           sp[world_mod.SP_CELL], out)
+    for i in range(n):
+        if not valid[i]:
+            continue
+        t = kind[i]
+        n0 = 0.0
+        n1 = 0.0
+        if noise_on:
+            seed, n0, n1 = _normal_pair(seed)
+        b = EGO_DIM + i * EXO_DIM
+        ctrl[i, 0], ctrl[i, 1] = kinematics.agent_controls(
+            head[i], state[b + A_V], out[i, 0], out[i, 1], types[t, crowd_mod.TT_HOLONOMIC] > 0.5,
+            types[t, crowd_mod.TT_WHEELBASE], types[t, crowd_mod.TT_MAX_STEER], types[t, crowd_mod.TT_MAX_ACCEL],
+            types[t, crowd_mod.TT_MAX_DECEL], sp[world_mod.SP_PURSUIT], n0, n1,
+            types[t, crowd_mod.TT_SIGMA0], types[t, crowd_mod.TT_SIGMA1], dt)
+    route_n = int(mp[MP_ROUTE_N])
+    collided = False
+    for _ in range(num_sub):
+        (state[E_X], state[E_Y], state[E_H], state[E_V], state[E_S], state[E_STEER]) = kinematics.ego_step(
+            state[E_X], state[E_Y], state[E_H], state[E_V], state[E_S], accel, route, route_n, ds,
+            sp[world_mod.SP_WHEELBASE], sp[world_mod.SP_V_MAX], sp[world_mod.SP_MAX_STEER],
+            sp[world_mod.SP_LOOK_MIN], sp[world_mod.SP_LOOK_GAIN], h)
+        for i in range(n):
+            if not valid[i]:
+                continue
+            t = kind[i]
+            b = EGO_DIM + i * EXO_DIM
+            xy[i, 0], xy[i, 1], head[i], state[b + A_V] = kinematics.agent_advance(
+                xy[i, 0], xy[i, 1], head[i], state[b + A_V], ctrl[i, 0], ctrl[i, 1],
+                types[t, crowd_mod.TT_HOLONOMIC] > 0.5, types[t, crowd_mod.TT_WHEELBASE],
+                types[t, crowd_mod.TT_V_MAX], h)
+        if collision.ego_hits(state[E_X], state[E_Y], state[E_H], ego_size[0], ego_size[1], xy, head, length,
+                              width, valid, hit) > 0:
+            collided = True
+    for i in range(n):
+        if not valid[i]:
+            continue
+        b = EGO_DIM + i * EXO_DIM
+        k = int(state[b + A_INTENT])
+        state[b + A_X], state[b + A_Y], state[b + A_H] = xy[i, 0], xy[i, 1], head[i]
+        state[b + A_S], _ = paths.path_project(cand[i, k], cand_n[i, k], ds, xy[i, 0], xy[i, 1], state[b + A_S],
+                                               2.0, state[b + A_V] * dt + 3.0)
+    state[E_T] += 1.0
+    v = state[E_V]
+    v_max = mp[MP_V_MAX]
+    reward = (v - v_max) / v_max
+    if action != CUR:
+        reward -= mp[MP_ACTION_COST]
+    if collided:
+        state[E_DONE] = 1.0
+        reward -= mp[MP_COLLISION] * (v * v + mp[MP_COLLISION_BASE])
+    return reward, _obs_key(state, valid, mp[MP_OBS_RES]), collided
+
+
+@numba.njit(cache=True, nogil=True)
+def _obs_key(state, valid, res):
+    # What the ego sees, discretised: its own speed and progress, and every
+    # agent's position. Equal keys share an observation branch in the tree.
+    key = np.uint64(1469598103934665603)
+    prime = np.uint64(1099511628211)
+    key = (key ^ np.uint64(int(state[E_V] * 4.0) & 0xFFFF)) * prime
+    key = (key ^ np.uint64(int(state[E_S] / res) & 0xFFFFF)) * prime
+    for i in range(valid.shape[0]):
+        if valid[i]:
+            b = EGO_DIM + i * EXO_DIM
+            key = (key ^ np.uint64(int(math.floor(state[b + A_X] / res)) & 0xFFFFF)) * prime
+            key = (key ^ np.uint64(int(math.floor(state[b + A_Y] / res)) & 0xFFFFF)) * prime
+    return np.int64(key & np.uint64(0x7FFFFFFFFFFFFFFF))
+
+
+@numba.njit(cache=True, nogil=True)
+def default_action(state, depth, rand, data):
+    """Keep to the speed limit, brake for an agent in the corridor ahead.
+
+    Acts only on what the ego observes (positions and speeds), never on the
+    intentions, so its rollouts are lower bounds.
+    """
+    valid, mp, ego_size = data[D_VALID], data[D_MP], data[D_EGO_SIZE]
+    x, y, hd, v = state[E_X], state[E_Y], state[E_H], state[E_V]
+    c, s = math.cos(hd), math.sin(hd)
+    reach = ego_size[0] + mp[MP_STANDOFF] + mp[MP_HEADWAY] * v
+    blocked = False
+    for i in range(valid.shape[0]):
+        if not valid[i]:
+            continue
+        b = EGO_DIM + i * EXO_DIM
+        dx, dy = state[b + A_X] - x, state[b + A_Y] - y
+        ahead = c * dx + s * dy
+        side = -s * dx + c * dy
+        if 0.0 < ahead < reach and abs(side) < mp[MP_CORRIDOR]:
+            blocked = True
+            break
+    if blocked:
+        return DEC if v > 0.05 else CUR
+    if v < mp[MP_V_MAX] - 1e-6:
+        return ACC
+    return CUR
+
+
+@numba.njit(cache=True, nogil=True)
+def upper_bound(state, depth, discount, data):
+    """Drive at the speed limit as soon as possible, never collide, never pay for an action."""
+    mp, sp = data[D_MP], data[D_SP]
+    v_max = mp[MP_V_MAX]
+    gain = mp[MP_ACCEL] * sp[world_mod.SP_DT]
+    v = state[E_V]
+    total = 0.0
+    g = 1.0
+    while v < v_max - 1e-9:
+        v = min(v + gain, v_max)
+        total += g * (v - v_max) / v_max
+        g *= discount
+    return total
+
+
+# ---------------------------------------------------------------- data
+def model_params(route_n: int, ds: float, v_max: float, *, accel: float = 3.0, collision: float = 20.0,
+                 collision_base: float = 0.5, action_cost: float = 0.1, noise: bool = True, obs_res: float = 1.0,
+                 headway: float = 1.5, standoff: float = 3.0, corridor: float = 2.2, num_slots: int = 20) -> np.ndarray:
+    mp = np.zeros(NUM_MP)
+    mp[[MP_ROUTE_N, MP_DS, MP_V_MAX, MP_ACCEL, MP_COLLISION, MP_COLLISION_BASE, MP_ACTION_COST, MP_NOISE, MP_OBS_RES,
+        MP_HEADWAY, MP_STANDOFF, MP_CORRIDOR, MP_NUM_SLOTS]] = (
+        route_n, ds, v_max, accel, collision, collision_base, action_cost, 1.0 if noise else 0.0, obs_res,
+        headway, standoff, corridor, num_slots)
+    return mp
+
+
+def empty_data(num_slots: int, num_intentions: int, path_points: int, route_points: int) -> list:
+    """A data list of the right dtypes and dimensions, zero-filled."""
+    n, m, p = num_slots, num_intentions, path_points
+    return [
+        np.zeros((route_points, 2)),                   # D_ROUTE
+        np.zeros((n, m, p, 2)),                        # D_CAND
+        np.zeros((n, m), np.int64),                    # D_CAND_N
+        np.zeros(n, np.int64),                         # D_KIND
+        np.zeros(n, np.bool_),                         # D_VALID
+        np.ones(n, np.bool_),                          # D_SEES_EGO
+        np.ones(n),                                    # D_EGO_RESP
+        np.ones(n),                                    # D_LENGTH
+        np.ones(n),                                    # D_WIDTH
+        np.zeros(n),                                   # D_PREF
+        np.zeros((3, crowd_mod.NUM_TT)),               # D_TYPES
+        np.zeros((3, gamma.NUM_PARAMS)),               # D_GP
+        np.zeros((3, 3)),                              # D_RESP
+        np.zeros(10),                                  # D_SP
+        np.zeros(2),                                   # D_EGO_SIZE
+        np.zeros(NUM_MP),                              # D_MP
+        np.zeros((n, 2)),                              # D_XY (scratch)
+        np.zeros((n, 2)),                              # D_VEL
+        np.zeros(n),                                   # D_HEAD
+        np.zeros((n, 2)),                              # D_PREFV
+        np.zeros((n, 2)),                              # D_OUT
+        np.zeros((n, 2)),                              # D_CTRL
+        np.zeros(n, np.bool_),                         # D_HIT
+        np.zeros(0, np.int64),                         # D_EMPTY
+    ]

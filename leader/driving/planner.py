@@ -1,0 +1,170 @@
+"""The driving planner: IS-DESPOT on the driving model, from (b, q, z) to an acceleration.
+
+At each decision the K scenarios' start states are the observed ego and
+agents with one intention per agent sampled from the attention q; each
+scenario weighs prod_i b_i(theta_i) / q_i(theta_i), normalised (IS-DESPOT).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from leader.despot import importance
+from leader.despot.config import PlannerConfig
+from leader.despot.model import Model
+from leader.despot.search import Planner, SearchResult
+from leader.driving import model as dm
+from leader.observation import DrivingObs
+from sim2d import crowd as crowd_mod
+
+# The reference LEADER planner: 5 scenarios, depth 12, discount 0.95, 20-step
+# rollouts, 0.3 s per decision at 3 Hz.
+LEADER_PLANNER = PlannerConfig(num_scenarios=5, depth=12, rollout_depth=20, discount=0.95, xi=0.95,
+                               regularization=0.0, time_per_move=0.3, max_trials=None,
+                               belief_capacity=1 << 12)
+
+
+# Share of uniform mixed into q before sampling, so that q > 0 wherever b > 0.
+Q_FLOOR = 1e-3
+
+
+def make_model(num_slots: int, num_intentions: int, path_points: int) -> Model:
+    """The driving model with zero-filled data of the given sizes."""
+    return Model(name="driving", num_actions=dm.NUM_ACTIONS, state_dim=dm.state_dim(num_slots), step=dm.step,
+                 default_action=dm.default_action, upper_bound=dm.upper_bound,
+                 data=tuple(dm.empty_data(num_slots, num_intentions, path_points, 8)))
+
+
+class DrivingPlanner:
+    """Plans the ego's acceleration in a :class:`sim2d.world.Simulator`'s world.
+
+    Args:
+        sim: the simulator whose motion model (bodies, GAMMA, noise) the
+            planner's model shares.
+        config: the search's settings (default: the reference LEADER planner).
+        num_slots: exo-agent slots in the observation (N).
+        noise: model the transition noise (off only for tests that compare
+            the model with the simulator step by step).
+    """
+
+    def __init__(self, sim, config: PlannerConfig = LEADER_PLANNER, num_slots: int = 20, noise: bool = True):
+        c = sim.config
+        self.sim = sim
+        self.config = config
+        self.num_slots = num_slots
+        self.noise = noise
+        self.model = make_model(num_slots, c.max_candidates, c.path_points)
+        self.planner = Planner(self.model, config)
+        self._data = dm.empty_data(num_slots, c.max_candidates, c.path_points, 8)
+        self.bind(sim)
+
+    def bind(self, sim) -> None:
+        """Take the motion model (bodies, GAMMA, noise, crowd speeds) of ``sim``.
+
+        A simulator with other sizes (candidates, path points) needs its own planner.
+        """
+        c = sim.config
+        if (c.max_candidates, c.path_points) != self._data[dm.D_CAND].shape[1:3]:
+            raise ValueError("the simulator's candidate paths do not fit this planner")
+        self.sim = sim
+        self._data[dm.D_TYPES] = np.array(sim.types)
+        self._data[dm.D_GP] = np.array(sim.gp)
+        self._data[dm.D_RESP] = np.array(sim.resp)
+        self._data[dm.D_SP] = np.array(sim.sp)
+        self._data[dm.D_EGO_SIZE] = np.array([c.ego_length, c.ego_width])
+
+    def model_data(self, obs: DrivingObs) -> tuple:
+        """The model's data for one decision."""
+        c = self.sim.config
+        d = self._data
+        n = self.num_slots
+        if obs.num_slots != n:
+            raise ValueError(f"observation has {obs.num_slots} slots, the planner {n}")
+        d[dm.D_ROUTE] = np.ascontiguousarray(obs.ego_path, dtype=np.float64)
+        d[dm.D_CAND] = np.ascontiguousarray(obs.paths, dtype=np.float64)
+        d[dm.D_CAND_N] = np.where(obs.path_valid, obs.path_num_points, 0).astype(np.int64)
+        d[dm.D_KIND] = obs.exo_type.astype(np.int64)
+        d[dm.D_VALID] = (obs.exo_valid & obs.path_valid.any(axis=1)).astype(np.bool_)
+        d[dm.D_LENGTH] = obs.exo_length.astype(np.float64)
+        d[dm.D_WIDTH] = obs.exo_width.astype(np.float64)
+        # The agents' preferred speeds are hidden: the model assumes each type's mean.
+        d[dm.D_PREF] = self.sim.types[np.clip(obs.exo_type, 0, 2), crowd_mod.TT_PREF_SPEED].astype(np.float64)
+        d[dm.D_MP] = dm.model_params(len(obs.ego_path), c.ds, c.ego_v_max, noise=self.noise, num_slots=n)
+        return tuple(d)
+
+    def start_states(self, obs: DrivingObs, belief: np.ndarray, q: np.ndarray,
+                     rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+        """K start states with intentions drawn from q, and their weights p/q."""
+        k = self.config.num_scenarios
+        n, m = obs.path_valid.shape
+        valid = obs.exo_valid & obs.path_valid.any(axis=1)
+        rows = np.zeros((k, dm.state_dim(n)))
+        rows[:, dm.E_X], rows[:, dm.E_Y] = obs.ego_xy
+        rows[:, dm.E_H], rows[:, dm.E_V], rows[:, dm.E_S] = obs.ego_heading, obs.ego_speed, obs.ego_s
+        for i in range(n):
+            b = dm.EGO_DIM + i * dm.EXO_DIM
+            rows[:, b + dm.A_X], rows[:, b + dm.A_Y] = obs.exo_xy[i]
+            rows[:, b + dm.A_H], rows[:, b + dm.A_V] = obs.exo_heading[i], obs.exo_speed[i]
+        idx = np.flatnonzero(valid)
+        if len(idx) == 0:
+            return rows, np.full(k, 1.0 / k)
+        mask = obs.path_valid[idx]
+        p = _rows(belief[idx], mask)
+        # A defensive mixture keeps q positive wherever b is, as the weights need.
+        qq = _rows((1.0 - Q_FLOOR) * _rows(q[idx], mask) + Q_FLOOR * _rows(np.ones_like(p), mask), mask)
+        values, weights = importance.sample_independent(p, k, rng, qq)
+        for j, i in enumerate(idx):
+            b = dm.EGO_DIM + i * dm.EXO_DIM
+            rows[:, b + dm.A_INTENT] = values[:, j]
+            rows[:, b + dm.A_S] = obs.path_s[i, values[:, j]]
+        return rows, weights
+
+    def plan(self, obs: DrivingObs, belief: np.ndarray, q: np.ndarray, rng: np.random.Generator) -> SearchResult:
+        """One decision: the action (ACC / CUR / DEC), V-hat and the search's statistics."""
+        states, weights = self.start_states(obs, belief, q, rng)
+        return self.planner.search(states, weights, rng, self.model_data(obs))
+
+    def predict(self, obs: DrivingObs, action: int) -> np.ndarray:
+        """Each intention's one-step prediction of every agent's pose (for the belief).
+
+        One noiseless step of the model per intention index, with every agent
+        on that intention (an agent's chosen velocity depends on its own
+        path only, so all agents are predicted at once).
+
+        Returns:
+            (N, M, 3) predicted x, y [m], heading [rad]; invalid entries copy the
+            current pose.
+        """
+        n, m = obs.path_valid.shape
+        data = list(self.model_data(obs))
+        mp = data[dm.D_MP].copy()
+        mp[dm.MP_NOISE] = 0.0
+        data[dm.D_MP] = mp
+        data = tuple(data)
+        base = np.zeros(dm.state_dim(n))
+        base[dm.E_X], base[dm.E_Y] = obs.ego_xy
+        base[dm.E_H], base[dm.E_V], base[dm.E_S] = obs.ego_heading, obs.ego_speed, obs.ego_s
+        first = np.argmax(obs.path_valid, axis=1)
+        out = np.repeat(obs.exo_pose()[:, None, :], m, axis=1)
+        cols = dm.EGO_DIM + np.arange(n) * dm.EXO_DIM
+        for k in range(m):
+            row = base.copy()
+            theta = np.where(obs.path_valid[:, k], k, first)
+            row[cols + dm.A_X], row[cols + dm.A_Y] = obs.exo_xy[:, 0], obs.exo_xy[:, 1]
+            row[cols + dm.A_H], row[cols + dm.A_V] = obs.exo_heading, obs.exo_speed
+            row[cols + dm.A_INTENT] = theta
+            row[cols + dm.A_S] = obs.path_s[np.arange(n), theta]
+            dm.step(row, int(action), 0.5, data)
+            ok = obs.path_valid[:, k]
+            out[ok, k, 0] = row[cols + dm.A_X][ok]
+            out[ok, k, 1] = row[cols + dm.A_Y][ok]
+            out[ok, k, 2] = row[cols + dm.A_H][ok]
+        return out
+
+
+def _rows(x: np.ndarray, mask: np.ndarray) -> np.ndarray:
+    """Rows restricted to ``mask`` and normalised; a row with no mass left becomes uniform on it."""
+    x = np.where(mask, np.maximum(np.asarray(x, dtype=np.float64), 0.0), 0.0)
+    total = x.sum(axis=1, keepdims=True)
+    uniform = mask / mask.sum(axis=1, keepdims=True)
+    return np.where(total > 0, x / np.where(total > 0, total, 1.0), uniform)
