@@ -1,0 +1,543 @@
+"""GAMMA-like velocity choice: ORCA half-planes with attention, responsibility and kinematic cones.
+
+Each agent picks the velocity closest to its preferred one subject to one ORCA
+half-plane per neighbour (van den Berg et al. 2011: the reciprocal velocity
+obstacle truncated at the time horizon) and, for cars and bikes, the two
+half-planes of its kinematic cone (velocity within +-``cone`` of its heading,
+kept hard). The 2D linear program runs over the constraints in order; where
+they cannot all hold, the 3D program finds the velocity that violates the
+soft ones least (RVO2's ``linearProgram1/2/3``). GAMMA's additions (Luo et al.
+2019):
+
+- *shape*: the combined radius towards a neighbour is exactly how far apart
+  the two oriented boxes' centres must be along the line between them to touch
+  (the ray distance to the boundary of their Minkowski sum, ``combined_radius``),
+  plus a margin: a disc that is tight in the direction that matters and
+  follows both headings (GAMMA's fixed 2.5 m car disc would make cars in
+  adjacent 3.2 m lanes overlap);
+- *attention*: a neighbour counts if the gap (centre distance minus combined
+  radius) is within ``r_front`` when it is ahead of the agent, ``r_rear``
+  behind; at most ``max_neighbours``, nearest first;
+- *responsibility*: agent ``i`` of type ``a`` takes the share ``resp[a, b]`` of
+  the avoidance of a neighbour of type ``b`` (``resp[a, b] + resp[b, a] = 1``);
+  against the ego it takes ``ego_resp[i]`` (normally 1: the ego never reacts
+  to the crowd through this model, only through its planner);
+- the ego counts only for agents with ``sees_ego[i]`` (the inattentive do not).
+
+Types: 0 car, 1 bike, 2 pedestrian. ``type_params`` (3, NUM_PARAMS) rows per
+type with columns ``TIME_HORIZON`` [s], ``MAX_SPEED`` [m/s], ``CONE`` [rad]
+(>= pi: none), ``R_FRONT``, ``R_REAR`` [m], ``MAX_NEIGHBOURS``.
+
+Kernel (``numba.njit``, callable from other njit code)::
+
+    gamma_velocities(xy, vel, heading, kind, length, width, pref_vel, valid,
+                     sees_ego, ego_resp, ego_x, ego_y, ego_vx, ego_vy,
+                     ego_heading, ego_length, ego_width, type_params, resp,
+                     margin, ego_margin, dt, bucket_start, items, cell, out) -> None
+
+``xy``, ``vel``, ``pref_vel``, ``out``: (n, 2) [m], [m/s]; ``heading``,
+``length``, ``width``, ``ego_resp``: (n,) float64; ``kind``: (n,) int64;
+``valid``, ``sees_ego``: (n,) bool; ``dt``: the step the velocity is held for
+[s]. Neighbours come from the agent grid of :mod:`sim2d.spatial` (built with
+``cell`` >= the largest attention radius plus the largest combined radius);
+pass an empty ``bucket_start`` (shape (0,)) to loop over all n instead (the
+planner's <= 21 agents). Invalid rows of ``out`` are set to zero. The kernel
+draws no random numbers: noise belongs to the tracking step.
+
+:func:`choose_velocities` is the checked wrapper; :func:`orca_lines_np` and
+:func:`best_velocity_np` are the NumPy twins (half-planes, and a brute-force
+search over a dense velocity grid).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numba
+import numpy as np
+
+from sim2d import spatial
+
+CAR, BIKE, PEDESTRIAN = 0, 1, 2
+TYPE_NAMES = ("car", "bike", "pedestrian")
+
+TIME_HORIZON, MAX_SPEED, CONE, R_FRONT, R_REAR, MAX_NEIGHBOURS = range(6)
+NUM_PARAMS = 6
+MAX_LINES = 16
+_EPS = 1e-5
+
+
+@dataclass(frozen=True)
+class GammaConfig:
+    """GAMMA's per-type parameters, as (car, bike, pedestrian) triples.
+
+    Defaults are the GAMMA code's, except the shape (boxes instead of discs).
+    """
+
+    time_horizon: tuple[float, float, float] = (4.0, 5.0, 3.0)
+    """ORCA time horizon [s]."""
+    max_speed: tuple[float, float, float] = (10.0, 5.0, 5.0)
+    """Largest speed the velocity choice may return [m/s]."""
+    cone_deg: tuple[float, float, float] = (45.0, 45.0, 90.0)
+    """Kinematic cone: velocity within +- this of the heading [deg]; >= 180 for none."""
+    r_front: tuple[float, float, float] = (8.0, 8.0, 6.0)
+    """Attention ahead: largest gap to a neighbour in front that counts [m]."""
+    r_rear: tuple[float, float, float] = (4.0, 3.0, 2.0)
+    """Attention behind [m]."""
+    max_neighbours: tuple[int, int, int] = (5, 5, 5)
+    """At most this many neighbours per agent (nearest first), <= 12."""
+    responsibility: tuple[tuple[float, float, float], ...] = (
+        (0.5, 0.4, 0.3),
+        (0.6, 0.5, 0.4),
+        (0.7, 0.6, 0.5),
+    )
+    """[a][b]: share of the avoidance an agent of type a takes against type b;
+    [a][b] + [b][a] = 1. The nimbler type yields more."""
+    margin: float = 0.4
+    """Added to the combined radius between two agents [m]."""
+    ego_margin: float = 0.8
+    """Added to the combined radius towards the ego [m]: a disc cannot see a
+    turning car's corners sweep, and the ego is the one contact that counts
+    (measured: a parked ego in Meskel Square was touched by 50 attentive agents
+    in 500 s at 0.3 m, by 2 at 0.8 m)."""
+
+    def __post_init__(self):
+        for name in ("time_horizon", "max_speed", "cone_deg", "r_front", "r_rear", "max_neighbours"):
+            v = getattr(self, name)
+            if len(v) != 3 or min(v) <= 0:
+                raise ValueError(f"GammaConfig.{name} must be three positive numbers, not {v!r}")
+        if max(self.max_neighbours) > MAX_LINES - 3:
+            raise ValueError(f"GammaConfig.max_neighbours must be <= {MAX_LINES - 3}")
+        r = np.asarray(self.responsibility, dtype=np.float64)
+        if r.shape != (3, 3) or np.any(r < 0) or np.any(r > 1) or not np.allclose(r + r.T, 1.0):
+            raise ValueError("GammaConfig.responsibility must be 3 x 3 in [0, 1] with r + r.T = 1")
+        if self.margin < 0 or self.ego_margin < 0:
+            raise ValueError("GammaConfig.margin and ego_margin must be >= 0")
+
+    def type_params(self) -> np.ndarray:
+        """The (3, NUM_PARAMS) table the kernel reads."""
+        t = np.zeros((3, NUM_PARAMS))
+        t[:, TIME_HORIZON] = self.time_horizon
+        t[:, MAX_SPEED] = self.max_speed
+        t[:, CONE] = np.radians(self.cone_deg)
+        t[:, R_FRONT] = self.r_front
+        t[:, R_REAR] = self.r_rear
+        t[:, MAX_NEIGHBOURS] = self.max_neighbours
+        return t
+
+    def resp(self) -> np.ndarray:
+        return np.asarray(self.responsibility, dtype=np.float64)
+
+    @property
+    def reach(self) -> float:
+        """Farthest centre distance at which a neighbour can count [m] (cars' 4.5 x 1.8 m box)."""
+        return max(self.r_front + self.r_rear) + 2 * math.hypot(2.25, 0.9) + max(self.margin, self.ego_margin)
+
+
+# ---------------------------------------------------------------- linear programs
+@numba.njit(cache=True, nogil=True)
+def _det(ax, ay, bx, by):
+    return ax * by - ay * bx
+
+
+@numba.njit(cache=True, nogil=True)
+def _lp1(lp, ld, line_no, radius, opt_x, opt_y, direction_opt, res):
+    px, py = lp[line_no, 0], lp[line_no, 1]
+    dx, dy = ld[line_no, 0], ld[line_no, 1]
+    dot = px * dx + py * dy
+    disc = dot * dot + radius * radius - (px * px + py * py)
+    if disc < 0.0:
+        return False
+    sq = math.sqrt(disc)
+    t_left = -dot - sq
+    t_right = -dot + sq
+    for i in range(line_no):
+        denom = _det(dx, dy, ld[i, 0], ld[i, 1])
+        numer = _det(ld[i, 0], ld[i, 1], px - lp[i, 0], py - lp[i, 1])
+        if abs(denom) <= _EPS:
+            if numer < 0.0:
+                return False
+            continue
+        t = numer / denom
+        if denom >= 0.0:
+            t_right = min(t_right, t)
+        else:
+            t_left = max(t_left, t)
+        if t_left > t_right:
+            return False
+    if direction_opt:
+        t = t_right if opt_x * dx + opt_y * dy > 0.0 else t_left
+    else:
+        t = dx * (opt_x - px) + dy * (opt_y - py)
+        if t < t_left:
+            t = t_left
+        elif t > t_right:
+            t = t_right
+    res[0] = px + t * dx
+    res[1] = py + t * dy
+    return True
+
+
+@numba.njit(cache=True, nogil=True)
+def _lp2(lp, ld, num_lines, radius, opt_x, opt_y, direction_opt, res):
+    if direction_opt:
+        res[0], res[1] = opt_x * radius, opt_y * radius
+    elif opt_x * opt_x + opt_y * opt_y > radius * radius:
+        norm = math.hypot(opt_x, opt_y)
+        res[0], res[1] = opt_x / norm * radius, opt_y / norm * radius
+    else:
+        res[0], res[1] = opt_x, opt_y
+    for i in range(num_lines):
+        if _det(ld[i, 0], ld[i, 1], lp[i, 0] - res[0], lp[i, 1] - res[1]) > 0.0:
+            tx, ty = res[0], res[1]
+            if not _lp1(lp, ld, i, radius, opt_x, opt_y, direction_opt, res):
+                res[0], res[1] = tx, ty
+                return i
+    return num_lines
+
+
+@numba.njit(cache=True, nogil=True)
+def _lp3(lp, ld, num_lines, num_hard, begin, radius, res, pp, pd):
+    distance = 0.0
+    for i in range(begin, num_lines):
+        if _det(ld[i, 0], ld[i, 1], lp[i, 0] - res[0], lp[i, 1] - res[1]) > distance:
+            m = 0
+            for j in range(num_hard):
+                pp[m, 0], pp[m, 1] = lp[j, 0], lp[j, 1]
+                pd[m, 0], pd[m, 1] = ld[j, 0], ld[j, 1]
+                m += 1
+            for j in range(num_hard, i):
+                det = _det(ld[i, 0], ld[i, 1], ld[j, 0], ld[j, 1])
+                if abs(det) <= _EPS:
+                    if ld[i, 0] * ld[j, 0] + ld[i, 1] * ld[j, 1] > 0.0:
+                        continue
+                    pp[m, 0] = 0.5 * (lp[i, 0] + lp[j, 0])
+                    pp[m, 1] = 0.5 * (lp[i, 1] + lp[j, 1])
+                else:
+                    t = _det(ld[j, 0], ld[j, 1], lp[i, 0] - lp[j, 0], lp[i, 1] - lp[j, 1]) / det
+                    pp[m, 0] = lp[i, 0] + t * ld[i, 0]
+                    pp[m, 1] = lp[i, 1] + t * ld[i, 1]
+                ex, ey = ld[j, 0] - ld[i, 0], ld[j, 1] - ld[i, 1]
+                en = math.hypot(ex, ey)
+                pd[m, 0], pd[m, 1] = ex / en, ey / en
+                m += 1
+            tx, ty = res[0], res[1]
+            if _lp2(pp, pd, m, radius, -ld[i, 1], ld[i, 0], True, res) < m:
+                res[0], res[1] = tx, ty
+            distance = _det(ld[i, 0], ld[i, 1], lp[i, 0] - res[0], lp[i, 1] - res[1])
+
+
+# ---------------------------------------------------------------- GAMMA
+@numba.njit(cache=True, nogil=True)
+def combined_radius(hl1, hw1, c1, s1, hl2, hw2, c2, s2, ux, uy):
+    """How far apart two boxes' centres must be along the unit vector u to touch [m].
+
+    The ray distance to the boundary of their Minkowski sum, whose edge normals
+    are the four box axes (the separating-axis test along the centre line).
+    Boxes: half length, half width, cos and sin of the heading.
+    """
+    cc = abs(c1 * c2 + s1 * s2)
+    cs = abs(c1 * s2 - s1 * c2)
+    r = 1e300
+    p = abs(ux * c1 + uy * s1)
+    if p > 1e-9:
+        r = min(r, (hl1 + hl2 * cc + hw2 * cs) / p)
+    p = abs(-ux * s1 + uy * c1)
+    if p > 1e-9:
+        r = min(r, (hw1 + hl2 * cs + hw2 * cc) / p)
+    p = abs(ux * c2 + uy * s2)
+    if p > 1e-9:
+        r = min(r, (hl2 + hl1 * cc + hw1 * cs) / p)
+    p = abs(-ux * s2 + uy * c2)
+    if p > 1e-9:
+        r = min(r, (hw2 + hl1 * cs + hw1 * cc) / p)
+    return r
+
+
+@numba.njit(cache=True, nogil=True)
+def _orca_line(px, py, vx, vy, ox, oy, ovx, ovy, radius, inv_tau, dt, share, lp, ld, k):
+    # RVO2's Agent::computeNewVelocity, one neighbour; `share` = responsibility.
+    rx, ry = ox - px, oy - py
+    rvx, rvy = vx - ovx, vy - ovy
+    dist2 = rx * rx + ry * ry
+    r2 = radius * radius
+    if dist2 > r2:
+        wx, wy = rvx - inv_tau * rx, rvy - inv_tau * ry
+        w2 = wx * wx + wy * wy
+        dot1 = wx * rx + wy * ry
+        if dot1 < 0.0 and dot1 * dot1 > r2 * w2:
+            wl = math.sqrt(w2)
+            uwx, uwy = wx / wl, wy / wl
+            dx, dy = uwy, -uwx
+            ux, uy = (radius * inv_tau - wl) * uwx, (radius * inv_tau - wl) * uwy
+        else:
+            leg = math.sqrt(dist2 - r2)
+            if _det(rx, ry, wx, wy) > 0.0:
+                dx = (rx * leg - ry * radius) / dist2
+                dy = (rx * radius + ry * leg) / dist2
+            else:
+                dx = -(rx * leg + ry * radius) / dist2
+                dy = -(-rx * radius + ry * leg) / dist2
+            dot2 = rvx * dx + rvy * dy
+            ux, uy = dot2 * dx - rvx, dot2 * dy - rvy
+    else:
+        inv_dt = 1.0 / dt
+        wx, wy = rvx - inv_dt * rx, rvy - inv_dt * ry
+        wl = math.hypot(wx, wy)
+        if wl < 1e-9:
+            # Coincident centres at equal velocity: push apart along any fixed axis.
+            wx, wy, wl = 1.0, 0.0, 1.0
+        uwx, uwy = wx / wl, wy / wl
+        dx, dy = uwy, -uwx
+        ux, uy = (radius * inv_dt - wl) * uwx, (radius * inv_dt - wl) * uwy
+    lp[k, 0] = vx + share * ux
+    lp[k, 1] = vy + share * uy
+    ld[k, 0] = dx
+    ld[k, 1] = dy
+
+
+@numba.njit(cache=True, nogil=True)
+def _consider(j, gap, nb_idx, nb_gap, count, cap):
+    # Keep the `cap` smallest gaps, sorted (insertion); j = -1 stands for the ego.
+    if count == cap and gap >= nb_gap[count - 1]:
+        return count
+    k = count if count < cap else cap - 1
+    while k > 0 and nb_gap[k - 1] > gap:
+        nb_gap[k] = nb_gap[k - 1]
+        nb_idx[k] = nb_idx[k - 1]
+        k -= 1
+    nb_gap[k] = gap
+    nb_idx[k] = j
+    return count + 1 if count < cap else cap
+
+
+@numba.njit(cache=True, nogil=True)
+def gamma_velocities(xy, vel, heading, kind, length, width, pref_vel, valid, sees_ego, ego_resp,
+                     ego_x, ego_y, ego_vx, ego_vy, ego_heading, ego_length, ego_width, type_params, resp,
+                     margin, ego_margin, dt, bucket_start, items, cell, out):
+    n = xy.shape[0]
+    lp = np.empty((MAX_LINES, 2))
+    ld = np.empty((MAX_LINES, 2))
+    pp = np.empty((MAX_LINES, 2))
+    pd = np.empty((MAX_LINES, 2))
+    res = np.empty(2)
+    nb_idx = np.empty(MAX_LINES, dtype=np.int64)
+    nb_gap = np.empty(MAX_LINES)
+    buckets = np.empty(9, dtype=np.int64)
+    use_grid = bucket_start.shape[0] > 0
+    num_buckets = bucket_start.shape[0] - 1
+    cos_h = np.empty(n)
+    sin_h = np.empty(n)
+    half_diag = np.empty(n)
+    max_half_diag = 0.0
+    for i in range(n):
+        cos_h[i] = math.cos(heading[i])
+        sin_h[i] = math.sin(heading[i])
+        half_diag[i] = 0.5 * math.hypot(length[i], width[i])
+        if valid[i] and half_diag[i] > max_half_diag:
+            max_half_diag = half_diag[i]
+    for i in range(n):
+        if not valid[i]:
+            out[i, 0] = 0.0
+            out[i, 1] = 0.0
+            continue
+        a = kind[i]
+        px, py = xy[i, 0], xy[i, 1]
+        hx, hy = cos_h[i], sin_h[i]
+        hl, hw = 0.5 * length[i], 0.5 * width[i]
+        r_front = type_params[a, R_FRONT]
+        r_rear = type_params[a, R_REAR]
+        # No neighbour farther than this (centre to centre) can count.
+        far = max(r_front, r_rear) + half_diag[i] + max_half_diag + margin
+        far2 = far * far
+        cap = int(type_params[a, MAX_NEIGHBOURS])
+        count = 0
+        # Candidates: the grid's 3 x 3 cells, or everyone.
+        num_b = spatial.grid_buckets(px, py, cell, num_buckets, buckets) if use_grid else 1
+        for bk in range(num_b):
+            lo, hi = (bucket_start[buckets[bk]], bucket_start[buckets[bk] + 1]) if use_grid else (0, n)
+            for q in range(lo, hi):
+                j = items[q] if use_grid else q
+                if j == i or not valid[j]:
+                    continue
+                rx, ry = xy[j, 0] - px, xy[j, 1] - py
+                d2 = rx * rx + ry * ry
+                if d2 > far2:
+                    continue
+                d = math.sqrt(d2)
+                if d < 1e-9:
+                    gap = -1.0
+                else:
+                    ux, uy = rx / d, ry / d
+                    gap = d - combined_radius(hl, hw, hx, hy, 0.5 * length[j], 0.5 * width[j], cos_h[j], sin_h[j],
+                                              ux, uy) - margin
+                if gap > (r_front if rx * hx + ry * hy >= 0.0 else r_rear):
+                    continue
+                count = _consider(j, gap, nb_idx, nb_gap, count, cap)
+        ego_in = False
+        if sees_ego[i]:
+            rx, ry = ego_x - px, ego_y - py
+            d = math.hypot(rx, ry)
+            gap = -1.0
+            if d >= 1e-9:
+                ux, uy = rx / d, ry / d
+                gap = d - combined_radius(hl, hw, hx, hy, 0.5 * ego_length, 0.5 * ego_width, math.cos(ego_heading),
+                                          math.sin(ego_heading), ux, uy) - ego_margin
+            # The ego comes on top of the max_neighbours others.
+            ego_in = gap <= (r_front if rx * hx + ry * hy >= 0.0 else r_rear)
+        if ego_in:
+            nb_idx[count] = -1
+            count += 1
+        # Hard lines first: the kinematic cone.
+        num_hard = 0
+        cone = type_params[a, CONE]
+        if cone < math.pi / 2 - 1e-9:
+            c_l, c_r = heading[i] + cone, heading[i] - cone
+            lp[0, 0], lp[0, 1], ld[0, 0], ld[0, 1] = 0.0, 0.0, -math.cos(c_l), -math.sin(c_l)
+            lp[1, 0], lp[1, 1], ld[1, 0], ld[1, 1] = 0.0, 0.0, math.cos(c_r), math.sin(c_r)
+            num_hard = 2
+        elif cone < math.pi - 1e-9:
+            lp[0, 0], lp[0, 1], ld[0, 0], ld[0, 1] = 0.0, 0.0, hy, -hx
+            num_hard = 1
+        inv_tau = 1.0 / type_params[a, TIME_HORIZON]
+        vx, vy = vel[i, 0], vel[i, 1]
+        num_lines = num_hard
+        for k in range(count):
+            j = nb_idx[k]
+            if j < 0:
+                ox, oy, ovx, ovy = ego_x, ego_y, ego_vx, ego_vy
+                oc, os_, ol, ow = math.cos(ego_heading), math.sin(ego_heading), ego_length, ego_width
+                share = ego_resp[i]
+                pad = ego_margin
+            else:
+                ox, oy, ovx, ovy = xy[j, 0], xy[j, 1], vel[j, 0], vel[j, 1]
+                oc, os_, ol, ow = cos_h[j], sin_h[j], length[j], width[j]
+                share = resp[a, kind[j]]
+                pad = margin
+            rx, ry = ox - px, oy - py
+            d = math.hypot(rx, ry)
+            if d < 1e-9:
+                ux, uy = 1.0, 0.0
+            else:
+                ux, uy = rx / d, ry / d
+            radius = combined_radius(hl, hw, hx, hy, 0.5 * ol, 0.5 * ow, oc, os_, ux, uy) + pad
+            _orca_line(px, py, vx, vy, ox, oy, ovx, ovy, radius, inv_tau, dt, share, lp, ld, num_lines)
+            num_lines += 1
+        max_speed = type_params[a, MAX_SPEED]
+        fail = _lp2(lp, ld, num_lines, max_speed, pref_vel[i, 0], pref_vel[i, 1], False, res)
+        if fail < num_lines:
+            _lp3(lp, ld, num_lines, num_hard, fail, max_speed, res, pp, pd)
+        out[i, 0] = res[0]
+        out[i, 1] = res[1]
+
+
+def choose_velocities(xy, vel, heading, kind, length, width, pref_vel, *, valid=None, config: GammaConfig = GammaConfig(),
+                      dt: float = 1.0 / 3.0, ego=None, sees_ego=None, ego_resp=None, use_grid: bool = True) -> np.ndarray:
+    """GAMMA velocity choice for n agents (the checked wrapper of :func:`gamma_velocities`).
+
+    Args:
+        xy, vel, pref_vel: (n, 2) positions [m], velocities and preferred velocities [m/s].
+        heading, length, width: (n,) [rad], [m], [m].
+        kind: (n,) 0 car, 1 bike, 2 pedestrian.
+        valid: (n,) bool, default all.
+        config: the GAMMA parameters.
+        dt: how long the chosen velocity is held [s].
+        ego: optional (x, y, vx, vy, heading, length, width) of the ego, or None.
+        sees_ego, ego_resp: (n,) whether each agent attends to the ego and its share
+            of the avoidance (default: all, 1.0).
+        use_grid: find neighbours through the hashed grid (else all pairs).
+
+    Returns:
+        (n, 2) chosen velocities [m/s].
+    """
+    xy = np.ascontiguousarray(xy, dtype=np.float64)
+    n = len(xy)
+    arrays = dict(vel=vel, pref_vel=pref_vel)
+    arrays = {k: np.ascontiguousarray(v, dtype=np.float64) for k, v in arrays.items()}
+    for k, v in arrays.items():
+        if v.shape != (n, 2):
+            raise ValueError(f"{k} must be ({n}, 2), not {v.shape}")
+    flat = {k: np.ascontiguousarray(np.broadcast_to(v, (n,)), dtype=np.float64)
+            for k, v in dict(heading=heading, length=length, width=width).items()}
+    kind = np.ascontiguousarray(np.broadcast_to(kind, (n,)), dtype=np.int64)
+    if np.any((kind < 0) | (kind > 2)):
+        raise ValueError("kind must be 0 (car), 1 (bike) or 2 (pedestrian)")
+    valid = np.ones(n, dtype=np.bool_) if valid is None else np.ascontiguousarray(valid, dtype=np.bool_)
+    if ego is None:
+        ego = (1e9, 1e9, 0.0, 0.0, 0.0, 1.0, 1.0)
+        sees_ego = np.zeros(n, dtype=np.bool_)
+    sees_ego = np.ones(n, dtype=np.bool_) if sees_ego is None else np.ascontiguousarray(sees_ego, dtype=np.bool_)
+    ego_resp = np.ones(n) if ego_resp is None else np.ascontiguousarray(np.broadcast_to(ego_resp, (n,)), dtype=np.float64)
+    cell = config.reach
+    if use_grid:
+        bucket_start = np.zeros(spatial.num_buckets_for(n) + 1, dtype=np.int64)
+        items = np.zeros(n, dtype=np.int64)
+        spatial.grid_build(xy, valid, cell, bucket_start, items)
+    else:
+        bucket_start = np.zeros(0, dtype=np.int64)
+        items = np.zeros(0, dtype=np.int64)
+    out = np.zeros((n, 2))
+    gamma_velocities(xy, arrays["vel"], flat["heading"], kind, flat["length"], flat["width"], arrays["pref_vel"],
+                     valid, sees_ego, ego_resp, *(float(v) for v in ego), config.type_params(), config.resp(),
+                     float(config.margin), float(config.ego_margin), float(dt), bucket_start, items, float(cell), out)
+    return out
+
+
+# ---------------------------------------------------------------- NumPy twins
+def orca_lines_np(p, v, others, radius, tau, dt, share):
+    """NumPy twin of the ORCA half-planes of one agent.
+
+    Args:
+        p, v: (2,) the agent's position and velocity.
+        others: (k, 4) neighbours' (x, y, vx, vy).
+        radius: (k,) combined radii. tau: time horizon. dt: step. share: (k,) responsibilities.
+
+    Returns:
+        (points (k, 2), directions (k, 2)): velocity u is allowed by line j iff
+        ``cross(direction_j, point_j - u) <= 0``.
+    """
+    pts, dirs = [], []
+    for (ox, oy, ovx, ovy), r, sh in zip(np.atleast_2d(others), np.atleast_1d(radius), np.atleast_1d(share)):
+        rel_p = np.array([ox, oy]) - p
+        rel_v = v - np.array([ovx, ovy])
+        dist2 = rel_p @ rel_p
+        if dist2 > r * r:
+            w = rel_v - rel_p / tau
+            dot1 = w @ rel_p
+            if dot1 < 0 and dot1 ** 2 > r * r * (w @ w):
+                uw = w / np.linalg.norm(w)
+                d = np.array([uw[1], -uw[0]])
+                u = (r / tau - np.linalg.norm(w)) * uw
+            else:
+                leg = np.sqrt(dist2 - r * r)
+                if np.cross(rel_p, w) > 0:
+                    d = np.array([rel_p[0] * leg - rel_p[1] * r, rel_p[0] * r + rel_p[1] * leg]) / dist2
+                else:
+                    d = -np.array([rel_p[0] * leg + rel_p[1] * r, -rel_p[0] * r + rel_p[1] * leg]) / dist2
+                u = (rel_v @ d) * d - rel_v
+        else:
+            w = rel_v - rel_p / dt
+            uw = w / np.linalg.norm(w)
+            d = np.array([uw[1], -uw[0]])
+            u = (r / dt - np.linalg.norm(w)) * uw
+        pts.append(v + sh * u)
+        dirs.append(d)
+    return np.array(pts).reshape(-1, 2), np.array(dirs).reshape(-1, 2)
+
+
+def best_velocity_np(points, dirs, pref, max_speed, resolution=401):
+    """NumPy twin of the 2D program: the feasible grid velocity closest to ``pref``.
+
+    Returns:
+        (velocity (2,) or None if no grid point is feasible, grid step).
+    """
+    g = np.linspace(-max_speed, max_speed, resolution)
+    u = np.stack(np.meshgrid(g, g), axis=-1).reshape(-1, 2)
+    ok = np.einsum("ij,ij->i", u, u) <= max_speed ** 2
+    for p, d in zip(points, dirs):
+        ok &= d[0] * (p[1] - u[:, 1]) - d[1] * (p[0] - u[:, 0]) <= 1e-9
+    if not ok.any():
+        return None, g[1] - g[0]
+    cand = u[ok]
+    return cand[np.argmin(np.hypot(*(cand - pref).T))], g[1] - g[0]

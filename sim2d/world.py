@@ -1,0 +1,522 @@
+"""The world: the ego and the crowd on a map, stepped by a pure function.
+
+State is a tree of ``NamedTuple``s of arrays (:class:`WorldState`, with the
+crowd in :class:`ExoState`): fixed capacity, a ``valid`` mask, no per-agent
+objects. NamedTuples rather than frozen dataclasses because numba takes them
+as they are, so one kernel call steps everything with no packing.
+
+    sim = Simulator(graph, SimConfig(), CrowdConfig.from_table(scene.crowd_for(route)))
+    rng = make_streams(route.seed)
+    state = sim.reset(scene.route_path(route), rng)
+    state = sim.step(state, ego_accel=3.0, rng=rng)      # pure: a new state
+    sim.step_inplace(state, 0.0, rng)                      # fast path: updates state's arrays
+
+A step lasts ``dt`` = 1/3 s: every agent picks a velocity (:mod:`sim2d.gamma`,
+against its neighbours and the ego), turns it into controls with noise
+(:mod:`sim2d.kinematics`), and all move in ``num_substeps`` substeps, the ego
+by pure pursuit on its route with the caller's acceleration; ego-exo
+collisions are tested exactly after every substep (:mod:`sim2d.collision`);
+then the crowd manager (:mod:`sim2d.crowd`) removes, re-plans and spawns.
+
+Randomness: :func:`make_streams` spawns three generators from one
+``numpy.random.SeedSequence``: ``world`` (the crowd at reset), ``crowd``
+(spawning and intention choices while running), ``noise`` (transition noise).
+Each step draws a fixed number of values from each, so one seed gives
+bit-identical runs.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import NamedTuple
+
+import numba
+import numpy as np
+
+from sim2d import collision, crowd as crowd_mod, gamma, intentions, kinematics, paths, spatial
+from sim2d.crowd import CrowdConfig
+
+# Entries of the ego vector and the counters.
+EGO_X, EGO_Y, EGO_HEADING, EGO_SPEED, EGO_PROGRESS, EGO_STEER, EGO_LENGTH, EGO_WIDTH = range(8)
+C_STEP, C_NEXT_ID, C_COLLISIONS, C_HITS_NOW = range(4)
+# Entries of the motion parameter vector.
+(SP_DT, SP_SUBSTEPS, SP_V_MAX, SP_WHEELBASE, SP_MAX_STEER, SP_LOOK_MIN, SP_LOOK_GAIN, SP_MARGIN, SP_CELL, SP_PURSUIT,
+ SP_EGO_MARGIN) = range(11)
+
+
+@dataclass(frozen=True)
+class SimConfig:
+    """Simulator settings: time, paths, the ego, agent bodies and noise, GAMMA."""
+
+    dt: float = 1.0 / 3.0
+    """Step [s]."""
+    num_substeps: int = 3
+    """Integration substeps per step (collisions are tested after each)."""
+    ds: float = paths.DS
+    """Vertex spacing of all paths [m]."""
+    path_points: int = paths.P_MAX
+    """Vertices per candidate path (P): paths reach (P - 1) * ds."""
+    max_candidates: int = 6
+    """Candidate paths (intentions) per agent (M)."""
+    replan_distance: float = 25.0
+    """Re-plan an agent when less than this is left of its path [m]."""
+    change_length: float = 12.0
+    """Length of a lane change [m]."""
+    max_cross: float = 30.0
+    """Widest road a pedestrian crosses [m]."""
+    min_path: float = 10.0
+    """Agents are only spawned where their first path is at least this long [m]."""
+    ego_v_max: float = 6.0
+    """Ego speed limit [m/s]."""
+    ego_length: float = 4.5
+    """[m]"""
+    ego_width: float = 1.8
+    """[m]"""
+    ego_wheelbase: float = 2.7
+    """[m]"""
+    ego_max_steer: float = 0.6
+    """[rad]"""
+    ego_lookahead_min: float = 4.0
+    """Pure-pursuit look-ahead at low speed [m] ..."""
+    ego_lookahead_gain: float = 0.8
+    """... and per m/s of speed [s]."""
+    agent_length: tuple[float, float, float] = (4.5, 1.8, 0.5)
+    """Box length of a car, a bike, a pedestrian [m]."""
+    agent_width: tuple[float, float, float] = (1.8, 0.6, 0.5)
+    """Box width [m]."""
+    agent_wheelbase: tuple[float, float, float] = (2.7, 1.1, 0.5)
+    """[m] (pedestrians are holonomic; unused)."""
+    agent_max_steer: tuple[float, float, float] = (0.6, 0.7, 1.5)
+    """[rad]"""
+    agent_max_accel: tuple[float, float, float] = (3.0, 2.0, 1.5)
+    """[m/s^2]"""
+    agent_max_decel: tuple[float, float, float] = (6.0, 4.0, 3.0)
+    """[m/s^2]"""
+    agent_lookahead: tuple[float, float, float] = (5.0, 3.0, 1.5)
+    """The preferred velocity points at the path this far ahead [m]."""
+    pursuit_time: float = 1.0
+    """Vehicles steer towards the point this long ahead along their chosen velocity [s]."""
+    sigma_accel: tuple[float, float, float] = (0.3, 0.3, 0.05)
+    """Noise on acceleration [m/s^2] (pedestrians: on each velocity component [m/s])."""
+    sigma_steer: tuple[float, float, float] = (0.02, 0.03, 0.0)
+    """Noise on steering [rad]."""
+    max_spawn_per_step: int = 8
+    """Spawn attempts per step."""
+    gamma: gamma.GammaConfig = field(default_factory=gamma.GammaConfig)
+    """ORCA / GAMMA parameters."""
+
+    def __post_init__(self):
+        for name in ("dt", "ds", "replan_distance", "change_length", "max_cross", "ego_v_max", "ego_length",
+                     "ego_width", "ego_wheelbase", "ego_max_steer", "ego_lookahead_min", "pursuit_time"):
+            if not getattr(self, name) > 0:
+                raise ValueError(f"SimConfig.{name} must be positive, not {getattr(self, name)!r}")
+        if self.num_substeps < 1 or self.max_candidates < 1 or self.max_spawn_per_step < 0:
+            raise ValueError("SimConfig: num_substeps and max_candidates must be >= 1")
+        if self.path_points < 8:
+            raise ValueError("SimConfig.path_points must be >= 8")
+        if self.replan_distance >= self.path_length:
+            raise ValueError("SimConfig.replan_distance must be shorter than the path length")
+        for name in ("agent_length", "agent_width", "agent_wheelbase", "agent_max_steer", "agent_max_accel",
+                     "agent_max_decel", "agent_lookahead", "sigma_accel", "sigma_steer"):
+            v = getattr(self, name)
+            if len(v) != 3 or min(v) < 0:
+                raise ValueError(f"SimConfig.{name} must be three non-negative numbers")
+
+    @property
+    def path_length(self) -> float:
+        """Length of a full candidate path [m]."""
+        return (self.path_points - 1) * self.ds
+
+
+class ExoState(NamedTuple):
+    """The crowd: N agent slots (capacity), M candidates, P path vertices, K path pieces.
+
+    Attributes:
+        valid: (N,) bool, the slot holds an agent.
+        agent_id: (N,) int64, stable id of the agent in the slot (never reused).
+        kind: (N,) int64, 0 car, 1 bike, 2 pedestrian.
+        xy: (N, 2) box centre [m].
+        heading: (N,) [rad].
+        speed: (N,) [m/s].
+        length, width: (N,) box [m].
+        pref_speed: (N,) [m/s].
+        progress: (N,) arc length along the true path [m].
+        intent: (N,) int64, index of the true path among the candidates.
+        cand_points: (N, M, P, 2) candidate paths (:mod:`sim2d.paths`; unused rows NaN).
+        cand_n: (N, M) int64 valid vertices (0: no candidate).
+        cand_kind: (N, M) int64 kind (:mod:`sim2d.intentions`; -1 none).
+        cand_prob: (N, M) natural probability of each candidate.
+        cand_version: (N,) int64, +1 whenever the agent's candidate set changes.
+        piece_lane, piece_arc, piece_s, piece_dir: (N, K) pieces of the true path.
+        stuck_time: (N,) time spent under the stuck speed [s].
+        is_final: (N,) bool, the true path cannot be extended.
+        sees_ego: (N,) bool, attends to the ego.
+        ego_resp: (N,) share of the avoidance towards the ego.
+        collided: (N,) bool, overlapped the ego during the last step.
+    """
+
+    valid: np.ndarray
+    agent_id: np.ndarray
+    kind: np.ndarray
+    xy: np.ndarray
+    heading: np.ndarray
+    speed: np.ndarray
+    length: np.ndarray
+    width: np.ndarray
+    pref_speed: np.ndarray
+    progress: np.ndarray
+    intent: np.ndarray
+    cand_points: np.ndarray
+    cand_n: np.ndarray
+    cand_kind: np.ndarray
+    cand_prob: np.ndarray
+    cand_version: np.ndarray
+    piece_lane: np.ndarray
+    piece_arc: np.ndarray
+    piece_s: np.ndarray
+    piece_dir: np.ndarray
+    stuck_time: np.ndarray
+    is_final: np.ndarray
+    sees_ego: np.ndarray
+    ego_resp: np.ndarray
+    collided: np.ndarray
+
+
+class WorldState(NamedTuple):
+    """Everything that changes, plus the episode's route.
+
+    Attributes:
+        ego: (8,) x, y [m], heading [rad], speed [m/s], progress along the route [m],
+            steering [rad], length, width [m] (``EGO_*`` indices).
+        route: (R, 2) the ego's reference path (fixed spacing ``ds``).
+        route_n: valid vertices of ``route``.
+        on_route: (L,) bool, lanes of the route (what counts as a cut-in).
+        exo: the crowd.
+        counters: (4,) int64: steps done, next agent id, ego-exo collisions so far
+            (agent-steps in contact), agents in contact in the last step (``C_*``).
+    """
+
+    ego: np.ndarray
+    route: np.ndarray
+    route_n: int
+    on_route: np.ndarray
+    exo: ExoState
+    counters: np.ndarray
+
+    @property
+    def step_count(self) -> int:
+        return int(self.counters[C_STEP])
+
+    @property
+    def ego_collided(self) -> bool:
+        """The ego overlapped an agent during the last step."""
+        return bool(self.counters[C_HITS_NOW] > 0)
+
+    @property
+    def collision_ids(self) -> np.ndarray:
+        """Ids of the agents that overlapped the ego during the last step."""
+        return self.exo.agent_id[self.exo.valid & self.exo.collided]
+
+    @property
+    def route_length(self) -> float:
+        return float((self.route_n - 1) * (self.route[1] - self.route[0]).dot(self.route[1] - self.route[0]) ** 0.5)
+
+
+class MapArrays(NamedTuple):
+    """A map compiled for the kernels: lanes, sidewalks, spawn spots."""
+
+    points: np.ndarray
+    arc: np.ndarray
+    lane_start: np.ndarray
+    length: np.ndarray
+    is_junction: np.ndarray
+    succ_start: np.ndarray
+    succ: np.ndarray
+    left: np.ndarray
+    right: np.ndarray
+    on_route: np.ndarray
+    sw_points: np.ndarray
+    sw_start: np.ndarray
+    sw_side: np.ndarray
+    sw_cross_t: np.ndarray
+    sw_cross_w: np.ndarray
+    sw_cross_v: np.ndarray
+    veh_spawn: crowd_mod.SpawnGrid
+    ped_spawn: crowd_mod.SpawnGrid
+
+
+class Work(NamedTuple):
+    """Scratch buffers of one simulator (not state: contents are meaningless between calls)."""
+
+    bucket_start: np.ndarray
+    items: np.ndarray
+    vel: np.ndarray
+    pref: np.ndarray
+    vstar: np.ndarray
+    ctrl: np.ndarray
+    scratch: np.ndarray
+    cand_points: np.ndarray
+    cand_n: np.ndarray
+    cand_kind: np.ndarray
+    piece_lane: np.ndarray
+    piece_arc: np.ndarray
+    piece_s: np.ndarray
+    piece_dir: np.ndarray
+
+
+@dataclass(frozen=True)
+class Streams:
+    """The world's random streams (numpy Generators), spawned from one seed."""
+
+    world: np.random.Generator
+    crowd: np.random.Generator
+    noise: np.random.Generator
+
+
+def make_streams(seed: int | np.random.SeedSequence) -> Streams:
+    """Three independent generators from one root ``SeedSequence``."""
+    root = seed if isinstance(seed, np.random.SeedSequence) else np.random.SeedSequence(seed)
+    return Streams(*(np.random.default_rng(s) for s in root.spawn(3)))
+
+
+def compile_map(graph, config: "SimConfig | None" = None) -> MapArrays:
+    """A lane graph as kernel arrays, with sidewalks and spawn spots (setup time, shapely)."""
+    config = SimConfig() if config is None else config
+    a = graph.arrays
+    sw = intentions.compile_sidewalks(graph, ds=config.ds, max_cross=config.max_cross)
+    return MapArrays(a.points, a.arc, a.lane_start, a.length, a.is_junction, a.succ_start, a.succ, a.left, a.right,
+                     np.zeros(graph.num_lanes, dtype=np.bool_), sw.points, sw.start, sw.side, sw.cross_t,
+                     sw.cross_w, sw.cross_v, crowd_mod.lane_spawn_grid(graph), crowd_mod.sidewalk_spawn_grid(sw))
+
+
+# ---------------------------------------------------------------- the step kernel
+@numba.njit(cache=True, nogil=True)
+def _step(ego, accel, route, route_n, exo, counters, net, types, gp, resp, sp, cp, noise, uniforms, num_tries, wk):
+    n = exo.valid.shape[0]
+    dt = sp[SP_DT]
+    num_sub = int(sp[SP_SUBSTEPS])
+    h = dt / num_sub
+    ds = cp[crowd_mod.CP_DS]
+    for i in range(n):
+        exo.collided[i] = False
+        if not exo.valid[i]:
+            continue
+        k = exo.intent[i]
+        c, s = math.cos(exo.heading[i]), math.sin(exo.heading[i])
+        wk.vel[i, 0], wk.vel[i, 1] = exo.speed[i] * c, exo.speed[i] * s
+        wk.pref[i, 0], wk.pref[i, 1] = paths.pursuit_velocity(
+            exo.cand_points[i, k], exo.cand_n[i, k], ds, exo.progress[i], exo.xy[i, 0], exo.xy[i, 1],
+            types[exo.kind[i], crowd_mod.TT_LOOKAHEAD], exo.pref_speed[i])
+    cell = sp[SP_CELL]
+    spatial.grid_build(exo.xy, exo.valid, cell, wk.bucket_start, wk.items)
+    ev = ego[EGO_SPEED]
+    gamma.gamma_velocities(exo.xy, wk.vel, exo.heading, exo.kind, exo.length, exo.width, wk.pref, exo.valid,
+                           exo.sees_ego, exo.ego_resp, ego[EGO_X], ego[EGO_Y], ev * math.cos(ego[EGO_HEADING]),
+                           ev * math.sin(ego[EGO_HEADING]), ego[EGO_HEADING], ego[EGO_LENGTH], ego[EGO_WIDTH],
+                           gp, resp, sp[SP_MARGIN], sp[SP_EGO_MARGIN], dt, wk.bucket_start, wk.items, cell, wk.vstar)
+    for i in range(n):
+        if not exo.valid[i]:
+            continue
+        t = exo.kind[i]
+        wk.ctrl[i, 0], wk.ctrl[i, 1] = kinematics.agent_controls(
+            exo.heading[i], exo.speed[i], wk.vstar[i, 0], wk.vstar[i, 1], types[t, crowd_mod.TT_HOLONOMIC] > 0.5,
+            types[t, crowd_mod.TT_WHEELBASE], types[t, crowd_mod.TT_MAX_STEER], types[t, crowd_mod.TT_MAX_ACCEL],
+            types[t, crowd_mod.TT_MAX_DECEL], sp[SP_PURSUIT], noise[i, 0], noise[i, 1],
+            types[t, crowd_mod.TT_SIGMA0], types[t, crowd_mod.TT_SIGMA1], dt)
+    hits = 0
+    for _ in range(num_sub):
+        (ego[EGO_X], ego[EGO_Y], ego[EGO_HEADING], ego[EGO_SPEED], ego[EGO_PROGRESS],
+         ego[EGO_STEER]) = kinematics.ego_step(ego[EGO_X], ego[EGO_Y], ego[EGO_HEADING], ego[EGO_SPEED],
+                                               ego[EGO_PROGRESS], accel, route, route_n, ds, sp[SP_WHEELBASE],
+                                               sp[SP_V_MAX], sp[SP_MAX_STEER], sp[SP_LOOK_MIN], sp[SP_LOOK_GAIN], h)
+        for i in range(n):
+            if not exo.valid[i]:
+                continue
+            t = exo.kind[i]
+            exo.xy[i, 0], exo.xy[i, 1], exo.heading[i], exo.speed[i] = kinematics.agent_advance(
+                exo.xy[i, 0], exo.xy[i, 1], exo.heading[i], exo.speed[i], wk.ctrl[i, 0], wk.ctrl[i, 1],
+                types[t, crowd_mod.TT_HOLONOMIC] > 0.5, types[t, crowd_mod.TT_WHEELBASE], types[t, crowd_mod.TT_V_MAX], h)
+        hits += collision.ego_hits(ego[EGO_X], ego[EGO_Y], ego[EGO_HEADING], ego[EGO_LENGTH], ego[EGO_WIDTH],
+                                   exo.xy, exo.heading, exo.length, exo.width, exo.valid, exo.collided)
+    num_hit = 0
+    for i in range(n):
+        if exo.valid[i]:
+            k = exo.intent[i]
+            exo.progress[i], _ = paths.path_project(exo.cand_points[i, k], exo.cand_n[i, k], ds, exo.xy[i, 0],
+                                                    exo.xy[i, 1], exo.progress[i], 2.0, exo.speed[i] * dt + 3.0)
+            if exo.collided[i]:
+                num_hit += 1
+    counters[C_STEP] += 1
+    counters[C_HITS_NOW] = num_hit
+    counters[C_COLLISIONS] += num_hit
+    crowd_mod.maintain(ego, exo, counters, net, types, cp, uniforms, num_tries, cp[crowd_mod.CP_INNER_RADIUS], wk)
+
+
+# ---------------------------------------------------------------- the simulator
+class Simulator:
+    """The static part of a world (map, settings); states are passed in and out.
+
+    Args:
+        graph: the :class:`sim2d.lane_graph.LaneGraph`.
+        config: simulator settings.
+        crowd: crowd settings (a :class:`CrowdConfig` or a scene's crowd table).
+    """
+
+    def __init__(self, graph, config: SimConfig = SimConfig(), crowd: CrowdConfig | dict = CrowdConfig()):
+        if not isinstance(crowd, CrowdConfig):
+            crowd = CrowdConfig.from_table(crowd)
+        self.graph = graph
+        self.config = config
+        self.crowd = crowd
+        self.net = compile_map(graph, config)
+        self.capacity = max(crowd.num_agents, 1)
+        c = config
+        self.types = np.zeros((3, crowd_mod.NUM_TT))
+        t = self.types
+        t[:, crowd_mod.TT_LENGTH] = c.agent_length
+        t[:, crowd_mod.TT_WIDTH] = c.agent_width
+        t[:, crowd_mod.TT_WHEELBASE] = c.agent_wheelbase
+        t[:, crowd_mod.TT_MAX_STEER] = c.agent_max_steer
+        t[:, crowd_mod.TT_MAX_ACCEL] = c.agent_max_accel
+        t[:, crowd_mod.TT_MAX_DECEL] = c.agent_max_decel
+        t[:, crowd_mod.TT_V_MAX] = c.gamma.max_speed
+        t[:, crowd_mod.TT_PREF_SPEED] = (crowd.pref_speed_car, crowd.pref_speed_bike, crowd.pref_speed_pedestrian)
+        t[:, crowd_mod.TT_LOOKAHEAD] = c.agent_lookahead
+        t[:, crowd_mod.TT_SIGMA0] = c.sigma_accel
+        t[:, crowd_mod.TT_SIGMA1] = c.sigma_steer
+        t[:, crowd_mod.TT_HOLONOMIC] = (0.0, 0.0, 1.0)
+        t[:, crowd_mod.TT_TARGET] = crowd.targets
+        self.gp = c.gamma.type_params()
+        self.resp = c.gamma.resp()
+        self.sp = np.zeros(11)
+        self.sp[[SP_DT, SP_SUBSTEPS, SP_V_MAX, SP_WHEELBASE, SP_MAX_STEER, SP_LOOK_MIN, SP_LOOK_GAIN, SP_MARGIN,
+                 SP_CELL, SP_PURSUIT, SP_EGO_MARGIN]] = (c.dt, c.num_substeps, c.ego_v_max, c.ego_wheelbase,
+                                                         c.ego_max_steer, c.ego_lookahead_min, c.ego_lookahead_gain,
+                                                         c.gamma.margin, c.gamma.reach, c.pursuit_time,
+                                                         c.gamma.ego_margin)
+        k = crowd
+        self.cp = np.zeros(crowd_mod.NUM_CP)
+        cp = self.cp
+        cp[crowd_mod.CP_SPAWN_RADIUS] = k.spawn_radius
+        cp[crowd_mod.CP_INNER_RADIUS] = k.spawn_inner_radius
+        cp[crowd_mod.CP_REMOVE_RADIUS] = k.remove_radius
+        cp[crowd_mod.CP_CLEARANCE] = k.clearance
+        cp[crowd_mod.CP_EGO_CLEARANCE] = k.ego_clearance
+        cp[crowd_mod.CP_P_TURN] = k.p_turn
+        cp[crowd_mod.CP_P_LANE_CHANGE] = k.p_lane_change
+        cp[crowd_mod.CP_P_CUT_IN] = k.p_cut_in
+        cp[crowd_mod.CP_P_CROSS] = k.p_cross
+        cp[crowd_mod.CP_P_INATTENTIVE] = k.p_inattentive
+        cp[crowd_mod.CP_P_NONYIELDING] = k.p_nonyielding
+        cp[crowd_mod.CP_NONYIELDING_SHARE] = k.nonyielding_share
+        cp[crowd_mod.CP_STUCK_SPEED] = k.stuck_speed
+        cp[crowd_mod.CP_STUCK_TIME] = k.stuck_time
+        cp[crowd_mod.CP_SPREAD] = k.pref_speed_spread
+        cp[crowd_mod.CP_REPLAN] = c.replan_distance
+        cp[crowd_mod.CP_PATH_LENGTH] = c.path_length
+        cp[crowd_mod.CP_CHANGE_LENGTH] = c.change_length
+        cp[crowd_mod.CP_MAX_CROSS] = c.max_cross
+        cp[crowd_mod.CP_DS] = c.ds
+        cp[crowd_mod.CP_DT] = c.dt
+        cp[crowd_mod.CP_MIN_PATH] = c.min_path
+        for a in (self.types, self.gp, self.resp, self.sp, self.cp):
+            a.setflags(write=False)
+        n, m, p = self.capacity, c.max_candidates, c.path_points
+        kk = intentions.K_MAX
+        self.work = Work(np.zeros(spatial.num_buckets_for(n) + 1, dtype=np.int64), np.zeros(n, dtype=np.int64),
+                         np.zeros((n, 2)), np.zeros((n, 2)), np.zeros((n, 2)), np.zeros((n, 2)),
+                         intentions.work_buffer(), np.zeros((m, p, 2)), np.zeros(m, dtype=np.int64),
+                         np.zeros(m, dtype=np.int64), np.zeros((m, kk), dtype=np.int64), np.zeros((m, kk)),
+                         np.zeros((m, kk)), np.zeros((m, kk)))
+
+    # -------------------------------------------------------------- episodes
+    def route_buffer(self, route) -> tuple[np.ndarray, int]:
+        """A route (a LanePath, a Polyline or (m, 2) points) as a fixed-spacing path."""
+        pts = getattr(getattr(route, "polyline", route), "points", route)
+        pts = np.asarray(pts, dtype=np.float64)
+        length = float(np.hypot(*np.diff(pts, axis=0).T).sum())
+        buf, n = paths.resample(pts, self.config.ds, int(length / self.config.ds) + 2)
+        if n < 2:
+            raise ValueError(f"the route is too short ({length:.1f} m)")
+        return buf[:n].copy(), n
+
+    def reset(self, route, rng: Streams, *, ego_speed: float = 0.0) -> WorldState:
+        """A new episode: the ego at the start of ``route``, the crowd placed around it.
+
+        Args:
+            route: the ego's reference path (a LanePath, e.g. ``scene.route_path(r)``,
+                a Polyline, or (m, 2) points [m]).
+            rng: the streams; reset draws from ``rng.world``.
+            ego_speed: initial speed [m/s].
+        """
+        c = self.config
+        buf, rn = self.route_buffer(route)
+        x, y, h = paths.path_point(buf, rn, c.ds, 0.0)
+        ego = np.array([x, y, h, min(max(ego_speed, 0.0), c.ego_v_max), 0.0, 0.0, c.ego_length, c.ego_width])
+        on_route = np.zeros(self.graph.num_lanes, dtype=np.bool_)
+        lanes = getattr(route, "lanes", ())
+        on_route[list(lanes)] = True
+        n, m, p, kk = self.capacity, c.max_candidates, c.path_points, intentions.K_MAX
+        exo = ExoState(
+            valid=np.zeros(n, dtype=np.bool_), agent_id=np.full(n, -1, dtype=np.int64),
+            kind=np.zeros(n, dtype=np.int64), xy=np.zeros((n, 2)), heading=np.zeros(n), speed=np.zeros(n),
+            length=np.ones(n), width=np.ones(n), pref_speed=np.zeros(n), progress=np.zeros(n),
+            intent=np.zeros(n, dtype=np.int64), cand_points=np.full((n, m, p, 2), np.nan),
+            cand_n=np.zeros((n, m), dtype=np.int64), cand_kind=np.full((n, m), -1, dtype=np.int64),
+            cand_prob=np.zeros((n, m)), cand_version=np.zeros(n, dtype=np.int64),
+            piece_lane=np.full((n, kk), -2, dtype=np.int64), piece_arc=np.zeros((n, kk)), piece_s=np.zeros((n, kk)),
+            piece_dir=np.ones((n, kk)), stuck_time=np.zeros(n), is_final=np.zeros(n, dtype=np.bool_),
+            sees_ego=np.ones(n, dtype=np.bool_), ego_resp=np.ones(n), collided=np.zeros(n, dtype=np.bool_))
+        counters = np.zeros(4, dtype=np.int64)
+        state = WorldState(ego, buf, rn, on_route, exo, counters)
+        tries = 40 * n
+        uniforms = rng.world.random(n + tries * crowd_mod.UNIFORMS_PER_SPAWN)
+        crowd_mod.maintain(ego, exo, counters, self.net._replace(on_route=on_route), self.types, self.cp, uniforms,
+                           tries, 0.0, self.work)
+        return state
+
+    def step(self, state: WorldState, ego_accel: float, rng: Streams) -> WorldState:
+        """One step of ``dt``: a new state (the old one is left as it was).
+
+        Args:
+            state: the current state.
+            ego_accel: the ego's acceleration [m/s^2] (ACC +3, CUR 0, DEC -3, or any value).
+            rng: the streams; a step draws from ``rng.crowd`` and ``rng.noise``.
+        """
+        new = copy_state(state)
+        self.step_inplace(new, ego_accel, rng)
+        return new
+
+    def step_inplace(self, state: WorldState, ego_accel: float, rng: Streams) -> None:
+        """The fast path of :meth:`step`: updates the arrays of ``state``."""
+        n = self.capacity
+        noise = rng.noise.standard_normal((n, 2))
+        tries = self.config.max_spawn_per_step
+        uniforms = rng.crowd.random(n + tries * crowd_mod.UNIFORMS_PER_SPAWN)
+        accel = float(ego_accel)
+        if not math.isfinite(accel):
+            raise ValueError(f"ego_accel must be finite, not {ego_accel!r}")
+        _step(state.ego, accel, state.route, state.route_n, state.exo, state.counters,
+              self.net._replace(on_route=state.on_route), self.types, self.gp, self.resp, self.sp, self.cp, noise,
+              uniforms, tries, self.work)
+
+
+def copy_state(state: WorldState) -> WorldState:
+    """A deep copy of what a step changes (the route is shared: it never changes)."""
+    return state._replace(ego=state.ego.copy(), exo=ExoState(*(a.copy() for a in state.exo)),
+                          counters=state.counters.copy())
+
+
+class World:
+    """A simulator with its state and streams, for scripts: ``World(...).step(accel)``."""
+
+    def __init__(self, graph, route, *, seed: int = 0, config: SimConfig = SimConfig(),
+                 crowd: CrowdConfig | dict = CrowdConfig(), ego_speed: float = 0.0):
+        self.sim = Simulator(graph, config, crowd)
+        self.rng = make_streams(seed)
+        self.state = self.sim.reset(route, self.rng, ego_speed=ego_speed)
+
+    def step(self, ego_accel: float) -> WorldState:
+        self.sim.step_inplace(self.state, ego_accel, self.rng)
+        return self.state
