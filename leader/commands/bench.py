@@ -8,7 +8,7 @@ from __future__ import annotations
 import importlib
 
 # Benchmark targets, each a module leader/commands/bench_<name>.py.
-TARGETS: tuple[str, ...] = ()
+TARGETS: tuple[str, ...] = ("despot",)
 
 
 def register(subparsers) -> None:

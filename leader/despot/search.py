@@ -291,8 +291,11 @@ def _generated_source(model: Model) -> tuple[str, str]:
         imports.append(f"from {module_name} import {fn_name} as {alias}")
         hashed.append(Path(module.__file__).read_text())
     digest = hashlib.sha256("\0".join(hashed + imports).encode()).hexdigest()[:16]
-    stem = "".join(ch if ch.isalnum() else "_" for ch in model.name)
-    header = "\n".join(imports) + f"  # generated for model {model.name!r}, sources {digest}"
+    # Named after the model's module, not the model: models that share
+    # functions (RockSample of every size) share the compiled search.
+    stem = model.step.py_func.__module__.rsplit(".", 1)[-1]
+    stem = "".join(ch if ch.isalnum() else "_" for ch in stem)
+    header = "\n".join(imports) + f"  # generated from {stem}, sources {digest}"
     return template.replace(_MARK, header), f"despot_search_{stem}_{digest}"
 
 

@@ -1,0 +1,231 @@
+"""Tag and RockSample models, their beliefs, and the planner on them."""
+
+from __future__ import annotations
+
+import itertools
+import json
+
+import numpy as np
+import pytest
+
+from leader import cli
+from leader.despot.belief import ParticleBelief
+from leader.despot.config import PlannerConfig
+from leader.despot.episode import episode_generators, run_episode
+from leader.despot.problems import rocksample, tag
+from leader.despot.search import Planner
+
+GAMMA = 0.95
+
+
+@pytest.fixture(scope="module")
+def tag_model():
+    return tag.make_model()
+
+
+def opponent_transitions(data) -> np.ndarray:
+    """trans[robot, opponent, next] rebuilt from the model's gather tables."""
+    in_cells, in_prob = data[1], data[2]
+    n = tag.NUM_CELLS
+    trans = np.zeros((n, n, n))
+    for r, c, j in itertools.product(range(n), range(n), range(in_cells.shape[2])):
+        if in_prob[r, c, j] > 0:
+            trans[r, in_cells[r, c, j], c] += in_prob[r, c, j]
+    return trans
+
+
+def test_tag_floor_and_opponent(tag_model):
+    cells = tag.floor_cells()
+    assert len(cells) == 29 and len({tuple(c) for c in cells}) == 29
+    trans = opponent_transitions(tag_model.data)
+    np.testing.assert_allclose(trans.sum(axis=2), 1.0)
+    index = {tuple(c): i for i, c in enumerate(cells)}
+    robot, opp = index[(0, 0)], index[(3, 1)]
+    # Away along x (0.4); away along y is a wall, so it stays (0.4 + 0.2).
+    assert trans[robot, opp, index[(4, 1)]] == pytest.approx(0.4)
+    assert trans[robot, opp, opp] == pytest.approx(0.6)
+    robot, opp = index[(6, 0)], index[(6, 3)]  # same column: 0.2 each way along x
+    assert trans[robot, opp, index[(5, 3)]] == pytest.approx(0.2)
+    assert trans[robot, opp, index[(7, 3)]] == pytest.approx(0.2)
+    assert trans[robot, opp, index[(6, 4)]] == pytest.approx(0.4)
+    # The step draws from the same distribution.
+    rng = np.random.default_rng(0)
+    belief = tag.TagBelief(robot, np.full(29, 1 / 29), tag_model.data)
+    counts = np.zeros(29)
+    for u in rng.random(4000):
+        row = belief.row(opp)
+        reward, _, terminal = tag.step(row, tag.NORTH, u, tag_model.data)
+        assert reward == tag.REWARD_MOVE and not terminal
+        counts[int(row[1])] += 1
+    np.testing.assert_allclose(counts / 4000, trans[robot, opp], atol=0.03)
+
+
+def test_tag_rewards(tag_model):
+    belief = tag.TagBelief(5, np.full(29, 1 / 29), tag_model.data)
+    assert tag.step(belief.row(5), tag.TAG, 0.5, tag_model.data)[::2] == (10.0, True)
+    assert tag.step(belief.row(6), tag.TAG, 0.5, tag_model.data)[::2] == (-10.0, False)
+    row = belief.row(20)
+    assert tag.step(row, tag.WEST, 0.5, tag_model.data)[0] == -1.0
+    assert int(row[0]) == 4
+
+
+def test_tag_belief_is_exact_bayes(tag_model):
+    trans = opponent_transitions(tag_model.data)
+    rng = np.random.default_rng(1)
+    prior = rng.dirichlet(np.ones(29))
+    belief = tag.TagBelief(3, prior, tag_model.data)
+    for action in (tag.EAST, tag.TAG):
+        robot_after = tag_model.data[0][3, action]
+        twin = prior.copy()
+        if action == tag.TAG:
+            twin[3] = 0.0  # the episode went on: the tag missed
+        twin = twin @ trans[3]
+        twin[robot_after] = 0.0
+        np.testing.assert_allclose(belief.update(action, robot_after).opponent, twin / twin.sum())
+    seen = belief.update(tag.EAST, 4 + tag.OBS_SEEN)
+    assert seen.robot == 4 and seen.opponent[4] == 1.0
+
+
+def test_tag_default_policy_ignores_the_hidden_opponent(tag_model):
+    belief = tag.TagBelief(0, np.full(29, 1 / 29), tag_model.data)
+    actions = {tag.default_action(belief.row(o), 0, 0.3, tag_model.data) for o in range(29)}
+    assert len(actions) == 1
+
+
+def test_tag_upper_bound_is_above_the_mdp_value(tag_model):
+    """A NumPy value iteration of the fully observable game bounds what any
+    robot can get; the heuristic must not fall under it."""
+    move = tag_model.data[0]
+    trans = opponent_transitions(tag_model.data)
+    value = np.zeros((29, 29))
+    same = np.eye(29, dtype=bool)
+    for _ in range(600):
+        q = [np.where(same & (a == tag.TAG), 10.0,
+                      (-10.0 if a == tag.TAG else -1.0)
+                      + GAMMA * np.einsum("rop,rp->ro", trans, value[move[:, a]]))
+             for a in range(5)]
+        value = np.max(q, axis=0)
+    belief = tag.TagBelief(0, np.full(29, 1 / 29), tag_model.data)
+    for r, o in itertools.product(range(29), range(29)):
+        row = belief.row(o)
+        row[0] = r
+        assert tag.upper_bound(row, 0, GAMMA, tag_model.data) >= value[r, o] - 1e-9
+
+
+def test_particle_belief_tracks_the_exact_one(tag_model):
+    rng = np.random.default_rng(2)
+    exact = tag.TagBelief(10, np.full(29, 1 / 29), tag_model.data)
+    states, _ = exact.sample(4000, rng)
+    particles = ParticleBelief(tag_model, states, rng)
+    for action in (tag.EAST, tag.EAST, tag.NORTH):
+        robot_after = int(tag_model.data[0][exact.robot, action])
+        exact = exact.update(action, robot_after)
+        particles = particles.update(action, robot_after)
+    histogram = np.bincount(particles.particles[:, 1].astype(int), minlength=29)
+    assert 0.5 * np.abs(histogram / histogram.sum() - exact.opponent).sum() < 0.06
+
+
+def test_rocksample_layouts():
+    np.testing.assert_array_equal(rocksample.layout(7, 8)[[0, 7]], [[2, 0], [1, 6]])
+    assert rocksample.layout(11, 11).shape == (11, 2)
+    big = rocksample.layout(15, 15)
+    assert len({tuple(c) for c in big}) == 15 and (0, 7) not in {tuple(c) for c in big}
+    np.testing.assert_array_equal(big, rocksample.layout(15, 15))
+
+
+def test_rocksample_step():
+    model = rocksample.make_model(7, 8)
+    data = model.data
+    row = np.array([6.0, 3.0] + [1.0] * 8)
+    assert rocksample.step(row.copy(), rocksample.EAST, 0.5, data)[::2] == (10.0, True)
+    assert rocksample.step(row.copy(), rocksample.WEST, 0.5, data)[0] == 0.0
+    at_rock = np.array([6.0, 3.0] + [1.0] * 8)  # rock 3 lies at (6, 3)
+    assert rocksample.step(at_rock, rocksample.SAMPLE, 0.5, data)[0] == 10.0
+    assert at_rock[2 + 3] == 0.0
+    assert rocksample.step(at_rock, rocksample.SAMPLE, 0.5, data)[0] == -10.0
+    empty = np.array([0.0, 0.0] + [1.0] * 8)
+    assert rocksample.step(empty.copy(), rocksample.SAMPLE, 0.5, data)[0] == -100.0
+    assert rocksample.step(empty.copy(), rocksample.SOUTH, 0.5, data)[0] == -100.0
+    # A check reads right with the efficiency at that distance.
+    eff = data[2][0, 0, 7]
+    assert eff == pytest.approx(0.5 * (1 + 2 ** (-np.hypot(1, 6) / 20)))
+    reads = [rocksample.step(empty, rocksample.CHECK + 7, u, data)[1] for u in np.linspace(0, 1, 1000, endpoint=False)]
+    assert np.mean(np.array(reads) == rocksample.OBS_GOOD) == pytest.approx(eff, abs=0.002)
+
+
+def test_rocksample_upper_bound_is_the_known_rocks_value():
+    """Brute force over every order of visiting the good rocks on a small grid."""
+    model = rocksample.make_model(5, 3)
+    rocks = rocksample.layout(5, 3)
+
+    def best(pos, good):
+        value = 10.0 * GAMMA ** (5 - pos[0] - 1)
+        for order_len in range(1, len(good) + 1):
+            for order in itertools.permutations(good, order_len):
+                t, here, total = 0, pos, 0.0
+                for i in order:
+                    t += abs(here[0] - rocks[i][0]) + abs(here[1] - rocks[i][1])
+                    total += 10.0 * GAMMA**t
+                    t += 1
+                    here = rocks[i]
+                total += 10.0 * GAMMA ** (t + 5 - here[0] - 1)
+                value = max(value, total)
+        return value
+
+    for x, y in ((0, 2), (4, 4), tuple(rocks[1])):
+        for bits in itertools.product((0.0, 1.0), repeat=3):
+            row = np.array([x, y, *bits], dtype=np.float64)
+            good = [i for i in range(3) if bits[i]]
+            assert rocksample.upper_bound(row, 0, GAMMA, model.data) == pytest.approx(
+                best((x, y), good))
+
+
+def test_rocksample_belief():
+    model = rocksample.make_model(7, 8)
+    belief = rocksample.RockBelief(0, 3, np.full(8, 0.5), model.data)
+    eff = model.data[2][0, 3, 2]
+    checked = belief.update(rocksample.CHECK + 2, rocksample.OBS_GOOD)
+    assert checked.good[2] == pytest.approx(eff)
+    assert checked.good[[0, 1, 3]] == pytest.approx([0.5] * 3)
+    moved = checked.update(rocksample.NORTH, rocksample.OBS_NONE)
+    assert (moved.x, moved.y) == (0, 4)
+    sampled = rocksample.RockBelief(2, 0, np.full(8, 0.5), model.data).update(
+        rocksample.SAMPLE, rocksample.OBS_NONE)
+    assert sampled.good[0] == 0.0
+
+
+def test_planner_beats_a_random_policy_on_rocksample_7_8():
+    problem = rocksample.make_problem(7, 8)
+    config = PlannerConfig(num_scenarios=32, depth=30, rollout_depth=10, time_per_move=None,
+                           max_trials=30)
+    planner = Planner(problem.model, config)
+    planned = [run_episode(problem, planner, w, p).discounted_return
+               for w, p in episode_generators(7, 4)]
+    randoms = []
+    for world_rng, _ in episode_generators(7, 20):
+        state, _ = problem.initial(world_rng)
+        total, scale = 0.0, 1.0
+        for _ in range(problem.max_steps):
+            action = int(world_rng.integers(problem.model.num_actions))
+            reward, _, terminal = rocksample.step(state, action, world_rng.random(),
+                                                  problem.model.data)
+            total += scale * reward
+            scale *= GAMMA
+            if terminal:
+                break
+        randoms.append(total)
+    assert np.mean(planned) > 10.0
+    assert np.mean(planned) > np.mean(randoms) + 20.0
+
+
+def test_bench_command_prints_one_json_line(capsys):
+    status = cli.main(["bench", "despot", "--problem", "tag", "--trials", "3", "--episodes", "2",
+                       "--scenarios", "20", "--max-steps", "5", "--no-progress"])
+    assert status == 0
+    line = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    for key in ("problem", "time_per_move", "episodes", "reward", "reward_se", "trials_per_s",
+                "nodes_per_s"):
+        assert key in line
+    assert line["problem"] == "tag" and line["episodes"] == 2 and line["max_trials"] == 3
+    with pytest.raises(SystemExit):
+        cli.main(["bench", "despot", "--problem", "nowhere", "--episodes", "1"])
