@@ -141,7 +141,7 @@ class TTCConfig:
     dt: float = 1.0 / 3.0
     min_ttc: float = 0.1
     max_ttc: float = 30.0
-    clearance_scale: float = 0.8
+    clearance_scale: float = 1.0
 
     def __post_init__(self):
         if not (self.horizon > 0 and self.dt > 0 and self.min_ttc > 0):

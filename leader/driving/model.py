@@ -14,7 +14,10 @@ model's own parameters, and scratch buffers. The data change every planning
 step; their dtypes and dimensions never do.
 
 Transition: the same kernels as :mod:`sim2d.world`'s step, in the same order,
-on the hypothesised intentions: preferred velocities by pursuit on each
+on the hypothesised intentions, with one cautious difference: an agent yields
+to the ego only while the ego lies ahead of it (within the yield cone, 30 deg
+by default), so an agent that crosses or merges keeps to its intention, and
+which intention it has is what decides a collision: preferred velocities by pursuit on each
 agent's path, GAMMA velocities against each other and the ego (all pairs: at
 most 20 agents), controls with noise, ``num_substeps`` substeps of the ego's
 pure pursuit and the agents' bicycles, exact box collisions after each. The
@@ -46,12 +49,12 @@ EXO_DIM = 6
 
 # Model parameters (the last data array).
 (MP_ROUTE_N, MP_DS, MP_V_MAX, MP_ACCEL, MP_COLLISION, MP_COLLISION_BASE, MP_ACTION_COST, MP_NOISE,
- MP_OBS_RES, MP_HEADWAY, MP_STANDOFF, MP_CORRIDOR, MP_NUM_SLOTS) = range(13)
-NUM_MP = 13
+ MP_OBS_RES, MP_HEADWAY, MP_STANDOFF, MP_CORRIDOR, MP_NUM_SLOTS, MP_YIELD_COS) = range(14)
+NUM_MP = 14
 
 # Data tuple positions.
 (D_ROUTE, D_CAND, D_CAND_N, D_KIND, D_VALID, D_SEES_EGO, D_EGO_RESP, D_LENGTH, D_WIDTH, D_PREF, D_TYPES, D_GP,
- D_RESP, D_SP, D_EGO_SIZE, D_MP, D_XY, D_VEL, D_HEAD, D_PREFV, D_OUT, D_CTRL, D_HIT, D_EMPTY) = range(24)
+ D_RESP, D_SP, D_EGO_SIZE, D_MP, D_XY, D_VEL, D_HEAD, D_PREFV, D_OUT, D_CTRL, D_HIT, D_EMPTY, D_SEES_NOW) = range(25)
 
 
 def state_dim(num_slots: int) -> int:
@@ -88,6 +91,7 @@ def step(state, action, rand, data):
     types, gp, resp, sp, ego_size, mp = data[D_TYPES], data[D_GP], data[D_RESP], data[D_SP], data[D_EGO_SIZE], data[D_MP]
     xy, vel, head, prefv, out, ctrl, hit, empty = (data[D_XY], data[D_VEL], data[D_HEAD], data[D_PREFV],
                                                     data[D_OUT], data[D_CTRL], data[D_HIT], data[D_EMPTY])
+    sees_now = data[D_SEES_NOW]
     n = valid.shape[0]
     ds = mp[MP_DS]
     dt = sp[world_mod.SP_DT]
@@ -110,9 +114,20 @@ def step(state, action, rand, data):
             types[kind[i], crowd_mod.TT_LOOKAHEAD], pref_speed[i])
     ev = state[E_V]
     eh = state[E_H]
-    gamma.gamma_velocities(xy, vel, head, kind, length, width, prefv, valid, sees_ego, ego_resp,
+    yield_cos = mp[MP_YIELD_COS]
+    for i in range(n):
+        # An agent yields to the ego when it sees it and the ego lies ahead of
+        # it, within the yield cone; crossing and merging agents keep to their
+        # intention (cos <= -1: every agent that sees the ego yields, as in sim2d).
+        sees_now[i] = sees_ego[i]
+        if sees_ego[i] and yield_cos > -1.0:
+            dx, dy = state[E_X] - xy[i, 0], state[E_Y] - xy[i, 1]
+            d = math.hypot(dx, dy)
+            if d > 1e-9 and (dx * math.cos(head[i]) + dy * math.sin(head[i])) < yield_cos * d:
+                sees_now[i] = False
+    gamma.gamma_velocities(xy, vel, head, kind, length, width, prefv, valid, sees_now, ego_resp,
                            state[E_X], state[E_Y], ev * math.cos(eh), ev * math.sin(eh), eh, ego_size[0],
-                           ego_size[1], gp, resp, sp[world_mod.SP_MARGIN], dt, empty, empty,
+                           ego_size[1], gp, resp, sp[world_mod.SP_MARGIN], sp[world_mod.SP_EGO_MARGIN], dt, empty, empty,
                            sp[world_mod.SP_CELL], out)
     for i in range(n):
         if not valid[i]:
@@ -185,25 +200,40 @@ def _obs_key(state, valid, res):
 
 @numba.njit(cache=True, nogil=True)
 def default_action(state, depth, rand, data):
-    """Keep to the speed limit, brake for an agent in the corridor ahead.
+    """Keep to the speed limit; brake for an agent that is, or will soon be, in the way.
 
-    Acts only on what the ego observes (positions and speeds), never on the
-    intentions, so its rollouts are lower bounds.
+    Extrapolates the ego and every agent at constant velocity over the next
+    ``MP_HEADWAY`` seconds; an agent inside the ego's corridor ahead at any of
+    those times means DEC. Acts only on what the ego observes (positions,
+    headings, speeds), never on the intentions, so its rollouts are lower bounds.
     """
     valid, mp, ego_size = data[D_VALID], data[D_MP], data[D_EGO_SIZE]
     x, y, hd, v = state[E_X], state[E_Y], state[E_H], state[E_V]
     c, s = math.cos(hd), math.sin(hd)
-    reach = ego_size[0] + mp[MP_STANDOFF] + mp[MP_HEADWAY] * v
+    reach = 0.5 * ego_size[0] + mp[MP_STANDOFF]
+    half = mp[MP_CORRIDOR]
+    horizon = mp[MP_HEADWAY]
     blocked = False
     for i in range(valid.shape[0]):
         if not valid[i]:
             continue
         b = EGO_DIM + i * EXO_DIM
         dx, dy = state[b + A_X] - x, state[b + A_Y] - y
-        ahead = c * dx + s * dy
-        side = -s * dx + c * dy
-        if 0.0 < ahead < reach and abs(side) < mp[MP_CORRIDOR]:
-            blocked = True
+        if dx * dx + dy * dy > 2500.0:
+            continue
+        av = state[b + A_V]
+        rvx = av * math.cos(state[b + A_H]) - v * c
+        rvy = av * math.sin(state[b + A_H]) - v * s
+        tau = 0.0
+        while tau <= horizon + 1e-9:
+            px, py = dx + rvx * tau, dy + rvy * tau
+            ahead = c * px + s * py
+            side = -s * px + c * py
+            if -0.5 * ego_size[0] < ahead < reach + v * 0.5 and abs(side) < half:
+                blocked = True
+                break
+            tau += 0.5
+        if blocked:
             break
     if blocked:
         return DEC if v > 0.05 else CUR
@@ -231,12 +261,31 @@ def upper_bound(state, depth, discount, data):
 # ---------------------------------------------------------------- data
 def model_params(route_n: int, ds: float, v_max: float, *, accel: float = 3.0, collision: float = 20.0,
                  collision_base: float = 0.5, action_cost: float = 0.1, noise: bool = True, obs_res: float = 1.0,
-                 headway: float = 1.5, standoff: float = 3.0, corridor: float = 2.2, num_slots: int = 20) -> np.ndarray:
+                 headway: float = 3.0, standoff: float = 3.0, corridor: float = 2.0, num_slots: int = 20,
+                 yield_cone_deg: float | None = 30.0) -> np.ndarray:
+    """The model's parameters.
+
+    Args:
+        route_n: vertices of the reference path.
+        ds: vertex spacing of all paths [m].
+        v_max: the ego's speed limit [m/s].
+        accel: size of ACC and DEC [m/s^2].
+        collision, collision_base: the collision penalty is ``collision * (v^2 + collision_base)``.
+        action_cost: the cost of ACC or DEC.
+        noise: draw the transition noise.
+        obs_res: grid of the discretised observation [m].
+        headway, standoff, corridor: the default policy's look-ahead [s], gap [m]
+            and half width of the ego's corridor [m].
+        num_slots: exo slots N.
+        yield_cone_deg: agents yield to the ego only when it lies within this
+            angle of their heading [deg]; None: always (as in sim2d).
+    """
     mp = np.zeros(NUM_MP)
+    cone = -2.0 if yield_cone_deg is None else math.cos(math.radians(yield_cone_deg))
     mp[[MP_ROUTE_N, MP_DS, MP_V_MAX, MP_ACCEL, MP_COLLISION, MP_COLLISION_BASE, MP_ACTION_COST, MP_NOISE, MP_OBS_RES,
-        MP_HEADWAY, MP_STANDOFF, MP_CORRIDOR, MP_NUM_SLOTS]] = (
+        MP_HEADWAY, MP_STANDOFF, MP_CORRIDOR, MP_NUM_SLOTS, MP_YIELD_COS]] = (
         route_n, ds, v_max, accel, collision, collision_base, action_cost, 1.0 if noise else 0.0, obs_res,
-        headway, standoff, corridor, num_slots)
+        headway, standoff, corridor, num_slots, cone)
     return mp
 
 
@@ -257,7 +306,7 @@ def empty_data(num_slots: int, num_intentions: int, path_points: int, route_poin
         np.zeros((3, crowd_mod.NUM_TT)),               # D_TYPES
         np.zeros((3, gamma.NUM_PARAMS)),               # D_GP
         np.zeros((3, 3)),                              # D_RESP
-        np.zeros(10),                                  # D_SP
+        np.zeros(world_mod.SP_EGO_MARGIN + 1),         # D_SP
         np.zeros(2),                                   # D_EGO_SIZE
         np.zeros(NUM_MP),                              # D_MP
         np.zeros((n, 2)),                              # D_XY (scratch)
@@ -268,4 +317,5 @@ def empty_data(num_slots: int, num_intentions: int, path_points: int, route_poin
         np.zeros((n, 2)),                              # D_CTRL
         np.zeros(n, np.bool_),                         # D_HIT
         np.zeros(0, np.int64),                         # D_EMPTY
+        np.zeros(n, np.bool_),                         # D_SEES_NOW (scratch)
     ]

@@ -45,14 +45,19 @@ class DrivingPlanner:
         num_slots: exo-agent slots in the observation (N).
         noise: model the transition noise (off only for tests that compare
             the model with the simulator step by step).
+        yield_cone_deg: agents yield to the ego only when it lies within this
+            angle of their heading (see :mod:`leader.driving.model`); None:
+            always, as in the simulator.
     """
 
-    def __init__(self, sim, config: PlannerConfig = LEADER_PLANNER, num_slots: int = 20, noise: bool = True):
+    def __init__(self, sim, config: PlannerConfig = LEADER_PLANNER, num_slots: int = 20, noise: bool = True,
+                 yield_cone_deg: float | None = 30.0):
         c = sim.config
         self.sim = sim
         self.config = config
         self.num_slots = num_slots
         self.noise = noise
+        self.yield_cone_deg = yield_cone_deg
         self.model = make_model(num_slots, c.max_candidates, c.path_points)
         self.planner = Planner(self.model, config)
         self._data = dm.empty_data(num_slots, c.max_candidates, c.path_points, 8)
@@ -89,7 +94,8 @@ class DrivingPlanner:
         d[dm.D_WIDTH] = obs.exo_width.astype(np.float64)
         # The agents' preferred speeds are hidden: the model assumes each type's mean.
         d[dm.D_PREF] = self.sim.types[np.clip(obs.exo_type, 0, 2), crowd_mod.TT_PREF_SPEED].astype(np.float64)
-        d[dm.D_MP] = dm.model_params(len(obs.ego_path), c.ds, c.ego_v_max, noise=self.noise, num_slots=n)
+        d[dm.D_MP] = dm.model_params(len(obs.ego_path), c.ds, c.ego_v_max, noise=self.noise, num_slots=n,
+                                         yield_cone_deg=self.yield_cone_deg)
         return tuple(d)
 
     def start_states(self, obs: DrivingObs, belief: np.ndarray, q: np.ndarray,

@@ -1,0 +1,172 @@
+"""The driving POMDP, planner and closed loop: behaviour on constructed and real scenes."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from leader.attention import BeliefAttention, TTCAttention, UniformAttention
+from leader.driving import model as dm
+from leader.driving.loop import DriveConfig, Episode
+from leader.driving.observe import observe
+from leader.driving.planner import LEADER_PLANNER, DrivingPlanner
+from obs_factory import line
+from sim2d import world as world_mod
+from sim2d.scene import project_scene
+
+N, M, P = 20, 6, 64
+
+
+@pytest.fixture(scope="module")
+def straight_sim():
+    scene = project_scene("straight")
+    return world_mod.Simulator(scene.lane_graph(), world_mod.SimConfig(), {"num_cars": 0, "num_bikes": 0,
+                                                                          "num_pedestrians": 0})
+
+
+@pytest.fixture(scope="module")
+def planner(straight_sim):
+    cfg = dataclasses.replace(LEADER_PLANNER, time_per_move=None, max_trials=300)
+    return DrivingPlanner(straight_sim, cfg, num_slots=N)
+
+
+def crossing_obs(ego_speed=6.0):
+    """The ego heads +x at its speed limit, 6 m/s, on a straight path. One car
+    10 m ahead and 5.5 m to the left, facing south at 4 m/s: its likely
+    intention turns away to the north, its unlikely one ("cut") crosses the
+    ego's path at once. Only braking now avoids a collision on "cut"."""
+    from leader.observation import DrivingObs
+
+    paths = np.zeros((N, M, P, 2))
+    num = np.ones((N, M), np.int64)
+    valid = np.zeros((N, M), bool)
+    start = np.array([10.0, 5.5])
+    away = np.vstack([line(start, (10.0 - 8.0, 5.5 + 8.0), 12)[:-1], line((2.0, 13.5), (2.0, 62.5), 50)])
+    cut = line(start, (10.0, -54.5), 61)
+    for k, pts in enumerate((away, cut)):
+        paths[0, k, :61] = pts
+        paths[0, k, 61:] = pts[-1]
+        num[0, k] = 61
+        valid[0, k] = True
+    exo_valid = np.zeros(N, bool)
+    exo_valid[0] = True
+    heading = np.zeros(N)
+    heading[0] = -np.pi / 2  # facing south, towards the ego's path
+    xy = np.zeros((N, 2))
+    xy[0] = start
+    speed = np.zeros(N)
+    speed[0] = 4.0
+    return DrivingObs(
+        ego_xy=np.zeros(2), ego_heading=0.0, ego_speed=ego_speed, ego_length=4.5, ego_width=1.8,
+        ego_path=line((0, 0), (150, 0), 151), ego_s=0.0, exo_valid=exo_valid,
+        exo_id=np.where(exo_valid, 7, -1), exo_xy=xy, exo_heading=heading, exo_speed=speed,
+        exo_length=np.full(N, 4.5), exo_width=np.full(N, 1.8), exo_type=np.zeros(N, np.int64),
+        paths=paths, path_num_points=num, path_valid=valid, path_s=np.zeros((N, M)),
+        path_version=np.zeros(N, np.int64))
+
+
+def test_attention_on_the_unlikely_cut_in_makes_the_planner_brake(planner):
+    """K = 5 scenarios drawn from the belief rarely hold the 3 % cut-in; drawn
+    from TTC attention they mostly do, and their weights keep the estimate honest."""
+    obs = crossing_obs()
+    b = np.zeros((N, M))
+    b[0, :2] = (0.97, 0.03)
+    brakes = {}
+    for name, att in (("belief", BeliefAttention()), ("ttc", TTCAttention())):
+        q = att(b, obs)
+        brakes[name] = sum(planner.plan(obs, b, q, np.random.default_rng(seed)).action == dm.DEC
+                           for seed in range(6))
+    assert brakes["ttc"] >= 4
+    assert brakes["belief"] <= 2
+
+
+def test_same_seed_same_decision(planner):
+    obs = crossing_obs()
+    b = np.zeros((N, M))
+    b[0, :2] = (0.5, 0.5)
+    q = UniformAttention()(b, obs)
+    r1 = planner.plan(obs, b, q, np.random.default_rng(11))
+    r2 = planner.plan(obs, b, q, np.random.default_rng(11))
+    assert (r1.action, r1.value, r1.nodes) == (r2.action, r2.value, r2.nodes)
+
+
+def test_importance_weights_are_p_over_q(planner):
+    obs = crossing_obs()
+    b = np.zeros((N, M))
+    b[0, :2] = (0.9, 0.1)
+    q = np.zeros((N, M))
+    q[0, :2] = (0.2, 0.8)
+    states, w = planner.start_states(obs, b, q, np.random.default_rng(0))
+    theta = states[:, dm.EGO_DIM + dm.A_INTENT].astype(int)
+    qq = (1 - 1e-3) * q[0, :2] + 1e-3 * 0.5
+    ratio = b[0, theta] / qq[theta]
+    np.testing.assert_allclose(w, ratio / ratio.sum())
+
+
+def test_empty_road_reaches_and_holds_the_speed_limit():
+    scene = project_scene("straight")
+    cfg = DriveConfig(max_steps=60).with_trials(60)
+    ep = Episode(scene, scene.route(0), UniformAttention(), cfg, seed=0,
+                 crowd={"num_cars": 0, "num_bikes": 0, "num_pedestrians": 0})
+    m = ep.run()
+    actions = [r.action for r in ep.records]
+    speeds = np.array([r.speed for r in ep.records])
+    v_max = cfg.sim.ego_v_max
+    assert dm.DEC not in actions
+    assert m.collisions == 0
+    reached = int(np.argmax(speeds >= v_max - 1e-6))
+    assert speeds[reached] >= v_max - 1e-6 and reached <= 10
+    assert np.all(speeds[reached:] >= v_max - 1e-6)
+
+
+def test_model_and_simulator_agree_step_for_step():
+    """With the true intentions and no noise, one model step is one world step."""
+    scene = project_scene("magic")
+    route = scene.route(0, "train")
+    quiet = dataclasses.replace(world_mod.SimConfig(), sigma_accel=(0.0, 0.0, 0.0), sigma_steer=(0.0, 0.0, 0.0))
+    sim = world_mod.Simulator(scene.lane_graph(), quiet, {"num_cars": 12, "num_bikes": 4, "num_pedestrians": 2})
+    streams = world_mod.make_streams(5)
+    state = sim.reset(scene.route_path(route), streams)
+    planner = DrivingPlanner(sim, dataclasses.replace(LEADER_PLANNER, time_per_move=None, max_trials=10),
+                             num_slots=N, noise=False, yield_cone_deg=None)
+    compared = 0
+    for t in range(12):
+        obs = observe(state, quiet.ds, N)
+        slots = np.flatnonzero(obs.exo_valid)
+        assert len(slots) == state.exo.valid.sum()  # everyone is observed
+        row = np.zeros(dm.state_dim(N))
+        row[dm.E_X], row[dm.E_Y] = obs.ego_xy
+        row[dm.E_H], row[dm.E_V], row[dm.E_S] = obs.ego_heading, obs.ego_speed, obs.ego_s
+        row[dm.E_STEER] = state.ego[world_mod.EGO_STEER]
+        index = {int(a): i for i, a in enumerate(state.exo.agent_id) if state.exo.valid[i]}
+        for i in slots:
+            j = index[int(obs.exo_id[i])]
+            b = dm.EGO_DIM + i * dm.EXO_DIM
+            row[b + dm.A_X], row[b + dm.A_Y] = obs.exo_xy[i]
+            row[b + dm.A_H], row[b + dm.A_V] = obs.exo_heading[i], obs.exo_speed[i]
+            row[b + dm.A_INTENT] = state.exo.intent[j]
+            row[b + dm.A_S] = state.exo.progress[j]
+        data = list(planner.model_data(obs))
+        data[dm.D_PREF] = np.array([state.exo.pref_speed[index[int(obs.exo_id[i])]] if obs.exo_valid[i] else 0.0
+                                    for i in range(N)])
+        data[dm.D_SEES_EGO] = np.array([bool(state.exo.sees_ego[index[int(obs.exo_id[i])]]) if obs.exo_valid[i]
+                                        else True for i in range(N)])
+        data[dm.D_EGO_RESP] = np.array([state.exo.ego_resp[index[int(obs.exo_id[i])]] if obs.exo_valid[i] else 1.0
+                                        for i in range(N)])
+        action = (dm.ACC, dm.CUR, dm.DEC)[t % 3]
+        dm.step(row, action, 0.25, tuple(data))
+        sim.step_inplace(state, {dm.ACC: 3.0, dm.CUR: 0.0, dm.DEC: -3.0}[action], streams)
+        np.testing.assert_allclose(row[[dm.E_X, dm.E_Y, dm.E_H, dm.E_V]], state.ego[:4], atol=1e-9)
+        for i in slots:
+            aid = int(obs.exo_id[i])
+            j = np.flatnonzero((state.exo.agent_id == aid) & state.exo.valid)
+            if len(j) == 0:
+                continue  # removed by the crowd manager after moving
+            b = dm.EGO_DIM + i * dm.EXO_DIM
+            np.testing.assert_allclose(row[b + dm.A_X: b + dm.A_V + 1],
+                                       [*state.exo.xy[j[0]], state.exo.heading[j[0]], state.exo.speed[j[0]]],
+                                       atol=1e-9)
+            compared += 1
+    assert compared > 50
