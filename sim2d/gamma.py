@@ -511,7 +511,7 @@ def orca_lines_np(p, v, others, radius, tau, dt, share):
                 u = (r / tau - np.linalg.norm(w)) * uw
             else:
                 leg = np.sqrt(dist2 - r * r)
-                if np.cross(rel_p, w) > 0:
+                if rel_p[0] * w[1] - rel_p[1] * w[0] > 0:
                     d = np.array([rel_p[0] * leg - rel_p[1] * r, rel_p[0] * r + rel_p[1] * leg]) / dist2
                 else:
                     d = -np.array([rel_p[0] * leg + rel_p[1] * r, -rel_p[0] * r + rel_p[1] * leg]) / dist2
