@@ -186,8 +186,6 @@ def _gather_lanes(chain, num_chain, s0, lead_x, lead_y, points, arc, lane_start,
                 q, acc = _push(scratch, q, acc, points[v, 0], points[v, 1])
         if acc >= max_len:
             break
-    for k in range(pieces, row_lane.shape[0]):
-        row_lane[k] = -2
     return q
 
 
@@ -245,6 +243,15 @@ def _in(arr, m, v):
 
 
 @numba.njit(cache=True, nogil=True)
+def _clear_pieces(out_lane, out_arc, out_s, out_dir):
+    # Unused pieces read the same whatever the buffers held before: runs stay bit-identical.
+    out_lane[:] = -2
+    out_arc[:] = 0.0
+    out_s[:] = 0.0
+    out_dir[:] = 1.0
+
+
+@numba.njit(cache=True, nogil=True)
 def _turn(points, n):
     h0 = math.atan2(points[1, 1] - points[0, 1], points[1, 0] - points[0, 0])
     h1 = math.atan2(points[n - 1, 1] - points[n - 2, 1], points[n - 1, 0] - points[n - 2, 0])
@@ -260,6 +267,7 @@ def vehicle_candidates(lane, s, points, arc, lane_start, lane_len, is_junction, 
     kmax = out_lane.shape[1]
     done = np.zeros((max_paths, K_MAX), dtype=np.int64)
     done_len = np.zeros(max_paths, dtype=np.int64)
+    _clear_pieces(out_lane, out_arc, out_s, out_dir)
     m = 0
     num_keep = _branches(lane, s, length, max_paths, lane_len, succ_start, succ, done, done_len)
     for b in range(num_keep):
@@ -301,8 +309,10 @@ def vehicle_candidates(lane, s, points, arc, lane_start, lane_len, is_junction, 
     for k in range(m, max_paths):
         out_n[k] = 0
         out_kind[k] = -1
-        for j in range(kmax):
-            out_lane[k, j] = -2
+        out_lane[k] = -2
+        out_arc[k] = 0.0
+        out_s[k] = 0.0
+        out_dir[k] = 1.0
     for k in range(max_paths):
         for j in range(out_n[k], cap):
             out_points[k, j, 0] = math.nan
@@ -368,9 +378,7 @@ def pedestrian_candidates(w, s, direction, sw_points, sw_start, cross_t, cross_w
     max_paths = out_points.shape[0]
     cap = out_points.shape[1]
     kmax = out_lane.shape[1]
-    for k in range(max_paths):
-        for j in range(kmax):
-            out_lane[k, j] = -2
+    _clear_pieces(out_lane, out_arc, out_s, out_dir)
     m = 0
     q, acc, _ = _gather_walk(w, s, direction, sw_points, sw_start, ds, length + ds, scratch, 0, 0.0,
                              out_lane[0], out_arc[0], out_s[0], out_dir[0], 0)
@@ -409,8 +417,10 @@ def pedestrian_candidates(w, s, direction, sw_points, sw_start, cross_t, cross_w
     for k in range(m, max_paths):
         out_n[k] = 0
         out_kind[k] = -1
-        for j in range(kmax):
-            out_lane[k, j] = -2
+        out_lane[k] = -2
+        out_arc[k] = 0.0
+        out_s[k] = 0.0
+        out_dir[k] = 1.0
     for k in range(max_paths):
         for j in range(out_n[k], cap):
             out_points[k, j, 0] = math.nan

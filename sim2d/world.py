@@ -220,7 +220,13 @@ class WorldState(NamedTuple):
 
     @property
     def route_length(self) -> float:
-        return float((self.route_n - 1) * (self.route[1] - self.route[0]).dot(self.route[1] - self.route[0]) ** 0.5)
+        """Length of the ego's route [m] (its vertices are ``ds`` apart along the source)."""
+        return float(np.hypot(*np.diff(self.route[:self.route_n], axis=0).T).sum())
+
+    @property
+    def ego_remaining(self) -> float:
+        """Route left ahead of the ego [m]; past the end the ego drives straight on, off its route."""
+        return self.route_length - float(self.ego[EGO_PROGRESS])
 
 
 class MapArrays(NamedTuple):
