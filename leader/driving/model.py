@@ -26,6 +26,12 @@ stream seeded by its bits), so a step is deterministic given it.
 
 Reward (paper, appendix C): ``-20 (v^2 + 0.5)`` on collision, and the
 scenario ends; ``-0.1`` for ACC or DEC; ``(v - v_max) / v_max`` every step.
+One addition in the planner's model only: a collision also charges the value
+of standing still for ever, ``1 / (1 - gamma)`` (``MP_TERMINAL``). A terminal
+state drops the speed term of all later steps, so without it nudging a
+stopped car at walking pace (-20 (0.5^2 + 0.5) = -15) beats waiting behind
+it (about -1 per step, -20 discounted). The world's reward, which the metrics
+sum, is the paper's.
 """
 
 from __future__ import annotations
@@ -49,8 +55,8 @@ EXO_DIM = 6
 
 # Model parameters (the last data array).
 (MP_ROUTE_N, MP_DS, MP_V_MAX, MP_ACCEL, MP_COLLISION, MP_COLLISION_BASE, MP_ACTION_COST, MP_NOISE,
- MP_OBS_RES, MP_HEADWAY, MP_STANDOFF, MP_CORRIDOR, MP_NUM_SLOTS, MP_YIELD_COS) = range(14)
-NUM_MP = 14
+ MP_OBS_RES, MP_HEADWAY, MP_STANDOFF, MP_CORRIDOR, MP_NUM_SLOTS, MP_YIELD_COS, MP_TERMINAL) = range(15)
+NUM_MP = 15
 
 # Data tuple positions.
 (D_ROUTE, D_CAND, D_CAND_N, D_KIND, D_VALID, D_SEES_EGO, D_EGO_RESP, D_LENGTH, D_WIDTH, D_PREF, D_TYPES, D_GP,
@@ -178,7 +184,7 @@ def step(state, action, rand, data):
         reward -= mp[MP_ACTION_COST]
     if collided:
         state[E_DONE] = 1.0
-        reward -= mp[MP_COLLISION] * (v * v + mp[MP_COLLISION_BASE])
+        reward -= mp[MP_COLLISION] * (v * v + mp[MP_COLLISION_BASE]) + mp[MP_TERMINAL]
     return reward, _obs_key(state, valid, mp[MP_OBS_RES]), collided
 
 
@@ -262,7 +268,7 @@ def upper_bound(state, depth, discount, data):
 def model_params(route_n: int, ds: float, v_max: float, *, accel: float = 3.0, collision: float = 20.0,
                  collision_base: float = 0.5, action_cost: float = 0.1, noise: bool = True, obs_res: float = 1.0,
                  headway: float = 3.0, standoff: float = 3.0, corridor: float = 2.0, num_slots: int = 20,
-                 yield_cone_deg: float | None = 30.0) -> np.ndarray:
+                 yield_cone_deg: float | None = 30.0, discount: float = 0.95) -> np.ndarray:
     """The model's parameters.
 
     Args:
@@ -279,6 +285,7 @@ def model_params(route_n: int, ds: float, v_max: float, *, accel: float = 3.0, c
         num_slots: exo slots N.
         yield_cone_deg: agents yield to the ego only when it lies within this
             angle of their heading [deg]; None: always (as in sim2d).
+        discount: the planner's discount (sets the terminal value of a collision).
     """
     mp = np.zeros(NUM_MP)
     cone = -2.0 if yield_cone_deg is None else math.cos(math.radians(yield_cone_deg))
@@ -286,6 +293,7 @@ def model_params(route_n: int, ds: float, v_max: float, *, accel: float = 3.0, c
         MP_HEADWAY, MP_STANDOFF, MP_CORRIDOR, MP_NUM_SLOTS, MP_YIELD_COS]] = (
         route_n, ds, v_max, accel, collision, collision_base, action_cost, 1.0 if noise else 0.0, obs_res,
         headway, standoff, corridor, num_slots, cone)
+    mp[MP_TERMINAL] = 1.0 / (1.0 - discount)
     return mp
 
 

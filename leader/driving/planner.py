@@ -15,7 +15,6 @@ from leader.despot.model import Model
 from leader.despot.search import Planner, SearchResult
 from leader.driving import model as dm
 from leader.observation import DrivingObs
-from sim2d import crowd as crowd_mod
 
 # The reference LEADER planner: 5 scenarios, depth 12, discount 0.95, 20-step
 # rollouts, 0.3 s per decision at 3 Hz.
@@ -92,10 +91,11 @@ class DrivingPlanner:
         d[dm.D_VALID] = (obs.exo_valid & obs.path_valid.any(axis=1)).astype(np.bool_)
         d[dm.D_LENGTH] = obs.exo_length.astype(np.float64)
         d[dm.D_WIDTH] = obs.exo_width.astype(np.float64)
-        # The agents' preferred speeds are hidden: the model assumes each type's mean.
-        d[dm.D_PREF] = self.sim.types[np.clip(obs.exo_type, 0, 2), crowd_mod.TT_PREF_SPEED].astype(np.float64)
+        # The agents' preferred speeds are hidden: the model assumes each keeps
+        # the speed it has (so a stopped car stays stopped).
+        d[dm.D_PREF] = np.maximum(obs.exo_speed, 0.0).astype(np.float64)
         d[dm.D_MP] = dm.model_params(len(obs.ego_path), c.ds, c.ego_v_max, noise=self.noise, num_slots=n,
-                                         yield_cone_deg=self.yield_cone_deg)
+                                         yield_cone_deg=self.yield_cone_deg, discount=self.config.discount)
         return tuple(d)
 
     def start_states(self, obs: DrivingObs, belief: np.ndarray, q: np.ndarray,

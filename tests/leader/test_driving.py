@@ -170,3 +170,41 @@ def test_model_and_simulator_agree_step_for_step():
                                        atol=1e-9)
             compared += 1
     assert compared > 50
+
+
+def test_stops_behind_a_stopped_car():
+    scene = project_scene("straight")
+    route = scene.route(0)
+    crowd = {"num_cars": 1, "num_bikes": 0, "num_pedestrians": 0, "stuck_time": 1e6}
+    ep = Episode(scene, route, UniformAttention(), DriveConfig(max_steps=60).with_trials(100), seed=0, crowd=crowd)
+    st = ep.state
+    exo = st.exo
+    i = int(np.flatnonzero(exo.valid)[0])
+    s_car = 40.0
+    k = int(s_car / ep.config.sim.ds)
+    p = exo.cand_points.shape[2]
+    exo.cand_points[i] = np.nan
+    exo.cand_n[i] = 0
+    exo.cand_points[i, 0] = st.route[k:k + p]
+    exo.cand_n[i, 0] = p
+    exo.cand_prob[i] = 0.0
+    exo.cand_prob[i, 0] = 1.0
+    exo.cand_version[i] += 1
+    exo.intent[i] = 0
+    exo.progress[i] = 0.0
+    exo.xy[i] = st.route[k]
+    d = st.route[k + 1] - st.route[k]
+    exo.heading[i] = np.arctan2(d[1], d[0])
+    exo.speed[i] = 0.0
+    exo.pref_speed[i] = 0.0
+    m = ep.run()
+    assert m.collisions == 0
+    assert ep.records[-1].speed < 0.3
+    from sim2d import collision
+
+    e = st.ego
+    gap = collision.box_separation(e[world_mod.EGO_X], e[world_mod.EGO_Y], e[world_mod.EGO_HEADING],
+                                   e[world_mod.EGO_LENGTH], e[world_mod.EGO_WIDTH], exo.xy[i, 0], exo.xy[i, 1],
+                                   exo.heading[i], exo.length[i], exo.width[i])
+    assert 0.0 < gap < 12.0  # behind it, not in it
+    assert any(r.action == dm.DEC for r in ep.records)
