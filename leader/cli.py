@@ -7,7 +7,7 @@ import importlib
 import sys
 
 # Subcommand modules in leader/commands/, in the order ``leader --help`` lists them.
-COMMANDS = ("maps", "bench")
+COMMANDS = ("maps", "drive", "bench")
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -208,3 +208,32 @@ def test_stops_behind_a_stopped_car():
                                    exo.heading[i], exo.length[i], exo.width[i])
     assert 0.0 < gap < 12.0  # behind it, not in it
     assert any(r.action == dm.DEC for r in ep.records)
+
+
+def test_belief_converges_once_an_agent_commits_to_a_branch():
+    scene = project_scene("magic")
+    route = scene.route(1, "train")
+    ep = Episode(scene, route, UniformAttention(), DriveConfig(max_steps=45).with_trials(30), seed=2)
+    hits = total = 0
+    while not ep.done:
+        exo = ep.state.exo
+        intent = {int(a): int(k) for a, k, v in zip(exo.agent_id, exo.intent, exo.valid) if v}
+        rec = ep.step()
+        z = rec.obs
+        for i in np.flatnonzero(z.exo_valid):
+            aid = int(z.exo_id[i])
+            k = intent[aid]
+            others = [j for j in np.flatnonzero(z.path_valid[i]) if j != k]
+            if not others or z.exo_speed[i] < 1.0:
+                continue
+            # committed: 4 m further on, the true path is 2 m or more from every other
+            def at(j):
+                n = z.path_num_points[i, j]
+                s = min(z.path_s[i, j] + 4.0, n - 1.0)
+                return z.paths[i, j, int(round(s))]
+            if min(np.hypot(*(at(k) - at(j))) for j in others) < 2.0:
+                continue
+            total += 1
+            hits += rec.belief[i, k] > 0.8
+    assert total >= 20, total
+    assert hits >= 0.8 * total, (hits, total)

@@ -1,0 +1,72 @@
+"""``leader drive``: one closed-loop episode, headless, with a progress bar and its metrics."""
+
+from __future__ import annotations
+
+import json
+import sys
+
+from sim2d.errors import MapError
+
+
+def register(subparsers) -> None:
+    p = subparsers.add_parser("drive", help="drive one episode headless and print its metrics")
+    p.add_argument("--map", default="magic", help="project scene name (maps/NAME.toml) or a scene file path")
+    p.add_argument("--route", default="0", help="route index or name (index counts within --split)")
+    p.add_argument("--split", choices=("train", "test"), default="train", help="which routes --route counts in")
+    p.add_argument("--planner", default="uniform", choices=("uniform", "ttc", "belief", "leader"),
+                   help="attention: DESPOT-Uniform, DESPOT-TTC, q = b, or the learned LEADER")
+    p.add_argument("--seed", type=int, default=1, help="episode seed")
+    budget = p.add_mutually_exclusive_group()
+    budget.add_argument("--time", type=float, default=None, help="planning time per decision [s] (default 0.3)")
+    budget.add_argument("--trials", type=int, default=None, help="fixed trial budget per decision instead")
+    p.add_argument("--steps", type=int, default=None, help="episode length cap in decisions (default 240)")
+    p.add_argument("--checkpoint", default=None, help="LEADER checkpoint (default: the shipped one)")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.set_defaults(func=run)
+
+
+def load_scene_arg(name: str):
+    from pathlib import Path
+
+    from sim2d.scene import load_scene, project_scene
+
+    return load_scene(name) if name.endswith(".toml") or Path(name).is_file() else project_scene(name)
+
+
+def run(args) -> int:
+    import dataclasses
+
+    from tqdm import tqdm
+
+    from leader.driving.loop import DriveConfig, Episode, make_attention
+
+    try:
+        scene = load_scene_arg(args.map)
+        key = int(args.route) if args.route.isdigit() else args.route
+        route = scene.route(key, args.split if isinstance(key, int) else None)
+    except MapError as exc:
+        print(f"leader drive: {exc}", file=sys.stderr)
+        return 2
+    config = DriveConfig()
+    if args.steps is not None:
+        config = dataclasses.replace(config, max_steps=args.steps)
+    if args.trials is not None:
+        config = config.with_trials(args.trials)
+    elif args.time is not None:
+        config = config.with_time(args.time)
+    attention = make_attention(args.planner, seed=args.seed, checkpoint=args.checkpoint)
+    episode = Episode(scene, route, attention, config, seed=args.seed)
+    bar = tqdm(total=config.max_steps, disable=args.no_progress, desc=f"{scene.name}/{route.name} {args.planner}",
+               file=sys.stderr)
+
+    def tick(rec):
+        bar.update(1)
+        bar.set_postfix(v=f"{rec.speed:.1f}", col=sum(r.collisions for r in episode.records))
+
+    metrics = episode.run(tick)
+    bar.close()
+    out = dict(map=scene.name, route=route.name, planner=args.planner, seed=args.seed, **metrics.to_dict())
+    for k, v in metrics.to_dict().items():
+        print(f"{k:>26}: {v:.4g}" if isinstance(v, float) else f"{k:>26}: {v}")
+    print(json.dumps(out))
+    return 0
