@@ -17,7 +17,10 @@ def build_parser() -> argparse.ArgumentParser:
     )
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
     for name in COMMANDS:
-        importlib.import_module(f"leader.commands.{name}").register(sub)
+        # A subcommand whose module is not part of this checkout is not offered;
+        # one that is present but broken fails loudly here.
+        if importlib.util.find_spec(f"leader.commands.{name}") is not None:
+            importlib.import_module(f"leader.commands.{name}").register(sub)
     return parser
 
 
