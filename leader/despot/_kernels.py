@@ -12,7 +12,7 @@ rows ``k`` of the random tables ``rand`` and ``prand`` (K, depth + rollout_depth
 choice there. A node's states are not stored: expanding a node replays its
 scenarios from the root along the node's action path, which costs depth steps
 per scenario against the rollouts' num_actions * rollout_depth, and keeps the
-tree's memory at one int64 per scenario per node.
+tree's memory at one int32 per scenario per node.
 """
 
 import numba as nb

@@ -48,7 +48,7 @@ class PlannerConfig:
     belief_capacity: int = 1 << 14
     """Belief nodes preallocated; the tree doubles it when full."""
 
-    max_belief_nodes: int = 1 << 22
+    max_belief_nodes: int = 1 << 21
     """Hard cap on belief nodes; at the cap the search stops and answers."""
 
     def __post_init__(self) -> None:

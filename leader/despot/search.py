@@ -152,9 +152,7 @@ class Planner:
         rand = rng.random((states.shape[0], columns))
         prand = rng.random((states.shape[0], columns))
         tree = self.tree
-        if tree.scen.shape[0] < states.shape[0]:
-            tree.counts[tree_mod.C_NEED_SCEN] = states.shape[0]
-            tree.reserve(cfg.max_belief_nodes)
+        tree.reserve_scenarios(states.shape[0])
         k = self.kernels
         discount, xi, lam = float(cfg.discount), float(cfg.xi), float(cfg.regularization)
         k._init_root(tree.b_int, tree.b_float, tree.scen, tree.counts, states, weights, rand,

@@ -74,7 +74,7 @@ class Tree:
         action_capacity = max(belief_capacity, num_actions)
         self.q_int = np.full((action_capacity, NUM_Q_INT), -1, np.int64)
         self.q_float = np.zeros((action_capacity, NUM_Q_FLOAT), np.float64)
-        self.scen = np.full(max(belief_capacity, num_scenarios), -1, np.int64)
+        self.scen = np.full(max(belief_capacity, num_scenarios), -1, np.int32)
         self.counts = np.zeros(NUM_COUNTS, np.int64)
 
     @property
@@ -88,6 +88,11 @@ class Tree:
     def reset(self) -> None:
         """Forget all nodes, keep the memory."""
         self.counts[:] = 0
+
+    def reserve_scenarios(self, num_scenarios: int) -> None:
+        """Make the scenario pool hold at least a root of ``num_scenarios``."""
+        if self.scen.shape[0] < num_scenarios:
+            self.scen = _grown(self.scen, num_scenarios, -1)
 
     def reserve(self, max_belief: int) -> bool:
         """Grow every table short of what ``counts`` says is needed.

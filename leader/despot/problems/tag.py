@@ -158,11 +158,8 @@ def _advance_belief(state, robot, action, new_robot, seen, in_cells, in_prob):
     total = 0.0
     for c in range(NUM_CELLS):
         mass = 0.0
-        for j in range(sources.shape[1]):
-            p = probs[c, j]
-            if p == 0.0:
-                break
-            mass += p * state[cur + sources[c, j]]
+        for j in range(sources.shape[1]):  # padded with zero probabilities: no branch
+            mass += probs[c, j] * state[cur + sources[c, j]]
         state[nxt + c] = mass
         total += mass
     total -= state[nxt + new_robot]
