@@ -2,8 +2,8 @@
 
 Only what the ego can observe crosses over: poses, speeds, bodies, types and
 each agent's candidate paths (from the map), never the true intention, the
-preferred speed or attentiveness. Slots are filled nearest first (ties by
-agent id), so the same world gives the same slots.
+preferred speed or attentiveness. Slots are sim2d's: nearest first, ties by
+agent id, so the same world gives the same slots.
 """
 
 from __future__ import annotations
@@ -12,6 +12,7 @@ import numba
 import numpy as np
 
 from leader.observation import DrivingObs
+from sim2d import observe as sim_observe
 from sim2d import paths
 from sim2d import world as world_mod
 
@@ -29,37 +30,26 @@ def _progress_on(cand, cand_n, xy, ds, out):
                 out[i, k] = 0.0
 
 
-def nearest_slots(state: world_mod.WorldState, num_slots: int) -> np.ndarray:
-    """Indices of the ``num_slots`` nearest valid agents, nearest first (-1 pads)."""
-    exo = state.exo
-    idx = np.flatnonzero(exo.valid)
-    d = np.hypot(exo.xy[idx, 0] - state.ego[world_mod.EGO_X], exo.xy[idx, 1] - state.ego[world_mod.EGO_Y])
-    order = idx[np.lexsort((exo.agent_id[idx], d))][:num_slots]
-    out = np.full(num_slots, -1, dtype=np.int64)
-    out[: len(order)] = order
-    return out
-
-
 def observe(state: world_mod.WorldState, ds: float, num_slots: int = 20) -> DrivingObs:
-    """The observation z of ``state`` with ``num_slots`` agent slots."""
-    exo = state.exo
-    slots = nearest_slots(state, num_slots)
-    used = slots >= 0
-    take = np.where(used, slots, 0)
-    m, p = exo.cand_points.shape[1], exo.cand_points.shape[2]
-    cand = exo.cand_points[take].copy()
-    cand_n = np.where(used[:, None], exo.cand_n[take], 0)
-    valid_path = cand_n >= 2
+    """The observation z of ``state`` with ``num_slots`` agent slots.
+
+    Takes sim2d's observation of the nearest agents (:func:`sim2d.observe.observe`)
+    and leaves its ``true_intent`` behind.
+    """
+    o = sim_observe.observe(state, num_slots)
+    p = o.cand_points.shape[2]
+    valid_path = o.cand_valid & o.valid[:, None]
+    cand_n = np.where(valid_path, o.cand_n, 0).astype(np.int64)
     # Unused vertices repeat the last valid one (the simulator leaves NaN there).
     last = np.clip(cand_n - 1, 0, p - 1)
     tail = np.arange(p)[None, None, :] > last[..., None]
-    end = np.take_along_axis(cand, last[..., None, None].repeat(2, axis=-1), axis=2)
-    cand = np.where(tail[..., None], end, cand)
+    end = np.take_along_axis(o.cand_points, last[..., None, None].repeat(2, axis=-1), axis=2)
+    cand = np.where(tail[..., None], end, o.cand_points)
     cand = np.where(valid_path[..., None, None], cand, 0.0)
-    xy = np.where(used[:, None], exo.xy[take], 0.0)
-    path_s = np.zeros((num_slots, m))
-    _progress_on(cand, cand_n.astype(np.int64), xy, ds, path_s)
-    ego = state.ego
+    xy = np.where(o.valid[:, None], o.xy, 0.0)
+    path_s = np.zeros(valid_path.shape)
+    _progress_on(cand, cand_n, xy, ds, path_s)
+    ego = o.ego
     return DrivingObs(
         ego_xy=ego[[world_mod.EGO_X, world_mod.EGO_Y]].copy(),
         ego_heading=float(ego[world_mod.EGO_HEADING]),
@@ -68,17 +58,17 @@ def observe(state: world_mod.WorldState, ds: float, num_slots: int = 20) -> Driv
         ego_width=float(ego[world_mod.EGO_WIDTH]),
         ego_path=state.route[: state.route_n].copy(),
         ego_s=float(ego[world_mod.EGO_PROGRESS]),
-        exo_valid=used & valid_path.any(axis=1),
-        exo_id=np.where(used, exo.agent_id[take], -1),
+        exo_valid=o.valid & valid_path.any(axis=1),
+        exo_id=o.agent_id.astype(np.int64),
         exo_xy=xy,
-        exo_heading=np.where(used, exo.heading[take], 0.0),
-        exo_speed=np.where(used, exo.speed[take], 0.0),
-        exo_length=np.where(used, exo.length[take], 1.0),
-        exo_width=np.where(used, exo.width[take], 1.0),
-        exo_type=np.where(used, exo.kind[take], 0).astype(np.int64),
+        exo_heading=np.where(o.valid, o.heading, 0.0),
+        exo_speed=np.where(o.valid, o.speed, 0.0),
+        exo_length=np.where(o.valid, o.length, 1.0),
+        exo_width=np.where(o.valid, o.width, 1.0),
+        exo_type=np.where(o.valid, o.kind, 0).astype(np.int64),
         paths=cand,
-        path_num_points=cand_n.astype(np.int64),
+        path_num_points=cand_n,
         path_valid=valid_path,
         path_s=path_s,
-        path_version=np.where(used, exo.cand_version[take], -1).astype(np.int64),
+        path_version=o.cand_version.astype(np.int64),
     )
