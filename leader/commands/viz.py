@@ -1,0 +1,56 @@
+"""``leader viz``: watch the planner and its attention live in the browser (viser), or replay a recording."""
+
+from __future__ import annotations
+
+import sys
+
+
+def register(subparsers) -> None:
+    p = subparsers.add_parser(
+        "viz", help="live browser view of the planner and its attention (viser)",
+        description="Serve a viser page that drives one episode live (or replays a recording) and shows the "
+                    "lanes, the agents, their intentions coloured by attention rank, and the belief beside "
+                    "the attention.")
+    p.add_argument("--map", default="magic", help="project scene name (maps/NAME.toml) or a scene file path")
+    p.add_argument("--route", default="train-0", help="route name in the scene (default train-0)")
+    p.add_argument("--planner", default="LEADER", choices=("LEADER", "DESPOT-Uniform", "DESPOT-TTC"),
+                   help="attention; LEADER falls back to DESPOT-TTC while no trained checkpoint loads")
+    p.add_argument("--seed", type=int, default=1, help="episode seed (default 1)")
+    budget = p.add_mutually_exclusive_group()
+    budget.add_argument("--time", type=float, default=None, help="planning time per decision [s] (default 0.3)")
+    budget.add_argument("--trials", type=int, default=None, help="fixed trial budget per decision instead")
+    p.add_argument("--steps", type=int, default=240, help="episode length cap in decisions (default 240)")
+    p.add_argument("--checkpoint", default=None, help="LEADER checkpoint (default: the shipped one)")
+    p.add_argument("--host", default="127.0.0.1", help="address to bind (default 127.0.0.1, this machine only)")
+    p.add_argument("--port", type=int, default=8080, help="port (default 8080)")
+    p.add_argument("--record", default=None, metavar="FILE",
+                   help="save each episode to this replay file (.npz) when it ends or is reset")
+    p.add_argument("--replay", default=None, metavar="FILE", help="play back a recorded episode instead")
+    p.add_argument("--paused", action="store_true", help="start paused (press Play in the page)")
+    p.set_defaults(func=run)
+
+
+def run(args) -> int:
+    from sim2d.errors import MapError
+    from viz.app import VizApp, serve_forever
+    from viz.session import SessionConfig, load_scene
+
+    try:
+        if args.replay:
+            app = VizApp.replay(args.replay, host=args.host, port=args.port)
+        else:
+            scene = load_scene(args.map)
+            route = scene.route(int(args.route) if args.route.isdigit() else args.route)
+            time_per_move = args.time if args.time is not None else (None if args.trials else 0.3)
+            config = SessionConfig(map=args.map, route=route.name, planner=args.planner, seed=args.seed,
+                                   time_per_move=time_per_move, trials=args.trials, max_steps=args.steps,
+                                   checkpoint=args.checkpoint)
+            app = VizApp.live(config, host=args.host, port=args.port, record_path=args.record,
+                              autoplay=not args.paused)
+    except (MapError, OSError, ValueError, KeyError) as exc:
+        print(f"leader viz: {exc}", file=sys.stderr)
+        return 2
+    print(f"leader viz: open {app.url} in a browser (Ctrl-C stops)", flush=True)
+    app.start()
+    serve_forever(app)
+    return 0

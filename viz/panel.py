@@ -1,0 +1,101 @@
+"""Text of the GUI panels: belief beside attention as bars, the episode's figures, the legend.
+
+Plain HTML strings with inline styles (no scripts, nothing fetched), so the
+panel works offline in every browser viser serves.
+"""
+
+from __future__ import annotations
+
+import html
+
+import numpy as np
+
+from viz import palette
+from viz.frame import Frame
+
+ACTION_LABELS = {-1: "-", 0: "ACC", 1: "CUR", 2: "DEC"}
+
+
+def _rgb(c) -> str:
+    return f"rgb({int(c[0])},{int(c[1])},{int(c[2])})"
+
+
+def _bar(value: float, colour: str) -> str:
+    width = max(0.0, min(1.0, float(value))) * 100.0
+    return (f'<div style="background:#e4e4e4;height:10px;width:100%;border-radius:2px">'
+            f'<div style="background:{colour};height:10px;width:{width:.1f}%;border-radius:2px"></div></div>')
+
+
+def belief_attention_html(frame: Frame | None, agent_id: int | None) -> str:
+    """Bars of the highlighted agent's belief b and attention q per intention, coloured by q's rank."""
+    if frame is None or agent_id is None:
+        return "<p style='font-size:0.85em'>No agent highlighted.</p>"
+    slot = frame.observed_slot(agent_id)
+    if slot < 0:
+        return f"<p style='font-size:0.85em'>Agent {agent_id} is not among the observed agents.</p>"
+    valid = frame.path_valid[slot]
+    if not frame.is_decision:
+        return f"<p style='font-size:0.85em'>Agent {agent_id}: no decision yet.</p>"
+    levels = palette.rank_levels(frame.q[slot], valid)
+    rows = []
+    for m in np.flatnonzero(valid):
+        colour = _rgb(palette.RANK_COLOURS[levels[m]])
+        b, q = frame.belief[slot, m], frame.q[slot, m]
+        rows.append(
+            f"<tr><td style='padding-right:4px'><span style='color:{colour}'>&#9632;</span>&nbsp;{m}</td>"
+            f"<td style='width:42%'>{_bar(b, '#888')}</td><td style='font-size:0.8em'>{b:.2f}</td>"
+            f"<td style='width:42%'>{_bar(q, colour)}</td><td style='font-size:0.8em'>{q:.2f}</td></tr>")
+    return ("<div style='font-size:0.85em'>"
+            f"<b>Agent {agent_id}</b> (slot {slot}): belief b (grey) and attention q (rank colour)"
+            "<table style='width:100%;border-collapse:collapse'>"
+            "<tr><th></th><th>b</th><th></th><th>q</th><th></th></tr>" + "".join(rows) + "</table></div>")
+
+
+def legend_html() -> str:
+    """The colour key of the scene."""
+    ranks = " ".join(f"<span style='color:{_rgb(c)}'>&#9632;</span>{n}"
+                     for c, n in zip(palette.RANK_COLOURS, palette.RANK_NAMES))
+    kinds = " ".join(f"<span style='color:{_rgb(c)}'>&#9632;</span>{n}"
+                     for c, n in zip(palette.KIND_COLOURS, palette.KIND_NAMES))
+    return ("<div style='font-size:0.8em'>"
+            f"Attention rank, low to high: {ranks}<br>"
+            f"<span style='color:{_rgb(palette.HIGHLIGHT)}'>&#9632;</span>highlighted agent: all intentions; "
+            "others: most-attended intention, dotted<br>"
+            f"<span style='color:{_rgb(palette.EGO)}'>&#9632;</span>ego and its path; {kinds}<br>"
+            f"<span style='color:{_rgb(palette.JUNCTION_CENTRELINE)}'>&#9632;</span>junction lanes</div>")
+
+
+def figures(frames: list[Frame]) -> dict[str, np.ndarray]:
+    """Running figures of an episode's decision frames.
+
+    Returns:
+        ``time`` [s] (3 decisions per second), ``reward`` (cumulative),
+        ``collisions`` (cumulative), ``distance`` (travelled, cumulative [m]),
+        ``speed`` [m/s] after each decision.
+    """
+    frames = [f for f in frames if f.is_decision]
+    if not frames:
+        empty = np.zeros(0)
+        return dict(time=empty, reward=empty, collisions=empty, distance=empty, speed=empty)
+    xy = np.stack([f.ego_xy for f in frames])
+    step = np.concatenate([[0.0], np.hypot(*np.diff(xy, axis=0).T)])
+    return dict(time=np.array([f.t for f in frames], dtype=np.float64) / 3.0,
+                reward=np.cumsum([f.reward for f in frames]),
+                collisions=np.cumsum([f.collisions for f in frames]).astype(np.float64),
+                distance=np.cumsum(step), speed=np.array([f.speed_after for f in frames]))
+
+
+def status_markdown(frame: Frame | None, figs: dict[str, np.ndarray], planner: str, notice: str = "") -> str:
+    """The status block: planner, decision, speed and the episode's figures so far."""
+    if frame is None:
+        return "No episode."
+    speed = float(frame.ego[3])
+    lines = [f"**{html.escape(planner)}**, step {max(frame.t, 0)}",
+             f"action **{ACTION_LABELS.get(frame.action, '?')}**, speed {speed:.1f} m/s, "
+             f"V-hat {frame.value:.2f}, {frame.trials} trials in {1000 * frame.latency_s:.0f} ms"]
+    if len(figs["time"]):
+        lines.append(f"reward {figs['reward'][-1]:.2f}, collisions {int(figs['collisions'][-1])}, "
+                     f"travelled {figs['distance'][-1]:.1f} m")
+    if notice:
+        lines.append(f"_{html.escape(notice)}_")
+    return "  \n".join(lines)

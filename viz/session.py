@@ -1,0 +1,420 @@
+"""The simulation behind the view: one episode stepped in a background thread, or a replay.
+
+:class:`LiveSession` owns an :class:`leader.driving.loop.Episode` and steps it
+in its own thread at the control rate (3 Hz times the chosen speed, or as
+fast as the planner allows). Commands (play, pause, step, reset) come from
+viser's threads; they only set fields under the session's lock and wake the
+thread, so no GUI call ever waits for the planner. Each new frame goes to
+``on_frame``, called in the session thread.
+
+:class:`ReplaySession` serves the frames of a recorded episode with the same
+``frames`` / ``index`` view and plays them back at the same rate.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import threading
+import time
+import traceback
+from dataclasses import dataclass
+from typing import Callable
+
+import numpy as np
+
+from viz import frame as frame_mod
+from viz.frame import Frame
+
+# GUI names of the planners and the attention each uses.
+PLANNERS = {"LEADER": "leader", "DESPOT-Uniform": "uniform", "DESPOT-TTC": "ttc"}
+FALLBACK_PLANNER = "DESPOT-TTC"
+CONTROL_DT = 1.0 / 3.0
+
+
+@dataclass(frozen=True)
+class SessionConfig:
+    """What a live session drives.
+
+    Attributes:
+        map: project scene name or scene file.
+        route: route name in the scene (e.g. ``train-0``).
+        planner: a key of :data:`PLANNERS`.
+        seed: episode seed.
+        time_per_move: planning budget per decision [s] (None: use ``trials``).
+        trials: fixed trial budget per decision (used when ``time_per_move`` is None).
+        max_steps: episode length cap in decisions.
+        checkpoint: LEADER checkpoint (None: the shipped one).
+    """
+
+    map: str = "magic"
+    route: str = "train-0"
+    planner: str = "LEADER"
+    seed: int = 1
+    time_per_move: float | None = 0.3
+    trials: int | None = None
+    max_steps: int = 240
+    checkpoint: str | None = None
+
+    def __post_init__(self):
+        if self.planner not in PLANNERS:
+            raise ValueError(f"unknown planner {self.planner!r}: choose {', '.join(PLANNERS)}")
+        if self.time_per_move is None and self.trials is None:
+            raise ValueError("give a time or a trial budget per decision")
+        if self.time_per_move is not None and not self.time_per_move > 0:
+            raise ValueError("time_per_move must be positive")
+        if self.trials is not None and self.trials < 1:
+            raise ValueError("trials must be at least 1")
+        if self.max_steps < 1:
+            raise ValueError("max_steps must be at least 1")
+
+
+def load_scene(name: str):
+    """A project scene by name, or a scene file by path."""
+    from pathlib import Path
+
+    from sim2d.scene import load_scene as load_file, project_scene
+
+    return load_file(name) if name.endswith(".toml") or Path(name).is_file() else project_scene(name)
+
+
+def project_maps() -> list[str]:
+    """Names of the project's own scenes."""
+    from sim2d.scene import scene_dir
+
+    return sorted(p.stem for p in scene_dir().glob("*.toml"))
+
+
+def build_attention(planner: str, seed: int, checkpoint=None):
+    """The attention of a GUI planner name, falling back to DESPOT-TTC where LEADER cannot load.
+
+    Returns:
+        (attention, the planner actually used, a notice: empty, or why it fell back).
+    """
+    from leader.driving.loop import make_attention
+
+    try:
+        return make_attention(PLANNERS[planner], seed=seed, checkpoint=checkpoint), planner, ""
+    except Exception as exc:  # noqa: BLE001 - any failure of the learned attention means: fall back
+        if planner != "LEADER":
+            raise
+        why = f"{type(exc).__name__}: {exc}"
+        notice = f"LEADER is not available ({why}); showing {FALLBACK_PLANNER} instead."
+        return make_attention(PLANNERS[FALLBACK_PLANNER], seed=seed), FALLBACK_PLANNER, notice
+
+
+def make_episode(config: SessionConfig):
+    """An :class:`~leader.driving.loop.Episode` for ``config``.
+
+    Returns:
+        (episode, the planner actually used, notice).
+    """
+    from leader.driving.loop import DriveConfig, Episode
+
+    scene = load_scene(config.map)
+    route = scene.route(config.route)
+    drive = dataclasses.replace(DriveConfig(), max_steps=config.max_steps)
+    drive = drive.with_time(config.time_per_move) if config.time_per_move is not None else drive.with_trials(
+        config.trials)
+    attention, used, notice = build_attention(config.planner, config.seed, config.checkpoint)
+    return Episode(scene, route, attention, drive, seed=config.seed), used, notice
+
+
+class LiveSession:
+    """One live episode stepped in a background thread.
+
+    Args:
+        config: what to drive first.
+        on_frame: ``on_frame(session, frame)`` after every new frame (session thread).
+        on_notice: ``on_notice(text)`` for messages to show (session thread).
+        record_path: where :meth:`save` writes by default; episodes are also
+            saved there when they end.
+    """
+
+    def __init__(self, config: SessionConfig, on_frame: Callable | None = None, on_notice: Callable | None = None,
+                 record_path: str | None = None):
+        self.lock = threading.Condition()
+        self.config = config
+        self.on_frame = on_frame
+        self.on_notice = on_notice
+        self.record_path = record_path
+        self.speed = 1.0
+        self.playing = False
+        self.episode = None
+        self.planner_used = config.planner
+        self.notice = ""
+        self.frames: list[Frame] = []
+        self.index = -1
+        self.decisions = 0
+        self.decision_seconds = 0.0
+        self._steps_requested = 0
+        self._reset_to: SessionConfig | None = config
+        self._stop = False
+        self._thread: threading.Thread | None = None
+
+    # ------------------------------------------------------------------ commands (any thread)
+    def start(self) -> None:
+        self._thread = threading.Thread(target=self._run, name="leader-viz-session", daemon=True)
+        self._thread.start()
+
+    def stop(self, timeout: float = 5.0) -> None:
+        with self.lock:
+            self._stop = True
+            self.lock.notify_all()
+        if self._thread is not None:
+            self._thread.join(timeout)
+
+    def play(self) -> None:
+        with self.lock:
+            self.playing = True
+            self.lock.notify_all()
+
+    def pause(self) -> None:
+        with self.lock:
+            self.playing = False
+            self.lock.notify_all()
+
+    def step_once(self) -> None:
+        with self.lock:
+            self.playing = False
+            self._steps_requested += 1
+            self.lock.notify_all()
+
+    def reset(self, **changes) -> None:
+        """Start a new episode, with any :class:`SessionConfig` fields changed (raises on bad values)."""
+        with self.lock:
+            base = self._reset_to or self.config
+            self._reset_to = dataclasses.replace(base, **changes)
+            self.lock.notify_all()
+
+    def set_speed(self, speed: float) -> None:
+        if not (np.isfinite(speed) and speed > 0):
+            raise ValueError(f"speed must be positive, not {speed!r}")
+        with self.lock:
+            self.speed = float(speed)
+            self.lock.notify_all()
+
+    def wait_for(self, decisions: int, timeout: float) -> bool:
+        """Block until ``decisions`` decisions of the current episode are done (tests, benchmarks)."""
+        end = time.monotonic() + timeout
+        with self.lock:
+            while self.decisions_in_episode() < decisions:
+                left = end - time.monotonic()
+                if left <= 0:
+                    return False
+                self.lock.wait(left)
+        return True
+
+    def decisions_in_episode(self) -> int:
+        return sum(1 for f in self.frames if f.is_decision)
+
+    def current(self) -> Frame | None:
+        with self.lock:
+            return self.frames[self.index] if self.frames else None
+
+    def snapshot(self) -> tuple[list[Frame], int]:
+        with self.lock:
+            return list(self.frames), self.index
+
+    def meta(self) -> dict:
+        c = self.config
+        return dict(map=c.map, route=c.route, planner=self.planner_used, planner_asked=c.planner, seed=c.seed,
+                    time_per_move=c.time_per_move, trials=c.trials, max_steps=c.max_steps)
+
+    def save(self, path: str | None = None):
+        """Write the current episode's decisions to a replay file; returns the path."""
+        path = path or self.record_path or default_record_name(self.config)
+        with self.lock:
+            frames = list(self.frames)
+            route = None if self.episode is None else np.array(self.episode.state.route[:self.episode.state.route_n])
+            meta = self.meta()
+        if route is None:
+            raise ValueError("no episode to save")
+        return frame_mod.save_replay(path, frames, route, meta)
+
+    # ------------------------------------------------------------------ the thread
+    def _say(self, text: str) -> None:
+        print(f"leader viz: {text}", flush=True)
+        if self.on_notice is not None:
+            self.on_notice(text)
+
+    def _emit(self, frame: Frame) -> None:
+        if self.on_frame is not None:
+            try:
+                self.on_frame(self, frame)
+            except Exception:  # noqa: BLE001 - a drawing error must not stop the simulation
+                traceback.print_exc()
+
+    def _do_reset(self, config: SessionConfig) -> None:
+        if self.record_path and self.decisions_in_episode():
+            self._autosave()
+        try:
+            episode, used, notice = make_episode(config)
+        except Exception as exc:  # noqa: BLE001 - a bad map or route keeps the old episode running
+            self._say(f"cannot start {config.map} / {config.route}: {type(exc).__name__}: {exc}")
+            return
+        start = frame_mod.start_frame(episode)
+        with self.lock:
+            self.config, self.episode, self.planner_used, self.notice = config, episode, used, notice
+            self.frames, self.index, self._steps_requested = [start], 0, 0
+            self.lock.notify_all()
+        if notice:
+            self._say(notice)
+        self._emit(start)
+
+    def _autosave(self) -> None:
+        try:
+            self._say(f"recorded {self.save()}")
+        except Exception as exc:  # noqa: BLE001
+            self._say(f"could not record: {exc}")
+
+    def _run(self) -> None:
+        next_time = time.monotonic()
+        while True:
+            with self.lock:
+                while not (self._stop or self._reset_to is not None or self._steps_requested
+                           or (self.playing and self.episode is not None and not self.episode.done)):
+                    self.lock.wait()
+                if self._stop:
+                    return
+                reset_to, self._reset_to = self._reset_to, None
+                if reset_to is None and self.playing:
+                    wait = next_time - time.monotonic()
+                    if wait > 0:
+                        # Woken early by a command: go round and look again.
+                        self.lock.wait(wait)
+                        continue
+                if reset_to is None and self._steps_requested:
+                    self._steps_requested -= 1
+                speed = self.speed
+            if reset_to is not None:
+                self._do_reset(reset_to)
+                next_time = time.monotonic()
+                continue
+            episode = self.episode
+            if episode is None or episode.done:
+                continue
+            t0 = time.monotonic()
+            try:
+                new = frame_mod.step_frame(episode)
+            except Exception as exc:  # noqa: BLE001
+                traceback.print_exc()
+                self._say(f"the episode stopped: {type(exc).__name__}: {exc}")
+                with self.lock:
+                    self.playing = False
+                continue
+            with self.lock:
+                if episode is not self.episode:
+                    continue
+                self.frames.append(new)
+                self.index = len(self.frames) - 1
+                self.decisions += 1
+                self.decision_seconds += time.monotonic() - t0
+                self.lock.notify_all()
+            self._emit(new)
+            next_time = max(next_time + CONTROL_DT / speed, time.monotonic() - CONTROL_DT)
+            if episode.done:
+                m = episode.metrics()
+                self._say(f"episode over: {m.steps} steps, reward {m.reward:.2f}, {m.collisions} collisions, "
+                          f"{m.distance_m:.1f} m")
+                with self.lock:
+                    self.playing = False
+                if self.record_path:
+                    self._autosave()
+
+
+def default_record_name(config: SessionConfig) -> str:
+    from pathlib import Path
+
+    return f"viz-{Path(config.map).stem}-{config.route}-seed{config.seed}.npz"
+
+
+class ReplaySession:
+    """A recorded episode, shown frame by frame, played back at the control rate.
+
+    Args:
+        replay: the recording.
+        on_frame: ``on_frame(session, frame)`` whenever the shown frame changes.
+    """
+
+    def __init__(self, replay: frame_mod.Replay, on_frame: Callable | None = None):
+        self.lock = threading.Condition()
+        self.replay = replay
+        self.frames = replay.frames
+        self.index = 0
+        self.speed = 1.0
+        self.playing = False
+        self.on_frame = on_frame
+        self.planner_used = replay.meta.get("planner", "?")
+        self.notice = ""
+        self._stop = False
+        self._thread: threading.Thread | None = None
+
+    def start(self) -> None:
+        self._thread = threading.Thread(target=self._run, name="leader-viz-replay", daemon=True)
+        self._thread.start()
+        self.seek(0)
+
+    def stop(self, timeout: float = 5.0) -> None:
+        with self.lock:
+            self._stop = True
+            self.lock.notify_all()
+        if self._thread is not None:
+            self._thread.join(timeout)
+
+    def play(self) -> None:
+        with self.lock:
+            if self.index >= len(self.frames) - 1:
+                self.index = -1
+            self.playing = True
+            self.lock.notify_all()
+
+    def pause(self) -> None:
+        with self.lock:
+            self.playing = False
+
+    def set_speed(self, speed: float) -> None:
+        if not (np.isfinite(speed) and speed > 0):
+            raise ValueError(f"speed must be positive, not {speed!r}")
+        with self.lock:
+            self.speed = float(speed)
+
+    def seek(self, index: int) -> None:
+        """Show frame ``index`` (clamped to the recording)."""
+        with self.lock:
+            self.index = int(np.clip(index, 0, len(self.frames) - 1))
+            frame = self.frames[self.index]
+        if self.on_frame is not None:
+            try:
+                self.on_frame(self, frame)
+            except Exception:  # noqa: BLE001
+                traceback.print_exc()
+
+    def step_once(self) -> None:
+        self.pause()
+        self.seek(self.index + 1)
+
+    def current(self) -> Frame | None:
+        with self.lock:
+            return self.frames[self.index]
+
+    def snapshot(self) -> tuple[list[Frame], int]:
+        with self.lock:
+            return self.frames, self.index
+
+    def _run(self) -> None:
+        while True:
+            with self.lock:
+                while not (self._stop or self.playing):
+                    self.lock.wait()
+                if self._stop:
+                    return
+                self.lock.wait(CONTROL_DT / self.speed)
+                if self._stop:
+                    return
+                if not self.playing:
+                    continue
+                nxt = self.index + 1
+                if nxt >= len(self.frames):
+                    self.playing = False
+                    continue
+            self.seek(nxt)
