@@ -27,6 +27,10 @@ class LearnedAttention:
         self._seed = seed
         self.reset()
 
+    def set_seed(self, seed: int) -> None:
+        """The seed of the noise stream from the next :meth:`reset` on (actors use one per episode)."""
+        self._seed = int(seed)
+
     def reset(self) -> None:
         self._noise = torch.Generator().manual_seed(self._seed)
         self.h = self.generator.initial_state()

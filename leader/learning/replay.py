@@ -70,6 +70,20 @@ class ReplayBuffer:
         self.size = min(self.size + 1, self.capacity)
         self.total_added += 1
 
+    def add_batch(self, arrays: dict[str, np.ndarray]) -> None:
+        """Append rows: one array per field of :data:`FIELDS`, all with the same first axis."""
+        n = len(arrays["value"])
+        if n > self.capacity:
+            arrays = {k: v[n - self.capacity:] for k, v in arrays.items()}
+            self.total_added += n - self.capacity
+            n = self.capacity
+        idx = (self.cursor + np.arange(n)) % self.capacity
+        for name in FIELDS:
+            self._data[name][idx] = arrays[name]
+        self.cursor = int((self.cursor + n) % self.capacity)
+        self.size = min(self.size + n, self.capacity)
+        self.total_added += n
+
     def sample(self, batch: int, rng: np.random.Generator) -> dict[str, np.ndarray]:
         """A batch drawn uniformly with replacement."""
         if self.size == 0:

@@ -1,0 +1,50 @@
+"""``leader train``: LEADER's minimax training of the attention generator and the critic.
+
+The options are the fields of :class:`leader.learning.train.TrainConfig`; the
+logic lives in :mod:`leader.learning.train`. Also runnable as
+``python -m leader.commands.train``.
+"""
+
+from __future__ import annotations
+
+import sys
+
+
+def register(subparsers) -> None:
+    from leader.learning.train import __doc__ as doc
+    from leader.learning.train import config_to_args
+
+    p = subparsers.add_parser("train", help="train the attention generator and critic (paper section 5)",
+                              description=doc.splitlines()[0])
+    config_to_args(p)
+    p.set_defaults(func=run)
+
+
+def run(args) -> int:
+    from dataclasses import fields
+
+    from leader.learning.checkpoint import CheckpointError
+    from leader.learning.train import TrainConfig, resolve_config, train
+
+    names = {f.name for f in fields(TrainConfig)}
+    given = {k: v for k, v in vars(args).items() if k in names}
+    try:
+        config = resolve_config(given)
+        train(config, print_fn=lambda s: print(s, file=sys.stderr, flush=True))
+    except (CheckpointError, ValueError) as exc:
+        print(f"leader train: {exc}", file=sys.stderr)
+        return 2
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    import argparse
+
+    parser = argparse.ArgumentParser(prog="leader")
+    register(parser.add_subparsers(dest="command", required=True))
+    args = parser.parse_args(["train", *(sys.argv[1:] if argv is None else argv)])
+    return args.func(args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

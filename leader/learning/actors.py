@@ -1,0 +1,339 @@
+"""Planner actors: the closed loop with the current generator, producing replay samples.
+
+An actor drives episodes of the training routes (:class:`leader.driving.loop.Episode`)
+with a fixed trial budget and returns, per decision, the encoded sample the
+learner consumes: b, z, the intention mask, the q the planner used, its V-hat,
+and the GRU states the generator and the critic had *before* that step.
+
+GRU states. The actor runs the generator (to get q, or only to advance its
+history in warm-up, when the planner is given uniform q) and the critic
+forward at every step, so it knows both networks' hidden states along the
+episode; each sample stores the two states the step started from. The
+learner replays single steps from those stored states (truncated
+backpropagation of length one): the states were computed by the actor's copy
+of the networks, which lags the learner's by up to one weight refresh.
+
+Backends, one interface (``submit`` a request of up to ``num_steps`` steps to
+an idle actor, ``poll`` for finished requests, ``close``):
+
+- :class:`InProcessActors`: the actors run in this process, one after another,
+  when polled; deterministic (tests, debugging, exact resume).
+- :class:`ProcessActors`: one local process per actor (multiprocessing,
+  ``spawn`` context; each process loads the numba kernels from their on-disk
+  cache once and keeps its compiled planner across episodes).
+- :class:`RayActors`: the same actor class as Ray actors on a Ray cluster
+  (``ray.init(address=...)``) or on a local one already started.
+
+A request stops early at the end of an episode, so a backend is at an episode
+boundary whenever every actor's last request said so: the in-process trainer
+checkpoints only there, which makes a resumed run repeat an uninterrupted one.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import queue
+import traceback
+from dataclasses import dataclass, field
+
+import numpy as np
+import torch
+
+from leader.learning.encoding import encode_belief, encode_obs, intention_mask
+from leader.learning.networks import Critic, Generator, NetConfig
+from leader.learning.replay import FIELDS
+
+
+@dataclass(frozen=True)
+class ActorSpec:
+    """What every actor needs to know (picklable; sent to actor processes).
+
+    Attributes:
+        maps: project scene names whose routes the actor drives.
+        split: ``train`` or ``test`` routes.
+        trials: planner trial budget per decision.
+        max_episode_steps: an episode's length cap [decisions].
+        net: network sizes.
+        seed: the run's seed; episode k of actor i draws from SeedSequence([seed, i, k]).
+    """
+
+    maps: tuple[str, ...]
+    split: str
+    trials: int
+    max_episode_steps: int
+    net: NetConfig
+    seed: int
+
+
+@dataclass
+class ActorResult:
+    """What one request returns.
+
+    Attributes:
+        actor: the actor's index.
+        samples: one array per replay field, rows in step order.
+        steps: decisions taken.
+        episodes: metrics of the episodes finished in this request (dicts).
+        at_boundary: True if the request ended at an episode's end.
+        version: the weight version the request planned with.
+        plan_seconds: wall time spent stepping [s].
+    """
+
+    actor: int
+    samples: dict[str, np.ndarray]
+    steps: int
+    episodes: list[dict] = field(default_factory=list)
+    at_boundary: bool = False
+    version: int = -1
+    plan_seconds: float = 0.0
+
+
+class _ActorAttention:
+    """The generator's attention, or uniform q while keeping the generator's history (warm-up)."""
+
+    name = "actor"
+
+    def __init__(self, learned, uniform: bool):
+        from leader.attention import UniformAttention
+
+        self.learned = learned
+        self.uniform = UniformAttention() if uniform else None
+
+    def reset(self) -> None:
+        self.learned.reset()
+
+    def __call__(self, belief, obs):
+        q = self.learned(belief, obs)
+        return self.uniform(belief, obs) if self.uniform is not None else q
+
+
+class PlannerActor:
+    """One planner actor: episodes of random training routes with the current generator."""
+
+    def __init__(self, spec: ActorSpec, actor_id: int, episodes_done: int = 0):
+        from leader.learning.learned_attention import LearnedAttention
+        from sim2d.scene import project_scene
+
+        torch.set_num_threads(1)
+        self.spec = spec
+        self.actor_id = int(actor_id)
+        self.scenes = {name: project_scene(name) for name in spec.maps}
+        self.routes = [(name, r) for name in spec.maps for r in self.scenes[name].routes_for(spec.split)]
+        if not self.routes:
+            raise ValueError(f"no {spec.split} routes in maps {spec.maps}")
+        self.generator = Generator(spec.net).eval()
+        self.critic = Critic(spec.net).eval()
+        self.learned = LearnedAttention(self.generator, seed=0)
+        self.episodes_started = int(episodes_done)
+        self.version = -1
+        self.episode = None
+        self._episode_info: dict = {}
+        self._h_critic = self.critic.initial_state()
+
+    def set_weights(self, weights: dict[str, np.ndarray], version: int) -> None:
+        """Load ``generator.*`` and ``critic.*`` arrays (the learner's current networks)."""
+        for prefix, module in (("generator.", self.generator), ("critic.", self.critic)):
+            module.load_state_dict({k[len(prefix):]: torch.from_numpy(np.asarray(v)) for k, v in weights.items()
+                                    if k.startswith(prefix)})
+        self.version = int(version)
+
+    def _start_episode(self, warmup: bool) -> None:
+        from leader.driving.loop import DriveConfig, Episode
+
+        k = self.episodes_started
+        rng = np.random.default_rng(np.random.SeedSequence([self.spec.seed, self.actor_id, k]))
+        map_name, route = self.routes[int(rng.integers(len(self.routes)))]
+        episode_seed = int(rng.integers(2**31 - 1))
+        self.learned.set_seed(int(rng.integers(2**31 - 1)))
+        config = dataclasses.replace(DriveConfig().with_trials(self.spec.trials),
+                                     max_steps=self.spec.max_episode_steps)
+        self.episode = Episode(self.scenes[map_name], route, _ActorAttention(self.learned, warmup), config,
+                               seed=episode_seed)
+        self._h_critic = self.critic.initial_state()
+        self._episode_info = dict(actor=self.actor_id, actor_episode=k, map=map_name, route=route.name,
+                                  seed=episode_seed, phase="warmup" if warmup else "learned",
+                                  version=self.version)
+        self.episodes_started += 1
+
+    @torch.no_grad()
+    def run(self, num_steps: int, warmup: bool, weights: dict | None = None, version: int | None = None
+            ) -> ActorResult:
+        """Up to ``num_steps`` decisions, stopping early at an episode's end.
+
+        Args:
+            num_steps: the most decisions to take.
+            warmup: plan with uniform q in episodes started by this request.
+            weights, version: new network weights to load first, if any.
+        """
+        import time
+
+        if weights is not None:
+            self.set_weights(weights, version)
+        t0 = time.perf_counter()
+        rows: dict[str, list] = {k: [] for k in FIELDS}
+        episodes = []
+        at_boundary = False
+        for _ in range(int(num_steps)):
+            if self.episode is None:
+                self._start_episode(warmup)
+            ep = self.episode
+            rec = ep.step()
+            b = encode_belief(rec.belief, rec.obs)
+            z = encode_obs(rec.obs)
+            mask = intention_mask(rec.obs)
+            h_gen = self.learned.h_before
+            h_critic = self._h_critic
+            _, self._h_critic = self.critic(torch.from_numpy(b)[None], torch.from_numpy(z)[None],
+                                            torch.from_numpy(np.asarray(rec.q, np.float32))[None], h_critic)
+            for k, v in (("b", b), ("z", z), ("mask", mask), ("q", rec.q), ("value", rec.value),
+                         ("h_gen", h_gen[0].numpy()), ("h_critic", h_critic[0].numpy())):
+                rows[k].append(v)
+            if ep.done:
+                episodes.append({**self._episode_info, **ep.metrics().to_dict()})
+                self.episode = None
+                at_boundary = True
+                break
+        n = len(rows["value"])
+        dtypes = {"mask": np.bool_}
+        samples = {k: np.asarray(v, dtype=dtypes.get(k, np.float32)) for k, v in rows.items()}
+        return ActorResult(actor=self.actor_id, samples=samples, steps=n, episodes=episodes,
+                           at_boundary=at_boundary, version=self.version, plan_seconds=time.perf_counter() - t0)
+
+
+class ActorError(RuntimeError):
+    """An actor failed; the message carries its traceback."""
+
+
+class InProcessActors:
+    """Actors in this process, run one after another in submission order when polled."""
+
+    def __init__(self, spec: ActorSpec, num_actors: int, episodes_done: list[int]):
+        self.actors = [PlannerActor(spec, i, episodes_done[i]) for i in range(num_actors)]
+        self._pending: list[tuple[int, dict]] = []
+
+    def submit(self, actor: int, **request) -> None:
+        self._pending.append((actor, request))
+
+    def poll(self, timeout: float | None = None) -> list[ActorResult]:
+        pending, self._pending = self._pending, []
+        return [self.actors[i].run(**req) for i, req in pending]
+
+    def close(self) -> None:
+        self._pending = []
+
+
+def _process_main(spec: ActorSpec, actor_id: int, episodes_done: int, inbox, outbox) -> None:
+    try:
+        actor = PlannerActor(spec, actor_id, episodes_done)
+        while True:
+            request = inbox.get()
+            if request is None:
+                break
+            outbox.put(actor.run(**request))
+    except KeyboardInterrupt:
+        pass
+    except Exception:
+        outbox.put(("error", actor_id, traceback.format_exc()))
+
+
+class ProcessActors:
+    """One local process per actor (multiprocessing context ``spawn`` by default)."""
+
+    def __init__(self, spec: ActorSpec, num_actors: int, episodes_done: list[int], context: str = "spawn"):
+        import multiprocessing as mp
+
+        ctx = mp.get_context(context)
+        self.outbox = ctx.Queue()
+        self.inboxes = [ctx.Queue() for _ in range(num_actors)]
+        self.procs = [ctx.Process(target=_process_main, args=(spec, i, episodes_done[i], self.inboxes[i],
+                                                                self.outbox),
+                                  name=f"leader-actor-{i}", daemon=True) for i in range(num_actors)]
+        for p in self.procs:
+            p.start()
+
+    def submit(self, actor: int, **request) -> None:
+        self.inboxes[actor].put(request)
+
+    def _check(self, item):
+        if isinstance(item, tuple) and item and item[0] == "error":
+            raise ActorError(f"actor {item[1]} failed:\n{item[2]}")
+        return item
+
+    def poll(self, timeout: float | None = None) -> list[ActorResult]:
+        out = []
+        try:
+            out.append(self._check(self.outbox.get(timeout=timeout)))
+        except queue.Empty:
+            dead = [p.name for p in self.procs if not p.is_alive()]
+            if dead:
+                raise ActorError(f"actor processes died: {', '.join(dead)}") from None
+            return out
+        while True:
+            try:
+                out.append(self._check(self.outbox.get_nowait()))
+            except queue.Empty:
+                return out
+
+    def close(self) -> None:
+        for q in self.inboxes:
+            q.put(None)
+        for p in self.procs:
+            p.join(timeout=10)
+            if p.is_alive():
+                p.kill()
+                p.join()
+
+
+class RayActors:
+    """The actors as Ray actors, one CPU each, on the cluster at ``address`` (or a running local one)."""
+
+    def __init__(self, spec: ActorSpec, num_actors: int, episodes_done: list[int], address: str | None = None):
+        try:
+            import ray
+        except ImportError:
+            raise ImportError("the Ray backend needs the optional extra: pip install -e '.[ray]'") from None
+        self.ray = ray
+        if not ray.is_initialized():
+            ray.init(address=address, include_dashboard=False, log_to_driver=False)
+        remote = ray.remote(num_cpus=1)(PlannerActor)
+        self.actors = [remote.remote(spec, i, episodes_done[i]) for i in range(num_actors)]
+        self._futures: dict = {}
+
+    def submit(self, actor: int, **request) -> None:
+        weights = request.get("weights")
+        if weights is not None:
+            request = {**request, "weights": self.ray.put(weights)}
+        self._futures[self.actors[actor].run.remote(**request)] = actor
+
+    def poll(self, timeout: float | None = None) -> list[ActorResult]:
+        if not self._futures:
+            return []
+        refs = list(self._futures)
+        ready, _ = self.ray.wait(refs, num_returns=1, timeout=timeout)
+        if ready:
+            ready, _ = self.ray.wait(refs, num_returns=len(refs), timeout=0)
+        out = []
+        for ref in ready:
+            actor = self._futures.pop(ref)
+            try:
+                out.append(self.ray.get(ref))
+            except Exception as exc:  # a RayTaskError wraps the actor's traceback
+                raise ActorError(f"actor {actor} failed: {exc}") from None
+        return out
+
+    def close(self) -> None:
+        for a in self.actors:
+            self.ray.kill(a)
+        self._futures = {}
+
+
+def make_actors(backend: str, spec: ActorSpec, num_actors: int, episodes_done: list[int],
+                ray_address: str | None = None):
+    """The actor backend by name: ``inprocess``, ``process`` or ``ray``."""
+    if backend == "inprocess":
+        return InProcessActors(spec, num_actors, episodes_done)
+    if backend == "process":
+        return ProcessActors(spec, num_actors, episodes_done)
+    if backend == "ray":
+        return RayActors(spec, num_actors, episodes_done, ray_address)
+    raise ValueError(f"unknown actor backend {backend!r}: choose inprocess, process or ray")

@@ -1,0 +1,38 @@
+"""The shipped LEADER checkpoint: the generator every "learned" attention uses by default.
+
+``leader/learning/data/leader.pt`` holds the generator and critic weights and
+the metadata of a run of ``leader train`` (exported without its replay buffer
+and optimiser state; ``data/README.md`` says how it was made).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from leader.learning.checkpoint import CheckpointError, load_checkpoint
+from leader.learning.learned_attention import LearnedAttention
+from leader.learning.learner import load_generator
+
+SHIPPED = Path(__file__).resolve().parent / "data" / "leader.pt"
+
+
+def load_learned_attention(checkpoint=None, seed: int = 0, deterministic: bool = False) -> LearnedAttention:
+    """The learned attention of ``checkpoint`` (default: the shipped one).
+
+    Args:
+        checkpoint: a checkpoint file or a run folder (its ``last.pt``); None for :data:`SHIPPED`.
+        seed: seed of the generator's noise stream.
+        deterministic: eps = 0 instead of noise.
+
+    Raises:
+        CheckpointError: the file is missing, corrupt, or holds no usable generator.
+    """
+    path = SHIPPED if checkpoint is None else Path(checkpoint)
+    if path.is_dir():
+        path = path / "last.pt"
+    if not path.is_file():
+        hint = (" (the shipped checkpoint is missing from this install; train one with `leader train` and "
+                "pass --checkpoint)" if checkpoint is None else "")
+        raise CheckpointError(path, "no such file" + hint)
+    tensors, meta = load_checkpoint(path)
+    return LearnedAttention(load_generator(tensors, meta, str(path)), seed=seed, deterministic=deterministic)

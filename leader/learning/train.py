@@ -1,0 +1,447 @@
+"""LEADER's minimax training (paper section 5), readable top to bottom.
+
+Planner actors (:mod:`leader.learning.actors`) drive the closed loop with the
+current generator G and send, per decision, (b, z, q, V-hat) with the GRU
+states of G and of the critic C into a fixed-size replay buffer. The learner
+fits C(b, z, q) to V-hat by mean squared error (eq. 8) and trains G to
+minimise C(b, z, G(b, z, eps)) with C frozen (eq. 9). Warm-up: the first
+``warmup_steps`` decisions are planned with uniform q and only the critic is
+trained. Actors get fresh weights every ``weights_every`` learner updates.
+
+What V-hat means. The planner samples its K start states from q and weighs
+them by p/q (self-normalised), so V-hat is an estimate of the value under the
+belief b whatever q is; q changes which futures the K scenarios contain, not
+what the estimate is meant to be. The critic therefore learns the planner's
+*finite-sample* estimate as a function of q, and the generator looks for the
+q whose scenarios make that estimate lowest: the dangerous intentions (the
+variance argument of appendix A). With K = 5 the effect is large; with many
+scenarios it would vanish.
+
+Run folder (``--out``)::
+
+    last.pt            full checkpoint: networks, optimisers, replay, counters, RNG states
+    curves.csv         one row per finished episode: the paper's learning curves
+    log.jsonl          one line per log interval: counters, losses, steps per second
+    config.json        the TrainConfig of the run
+    tb/                TensorBoard: charts/* (curves, SPS) and losses/*
+
+    leader train --maps magic,meskel,highway --actors 2 --hours 2 --out runs/NAME
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+import sys
+import time
+from dataclasses import asdict, dataclass, field, fields
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from leader.learning import actors as actors_mod
+from leader.learning.checkpoint import CheckpointError, load_checkpoint, save_checkpoint
+from leader.learning.learner import Learner, LearnerConfig
+from leader.learning.networks import NetConfig
+from leader.learning.replay import ReplayBuffer
+
+
+def _f(default, help: str, runtime: bool = False, **kw):
+    """A config field with its command-line help; ``runtime`` fields may change on --resume."""
+    return field(default=default, metadata={"help": help, "runtime": runtime, **kw})
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    """Everything a training run takes; each field is a ``leader train`` option."""
+
+    out: str = _f("runs/leader", "run folder: checkpoints, curves, TensorBoard logs", runtime=True)
+    maps: str = _f("magic,meskel,highway", "comma-separated project scenes whose routes the actors drive")
+    split: str = _f("train", "which routes of the maps: train or test")
+    actors: int = _f(2, "planner actors", runtime=True)
+    backend: str = _f("process", "actor backend: inprocess (deterministic), process (local processes) or ray",
+                      runtime=True)
+    ray_address: str | None = _f(None, "Ray cluster address (e.g. auto or ray://host:10001); implies "
+                                       "--backend ray", runtime=True)
+    hours: float = _f(2.0, "wall-clock budget of this invocation [h] (fractions allowed)", runtime=True)
+    total_steps: int = _f(0, "stop once the run has this many planner decisions in all (0: no limit)",
+                          runtime=True)
+    trials: int = _f(50, "planner trial budget per decision (the actors plan with a fixed budget)")
+    max_episode_steps: int = _f(240, "episode length cap [decisions, 3 per second]")
+    seed: int = _f(1, "root seed of the networks, the replay sampling and every episode")
+    warmup_steps: int = _f(3000, "decisions planned with uniform attention while only the critic trains")
+    updates_per_step: float = _f(1.0, "learner updates per planner decision collected")
+    batch: int = _f(128, "samples per learner update")
+    lr_critic: float = _f(3e-4, "Adam learning rate of the critic")
+    lr_generator: float = _f(1e-4, "Adam learning rate of the generator (reference code: 1e-4)")
+    value_scale: float = _f(10.0, "V-hat is divided by this before the critic fits it")
+    buffer_size: int = _f(20000, "replay buffer capacity [samples]")
+    hidden: int = _f(128, "width of every hidden layer and GRU state")
+    generator_layers: int = _f(10, "fully connected layers before the generator's GRU (paper: 10)")
+    critic_layers: int = _f(6, "fully connected layers before the critic's GRU (paper: 6)")
+    noise_dim: int = _f(16, "size of the generator's noise eps")
+    chunk_steps: int = _f(10, "decisions per actor request (an actor gets new weights between requests)")
+    weights_every: int = _f(50, "learner updates between weight refreshes sent to the actors")
+    checkpoint_minutes: float = _f(5.0, "minutes between checkpoints (and one at the end)", runtime=True)
+    checkpoint_steps: int = _f(0, "also checkpoint every this many decisions (0: off)", runtime=True)
+    log_seconds: float = _f(10.0, "seconds between progress lines, log.jsonl rows and TensorBoard losses",
+                            runtime=True)
+    resume: bool = _f(False, "continue the run in --out from its last checkpoint", runtime=True)
+    export: str | None = _f(None, "write the networks of --out's last checkpoint (no replay, no optimiser) "
+                                  "to this file and exit", runtime=True)
+    quiet: bool = _f(False, "no progress lines", runtime=True)
+
+    def __post_init__(self):
+        if self.backend not in ("inprocess", "process", "ray"):
+            raise ValueError(f"backend must be inprocess, process or ray, not {self.backend!r}")
+        if self.split not in ("train", "test"):
+            raise ValueError("split must be train or test")
+        if not self.map_names:
+            raise ValueError("maps must name at least one scene")
+        for name in ("actors", "trials", "max_episode_steps", "batch", "buffer_size", "chunk_steps",
+                     "weights_every"):
+            if getattr(self, name) < 1:
+                raise ValueError(f"{name} must be at least 1")
+        for name in ("warmup_steps", "total_steps", "checkpoint_steps"):
+            if getattr(self, name) < 0:
+                raise ValueError(f"{name} must be non-negative")
+        if not (self.hours > 0 and self.updates_per_step >= 0 and self.checkpoint_minutes > 0
+                and self.log_seconds > 0):
+            raise ValueError("hours, checkpoint_minutes and log_seconds must be positive, updates_per_step >= 0")
+
+    @property
+    def map_names(self) -> tuple[str, ...]:
+        return tuple(m.strip() for m in self.maps.split(",") if m.strip())
+
+    @property
+    def actor_backend(self) -> str:
+        return "ray" if self.ray_address else self.backend
+
+    def net(self, num_slots: int = 20, num_intentions: int = 6) -> NetConfig:
+        return NetConfig(num_slots=num_slots, num_intentions=num_intentions, hidden=self.hidden,
+                         noise_dim=self.noise_dim, generator_layers=self.generator_layers,
+                         critic_layers=self.critic_layers)
+
+    def learner(self) -> LearnerConfig:
+        return LearnerConfig(lr_critic=self.lr_critic, lr_generator=self.lr_generator, batch=self.batch,
+                             value_scale=self.value_scale)
+
+
+RUNTIME_FIELDS = tuple(f.name for f in fields(TrainConfig) if f.metadata["runtime"])
+CURVE_COLUMNS = ("episode", "env_steps", "updates", "wall_s", "phase", "actor", "actor_episode", "map", "route",
+                 "seed", "version", "steps", "reward", "collisions", "collisions_per_1000_steps", "mean_speed",
+                 "distance_m", "smoothness")
+CHECKPOINT = "last.pt"
+
+
+def resolve_config(given: dict) -> TrainConfig:
+    """The config of a run from the options given on the command line.
+
+    A new run: the defaults with ``given`` applied. ``resume``: the run's saved
+    config, with only the runtime fields (budget, actors, logging) taken from
+    ``given``; any other field given with a different value is an error.
+    """
+    if not given.get("resume") or given.get("export"):
+        return TrainConfig(**given)
+    out = Path(given.get("out", TrainConfig.out))
+    path = out / "config.json"
+    if not path.is_file():
+        raise CheckpointError(path, "no run to resume here (no config.json)")
+    saved = json.loads(path.read_text())
+    known = {f.name for f in fields(TrainConfig)}
+    saved = {k: v for k, v in saved.items() if k in known}
+    clash = {k: (saved[k], v) for k, v in given.items() if k not in RUNTIME_FIELDS and k in saved and saved[k] != v}
+    if clash:
+        text = ", ".join(f"{k}: run has {a!r}, given {b!r}" for k, (a, b) in clash.items())
+        raise ValueError(f"--resume keeps the run's settings; these differ: {text}")
+    return TrainConfig(**{**saved, **{k: v for k, v in given.items() if k in RUNTIME_FIELDS}})
+
+
+class TrainLog:
+    """The run's logs: curves.csv, log.jsonl and TensorBoard, resumable at an episode count."""
+
+    def __init__(self, out: Path, episodes: int, env_steps: int, resume: bool):
+        from torch.utils.tensorboard import SummaryWriter
+
+        self.curves_path = out / "curves.csv"
+        self.log_path = out / "log.jsonl"
+        if resume:
+            # Rows written after the checkpoint by the killed run are dropped: the resumed run redoes them.
+            self._truncate_csv(episodes)
+            self._truncate_jsonl(env_steps)
+        else:
+            self.curves_path.unlink(missing_ok=True)
+            self.log_path.unlink(missing_ok=True)
+        new = not self.curves_path.exists()
+        self._curves = open(self.curves_path, "a", newline="")
+        self._csv = csv.DictWriter(self._curves, CURVE_COLUMNS, extrasaction="ignore")
+        if new:
+            self._csv.writeheader()
+        self._log = open(self.log_path, "a")
+        self.writer = SummaryWriter(str(out / "tb"), purge_step=env_steps if resume else None)
+
+    def _truncate_csv(self, episodes: int) -> None:
+        if not self.curves_path.exists():
+            return
+        with open(self.curves_path, newline="") as f:
+            rows = [r for r in csv.DictReader(f) if int(r["episode"]) <= episodes]
+        with open(self.curves_path, "w", newline="") as f:
+            w = csv.DictWriter(f, CURVE_COLUMNS, extrasaction="ignore")
+            w.writeheader()
+            w.writerows(rows)
+
+    def _truncate_jsonl(self, env_steps: int) -> None:
+        if not self.log_path.exists():
+            return
+        keep = []
+        for line in self.log_path.read_text().splitlines():
+            try:
+                if json.loads(line)["env_steps"] <= env_steps:
+                    keep.append(line)
+            except (ValueError, KeyError):
+                pass
+        self.log_path.write_text("".join(k + "\n" for k in keep))
+
+    def episode(self, row: dict) -> None:
+        self._csv.writerow(row)
+        self._curves.flush()
+        step = row["env_steps"]
+        self.writer.add_scalar("charts/episodic_return", row["reward"], step)
+        self.writer.add_scalar("charts/collision_rate", row["collisions_per_1000_steps"], step)
+        self.writer.add_scalar("charts/mean_speed", row["mean_speed"], step)
+        self.writer.add_scalar("charts/episodic_length", row["steps"], step)
+
+    def interval(self, row: dict) -> None:
+        self._log.write(json.dumps(row) + "\n")
+        self._log.flush()
+        step = row["env_steps"]
+        for k in ("critic_loss", "generator_loss"):
+            if row.get(k) is not None:
+                self.writer.add_scalar(f"losses/{k}", row[k], step)
+        for k in ("sps", "updates_per_second", "recent_reward", "recent_collision_rate", "recent_mean_speed"):
+            if row.get(k) is not None:
+                self.writer.add_scalar(f"charts/{k}", row[k], step)
+
+    def close(self) -> None:
+        self._curves.close()
+        self._log.close()
+        self.writer.close()
+
+
+def _mean(xs):
+    return float(np.mean(xs)) if len(xs) else None
+
+
+def export_checkpoint(src: str | Path, dst: str | Path) -> Path:
+    """The networks and metadata of a run's checkpoint, without replay or optimiser state (small)."""
+    src = Path(src)
+    if src.is_dir():
+        src = src / CHECKPOINT
+    tensors, meta = load_checkpoint(src)
+    keep = {k: v for k, v in tensors.items() if k.startswith(("generator.", "critic."))}
+    if not any(k.startswith("generator.") for k in keep):
+        raise CheckpointError(src, "no generator weights")
+    small = {k: meta[k] for k in ("net", "learner", "updates", "counters", "config") if k in meta}
+    small["exported_from"] = str(src)
+    return save_checkpoint(dst, keep, small)
+
+
+def train(config: TrainConfig, print_fn=print) -> dict:
+    """Run (or resume) training; returns the final counters."""
+    if config.export:
+        path = export_checkpoint(config.out, config.export)
+        print_fn(f"exported {Path(config.out) / CHECKPOINT} -> {path} ({path.stat().st_size / 1e6:.2f} MB)")
+        return {}
+    out = Path(config.out)
+    out.mkdir(parents=True, exist_ok=True)
+    torch.set_num_threads(1)
+
+    # Seeding: one root for the networks (Learner), the replay sampling, and the episodes (actors).
+    net = config.net()
+    learner = Learner(net, config.learner(), seed=config.seed)
+    replay = ReplayBuffer(config.buffer_size, net.b_dim, net.z_dim, net.num_slots, net.num_intentions, net.hidden)
+    replay_rng = np.random.default_rng(np.random.SeedSequence([config.seed, 7]))
+    counters = dict(env_steps=0, episodes=0, updates=0, version=0, train_seconds=0.0,
+                    actor_episodes=[0] * config.actors)
+
+    if config.resume:
+        path = out / CHECKPOINT
+        tensors, meta = load_checkpoint(path)
+        learner.load(tensors, meta, str(path))
+        try:
+            replay.load_state_dict({k: v.numpy() if hasattr(v, "numpy") else v for k, v in tensors.items()
+                                    if k.startswith("replay.")} | {k: meta["replay"][k] for k in meta["replay"]})
+        except (KeyError, ValueError) as exc:
+            raise CheckpointError(path, f"replay buffer does not fit: {exc}") from None
+        replay_rng.bit_generator.state = meta["replay_rng"]
+        counters.update(meta["counters"])
+        done = list(counters["actor_episodes"])
+        # A resumed run may have more or fewer actors; new ones start at episode 0 of their own stream.
+        counters["actor_episodes"] = (done + [0] * config.actors)[: max(config.actors, len(done))]
+    (out / "config.json").write_text(json.dumps(asdict(config), indent=1, sort_keys=True))
+
+    log = TrainLog(out, counters["episodes"], counters["env_steps"], config.resume)
+    spec = actors_mod.ActorSpec(maps=config.map_names, split=config.split, trials=config.trials,
+                                max_episode_steps=config.max_episode_steps, net=net, seed=config.seed)
+    backend_name = config.actor_backend
+    deterministic = backend_name == "inprocess"
+    backend = actors_mod.make_actors(backend_name, spec, config.actors, counters["actor_episodes"],
+                                     config.ray_address)
+
+    def weights() -> dict[str, np.ndarray]:
+        return {f"{name}.{k}": v.detach().cpu().numpy().copy()
+                for name, module in (("generator", learner.generator), ("critic", learner.critic))
+                for k, v in module.state_dict().items()}
+
+    def checkpoint() -> None:
+        tensors = learner.tensors()
+        rs = replay.state_dict()
+        tensors.update({k: v for k, v in rs.items() if isinstance(v, np.ndarray)})
+        # The weights the actors plan with now (up to weights_every updates behind the learner's).
+        tensors.update({f"actor_weights.{k}": v for k, v in current.items()})
+        meta = learner.meta()
+        meta.update(counters=counters, config=asdict(config), replay_rng=replay_rng.bit_generator.state,
+                    replay={k: v for k, v in rs.items() if not isinstance(v, np.ndarray)})
+        save_checkpoint(out / CHECKPOINT, tensors, meta)
+
+    start = time.perf_counter()
+    train_seconds0 = counters["train_seconds"]
+    deadline = start + config.hours * 3600.0
+    last_ckpt = last_log = start
+    last_ckpt_steps = counters["env_steps"]
+    log_steps, log_updates = counters["env_steps"], counters["updates"]
+    recent: list[dict] = []
+    losses = {"critic_loss": [], "generator_loss": []}
+    current = weights()
+    if config.resume:
+        current = {k[len("actor_weights."):]: v.numpy() for k, v in tensors.items() if k.startswith("actor_weights.")}
+    sent_version = [-1] * config.actors
+    idle = list(range(config.actors))
+    in_flight = [0] * config.actors
+    at_boundary = [True] * config.actors
+    max_in_flight = 1 if deterministic else 2
+
+    def stop() -> bool:
+        return time.perf_counter() >= deadline or (0 < config.total_steps <= counters["env_steps"])
+
+    def submit(i: int) -> None:
+        fresh = sent_version[i] != counters["version"]
+        backend.submit(i, num_steps=config.chunk_steps, warmup=counters["env_steps"] < config.warmup_steps,
+                       weights=current if fresh else None, version=counters["version"] if fresh else None)
+        sent_version[i] = counters["version"]
+        in_flight[i] += 1
+
+    def progress_line() -> None:
+        nonlocal last_log, log_steps, log_updates
+        now = time.perf_counter()
+        dt = max(now - last_log, 1e-9)
+        row = dict(env_steps=counters["env_steps"], episodes=counters["episodes"], updates=counters["updates"],
+                   wall_s=round(counters["train_seconds"], 1), buffer=len(replay),
+                   phase="warmup" if counters["env_steps"] < config.warmup_steps else "learned",
+                   sps=(counters["env_steps"] - log_steps) / dt,
+                   updates_per_second=(counters["updates"] - log_updates) / dt,
+                   critic_loss=_mean(losses["critic_loss"]), generator_loss=_mean(losses["generator_loss"]),
+                   recent_reward=_mean([r["reward"] for r in recent[-20:]]),
+                   recent_collision_rate=_mean([r["collisions_per_1000_steps"] for r in recent[-20:]]),
+                   recent_mean_speed=_mean([r["mean_speed"] for r in recent[-20:]]))
+        log.interval(row)
+        if not config.quiet:
+            def fmt(v, p=".3g"):
+                return "-" if v is None else format(v, p)
+            print_fn(f"[{row['wall_s'] / 60:6.1f} min] steps {row['env_steps']:>7} eps {row['episodes']:>5} "
+                     f"upd {row['updates']:>7} buf {row['buffer']:>6} {row['phase']:<7} "
+                     f"Lc {fmt(row['critic_loss'])} Lg {fmt(row['generator_loss'])} "
+                     f"R {fmt(row['recent_reward'])} col/1k {fmt(row['recent_collision_rate'])} "
+                     f"v {fmt(row['recent_mean_speed'])} sps {row['sps']:.1f} ups {row['updates_per_second']:.1f}")
+        losses["critic_loss"].clear()
+        losses["generator_loss"].clear()
+        last_log, log_steps, log_updates = now, counters["env_steps"], counters["updates"]
+
+    try:
+        while True:
+            stopping = stop()
+            for i in range(config.actors):
+                # The in-process backend finishes its episodes before it stops, so that its last
+                # checkpoint is at an episode boundary (where a resumed run repeats an uninterrupted one).
+                if not stopping or (deterministic and not at_boundary[i] and not in_flight[i]):
+                    while in_flight[i] < max_in_flight:
+                        submit(i)
+            if not any(in_flight):
+                break
+            for res in backend.poll(timeout=1.0):
+                in_flight[res.actor] -= 1
+                at_boundary[res.actor] = res.at_boundary
+                if res.steps:
+                    replay.add_batch(res.samples)
+                counters["env_steps"] += res.steps
+                for ep in res.episodes:
+                    counters["episodes"] += 1
+                    counters["actor_episodes"][res.actor] = ep["actor_episode"] + 1
+                    row = dict(ep, episode=counters["episodes"], env_steps=counters["env_steps"],
+                               updates=counters["updates"],
+                               wall_s=train_seconds0 + time.perf_counter() - start)
+                    log.episode(row)
+                    recent.append(row)
+            del recent[:-100]
+
+            # Learner: updates up to updates_per_step per decision collected; in parallel runs at most
+            # half a second at a time so that the actors are kept busy.
+            t_budget = time.perf_counter() + (math.inf if deterministic else 0.5)
+            target = int(config.updates_per_step * counters["env_steps"])
+            while (counters["updates"] < target and len(replay) >= min(config.batch, config.buffer_size)
+                   and time.perf_counter() < t_budget):
+                result = learner.update(replay.sample(config.batch, replay_rng),
+                                        train_generator=counters["env_steps"] >= config.warmup_steps)
+                counters["updates"] = learner.updates
+                for k, v in result.items():
+                    losses[k].append(v)
+                if counters["updates"] % config.weights_every == 0:
+                    counters["version"] += 1
+                    current = weights()
+            counters["train_seconds"] = train_seconds0 + time.perf_counter() - start
+
+            now = time.perf_counter()
+            if now - last_log >= config.log_seconds:
+                progress_line()
+            due = (now - last_ckpt >= config.checkpoint_minutes * 60.0
+                   or (config.checkpoint_steps and counters["env_steps"] - last_ckpt_steps >= config.checkpoint_steps))
+            if due and (not deterministic or all(at_boundary)):
+                checkpoint()
+                last_ckpt, last_ckpt_steps = now, counters["env_steps"]
+        progress_line()
+        if not deterministic or all(at_boundary):
+            checkpoint()
+    finally:
+        backend.close()
+        log.close()
+    return dict(counters)
+
+
+def config_to_args(parser, defaults: type = TrainConfig) -> None:
+    """Add one option per TrainConfig field to an argparse parser (defaults suppressed, so that
+    only what was typed overrides a resumed run's settings)."""
+    import argparse
+
+    for f in fields(defaults):
+        flag = "--" + f.name.replace("_", "-")
+        help_text = f"{f.metadata['help']} (default: {f.default})"
+        if f.type in (bool, "bool"):
+            parser.add_argument(flag, action="store_true", default=argparse.SUPPRESS, help=help_text)
+            continue
+        kind = {"int": int, "float": float}.get(str(f.type), str)
+        parser.add_argument(flag, type=kind, default=argparse.SUPPRESS, help=help_text,
+                            metavar=f.name.upper())
+
+
+def main(argv: list[str] | None = None) -> int:
+    import argparse
+
+    parser = argparse.ArgumentParser(prog="leader train", description=__doc__.splitlines()[0])
+    config_to_args(parser)
+    given = vars(parser.parse_args(argv))
+    config = resolve_config(given)
+    train(config, print_fn=lambda s: print(s, file=sys.stderr, flush=True))
+    return 0
+
