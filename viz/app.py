@@ -24,7 +24,7 @@ import numpy as np
 import viser
 import viser.uplot
 
-from viz import panel
+from viz import palette, panel
 from viz.frame import Frame, load_replay
 from viz.scene import SceneView
 from viz.session import PLANNERS, LiveSession, ReplaySession, SessionConfig, load_scene, project_maps
@@ -48,18 +48,29 @@ def _guarded(method):
     return wrapper
 
 
-def auto_highlight(frame: Frame) -> int | None:
-    """The observed agent nearest to the ego with at least two intentions (or just the nearest)."""
-    valid = frame.obs_valid & frame.path_valid.any(axis=1)
-    if not valid.any():
+def auto_highlight(frame: Frame, previous: int | None = None, k: int = NEAREST_CHOICES) -> int | None:
+    """The agent to highlight when none is chosen: among the ``k`` nearest observed agents, the one whose
+    attention tells the most intentions apart (most distinct rank colours), the nearest of equals.
+
+    ``previous`` keeps its place while it still shows at least as many colours, so the
+    highlight does not hop between agents from one frame to the next.
+    """
+    slots = np.flatnonzero(frame.obs_valid & frame.path_valid.any(axis=1))
+    if not len(slots):
         return None
-    multi = valid & (frame.path_valid.sum(axis=1) >= 2)
-    pick = multi if multi.any() else valid
-    slots = np.flatnonzero(pick)
-    # Observation slots are nearest first, but measure anyway: frames may come from elsewhere.
-    xy = frame.paths[slots, 0, 0].astype(np.float64)
-    d = np.hypot(*(xy - frame.ego_xy[None]).T)
-    return int(frame.obs_id[slots[int(np.argmin(d))]])
+    # Observation slots are nearest first.
+    slots = slots[:k]
+    levels = palette.rank_levels(frame.q[slots], frame.path_valid[slots])
+    distinct = np.array([len(np.unique(lv[lv >= 0])) for lv in levels]) if frame.is_decision else np.ones(len(slots))
+    intentions = frame.path_valid[slots].sum(axis=1)
+    score = distinct * 10 + np.minimum(intentions, 9)
+    best = int(np.argmax(score))
+    ids = frame.obs_id[slots]
+    if previous is not None and previous in ids:
+        j = int(np.flatnonzero(ids == previous)[0])
+        if distinct[j] >= distinct[best]:
+            return int(previous)
+    return int(ids[best])
 
 
 def nearest_observed(frame: Frame, k: int = NEAREST_CHOICES) -> list[int]:
@@ -216,23 +227,23 @@ class VizApp:
             self.map_name = session.config.map
             self.view.set_map(episode.scene.lane_graph())
         self.view.set_route(episode.state.route[:episode.state.route_n])
-        start = episode.state.ego[:2]
-        self.view.aim_camera(start)
+        start, heading = episode.state.ego[:2], float(episode.state.ego[2])
+        self.view.aim_camera(start, heading)
         for client in self.server.get_clients().values():
             try:
-                self.view.aim_camera(start, client)
+                self.view.aim_camera(start, heading, client)
             except Exception:  # noqa: BLE001 - a client without a camera yet gets the initial one
                 pass
         self._last_ego = np.array(start)
         self._shown_episode = episode
-        self.highlight_choice = None
+        self.highlight_choice = self.highlight_id = None
 
     def _draw(self, frame: Frame) -> None:
         choice = self.highlight_choice
         if choice is not None and frame.observed_slot(choice) < 0 and choice not in frame.exo_id:
             self.show_notice(f"agent {choice} has left; highlighting the nearest again")
             choice = self.highlight_choice = None
-        self.highlight_id = auto_highlight(frame) if choice is None else choice
+        self.highlight_id = auto_highlight(frame, self.highlight_id) if choice is None else choice
         self.view.show(frame, self.highlight_id)
         frames, index = self.session.snapshot()
         figs = panel.figures(frames[:index + 1])
@@ -284,8 +295,10 @@ class VizApp:
     @_guarded
     def _client_connected(self, client) -> None:
         frame = self.session.current()
-        xy = frame.ego_xy if frame is not None else self.view.map_centre
-        self.view.aim_camera(xy, client)
+        if frame is None:
+            self.view.aim_camera(self.view.map_centre, client=client, height=self.view.map_extent)
+        else:
+            self.view.aim_camera(frame.ego_xy, float(frame.ego[2]), client)
 
     @_guarded
     def _agent_clicked(self, agent_id: int) -> None:

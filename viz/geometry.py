@@ -104,13 +104,3 @@ def yaw_quaternions(heading: np.ndarray) -> np.ndarray:
     q[:, 0], q[:, 3] = np.cos(h), np.sin(h)
     return q
 
-
-def ray_ground_point(origin, direction, z: float = 0.0) -> np.ndarray | None:
-    """Where a ray meets the plane at height ``z``, as (2,) x, y; None if it never does."""
-    o, d = np.asarray(origin, dtype=np.float64), np.asarray(direction, dtype=np.float64)
-    if abs(d[2]) < 1e-9:
-        return None
-    t = (z - o[2]) / d[2]
-    if t < 0:
-        return None
-    return (o + t * d)[:2]

@@ -17,6 +17,8 @@ RED = (230, 30, 30)
 PURPLE = (150, 40, 220)
 RANK_COLOURS = np.array([GREEN, YELLOW, RED, PURPLE], dtype=np.uint8)
 RANK_NAMES = ("green", "yellow", "red", "purple")
+# The other agents' most-attended intention: the top rank, paled.
+MOST_ATTENDED = (205, 170, 240)
 
 EGO = (0, 210, 210)
 HIGHLIGHT = (30, 90, 255)

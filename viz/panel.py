@@ -59,8 +59,8 @@ def legend_html() -> str:
                      for c, n in zip(palette.KIND_COLOURS, palette.KIND_NAMES))
     return ("<div style='font-size:0.8em'>"
             f"Attention rank, low to high: {ranks}<br>"
-            f"<span style='color:{_rgb(palette.HIGHLIGHT)}'>&#9632;</span>highlighted agent: all intentions; "
-            "others: most-attended intention, dotted<br>"
+            f"<span style='color:{_rgb(palette.HIGHLIGHT)}'>&#9632;</span>highlighted agent: all its intentions; "
+            f"<span style='color:{_rgb(palette.MOST_ATTENDED)}'>&#9632;</span>others: most-attended one, dotted<br>"
             f"<span style='color:{_rgb(palette.EGO)}'>&#9632;</span>ego and its path; {kinds}<br>"
             f"<span style='color:{_rgb(palette.JUNCTION_CENTRELINE)}'>&#9632;</span>junction lanes</div>")
 

@@ -11,7 +11,8 @@ Node names (the tests look them up):
   highlighted one blue. Clicking an instance highlights that agent.
 - ``/attention/highlight``: the highlighted agent's intention paths, coloured
   by attention rank (:mod:`viz.palette`).
-- ``/attention/others``: every other observed agent's most-attended path, dotted.
+- ``/attention/others``: every other observed agent's most-attended path, dotted
+  in a pale purple (the top rank, paled so the highlighted agent stands out).
 
 All per-frame updates are sent inside one ``server.atomic()`` block, so every
 browser applies a frame at once.
@@ -95,7 +96,7 @@ def attention_lines(frame: Frame, highlight_id: int | None) -> tuple[dict, dict]
                 n = int(frame.path_num_points[slot, m])
                 seg = geometry.dotted_segments(frame.paths[slot, m, :n], Z_OTHERS)
                 lo_pts.append(seg)
-                lo_cols.append(np.broadcast_to(palette.RANK_COLOURS[all_levels[slot, m]], seg.shape))
+                lo_cols.append(np.broadcast_to(np.array(palette.MOST_ATTENDED, dtype=np.uint8), seg.shape))
 
     def pack(pts, cols):
         if not pts:
@@ -160,10 +161,18 @@ class SceneView:
             self.route.colors = np.broadcast_to(np.array(palette.EGO, dtype=np.uint8), seg.shape).copy()
         self.route.visible = bool(len(seg))
 
-    def aim_camera(self, xy: np.ndarray, client=None, height: float = 70.0) -> None:
-        """Point one client's camera (or the initial camera of new ones) down at ``xy`` from above, tilted."""
+    def aim_camera(self, xy: np.ndarray, heading: float = np.pi / 2, client=None, height: float = 60.0) -> None:
+        """Point one client's camera (or the initial camera of new ones) at ``xy`` from above and behind.
+
+        Args:
+            xy: (2,) the point to look at [m].
+            heading: the direction the view faces [rad] (the camera sits behind, against it).
+            client: a viser client, or None for the camera new browsers start with.
+            height: camera height [m]; it stands back 0.6 times as far.
+        """
         target = (float(xy[0]), float(xy[1]), 0.0)
-        position = (float(xy[0]), float(xy[1]) - 0.6 * height, height)
+        back = 0.6 * height
+        position = (float(xy[0]) - back * np.cos(heading), float(xy[1]) - back * np.sin(heading), height)
         cam = self.server.initial_camera if client is None else client.camera
         # A client camera's position setter drags look_at along: set it first.
         cam.position = position
@@ -191,15 +200,6 @@ class SceneView:
         if index is None or not 0 <= index < len(self._instance_ids) or self.on_agent_click is None:
             return
         self.on_agent_click(int(self._instance_ids[index]))
-
-    def agent_at(self, xy: np.ndarray, max_dist: float = 3.0) -> int | None:
-        """The id of the agent of the shown frame nearest to ``xy`` within ``max_dist`` [m], or None."""
-        f = self.frame
-        if f is None or len(f.exo_id) == 0:
-            return None
-        d = np.hypot(*(f.exo_xy - np.asarray(xy)[None, :2]).T)
-        i = int(np.argmin(d))
-        return int(f.exo_id[i]) if d[i] <= max_dist else None
 
     def show(self, frame: Frame, highlight_id: int | None) -> None:
         """Redraw the ego, the agents and the attention for ``frame``, in one atomic update."""
