@@ -15,7 +15,8 @@ agents within ``spawn_radius`` of the ego: it spawns agents on lanes (and
 pedestrians on sidewalks) with clearance, re-plans an agent near the end of its
 path from where it is (its candidate set and version change), and removes
 agents that leave the area, reach the end of a path that cannot go on, or stay
-under ``stuck_speed`` for ``stuck_time``. It all runs in one kernel,
+under ``stuck_speed`` (or farther than ``off_path`` from their path) for
+``stuck_time``. It all runs in one kernel,
 ``maintain``, that the world step calls; random numbers come in as an array of
 uniforms.
 """
@@ -40,8 +41,8 @@ NUM_TT = 13
 # Entries of the crowd parameter vector.
 (CP_SPAWN_RADIUS, CP_INNER_RADIUS, CP_REMOVE_RADIUS, CP_CLEARANCE, CP_EGO_CLEARANCE, CP_P_TURN, CP_P_LANE_CHANGE,
  CP_P_CUT_IN, CP_P_CROSS, CP_P_INATTENTIVE, CP_P_NONYIELDING, CP_NONYIELDING_SHARE, CP_STUCK_SPEED, CP_STUCK_TIME,
- CP_SPREAD, CP_REPLAN, CP_PATH_LENGTH, CP_CHANGE_LENGTH, CP_MAX_CROSS, CP_DS, CP_DT, CP_MIN_PATH) = range(22)
-NUM_CP = 22
+ CP_SPREAD, CP_REPLAN, CP_PATH_LENGTH, CP_CHANGE_LENGTH, CP_MAX_CROSS, CP_DS, CP_DT, CP_MIN_PATH, CP_OFF_PATH) = range(23)
+NUM_CP = 23
 
 UNIFORMS_PER_SPAWN = 8
 
@@ -62,8 +63,9 @@ class CrowdConfig:
     """After the start, new agents appear at least this far from the ego [m]."""
     remove_radius: float = 120.0
     """Agents farther than this from the ego are removed [m]."""
-    clearance: float = 1.5
-    """Free gap around a new vehicle's box towards every other agent [m]."""
+    clearance: float = 1.0
+    """Free gap around a new vehicle's box towards every other agent [m] (below the 1.4 m
+    between cars in adjacent 3.2 m lanes, so a car beside another does not block a spawn)."""
     ego_clearance: float = 8.0
     """Free gap around the ego when agents are placed at the start [m]."""
     p_turn: float = 0.2
@@ -92,6 +94,9 @@ class CrowdConfig:
     """An agent slower than this [m/s] ...."""
     stuck_time: float = 5.0
     """... for this long [s] is removed."""
+    off_path: float = 4.0
+    """An agent shoved farther than this from its path [m] counts as stuck too (a jam
+    that pushes it onto the verge)."""
 
     def __post_init__(self):
         for f in fields(self):
@@ -111,7 +116,7 @@ class CrowdConfig:
             raise ValueError("CrowdConfig.p_turn must be < 1 (someone has to go straight)")
         if not 0.0 <= self.spawn_inner_radius < self.spawn_radius <= self.remove_radius:
             raise ValueError("CrowdConfig needs 0 <= spawn_inner_radius < spawn_radius <= remove_radius")
-        for name in ("clearance", "ego_clearance", "stuck_speed", "stuck_time", "pref_speed_spread"):
+        for name in ("clearance", "ego_clearance", "stuck_speed", "stuck_time", "pref_speed_spread", "off_path"):
             if getattr(self, name) < 0:
                 raise ValueError(f"CrowdConfig.{name} must be >= 0")
         for name in ("pref_speed_car", "pref_speed_bike", "pref_speed_pedestrian"):
@@ -422,7 +427,7 @@ def maintain(ego, exo, counters, net, types, cp, uniforms, num_spawn_tries, r_in
         if not (math.isfinite(x) and math.isfinite(y) and math.isfinite(exo.heading[i]) and math.isfinite(exo.speed[i])):
             exo.valid[i] = False
             continue
-        if exo.speed[i] < cp[CP_STUCK_SPEED]:
+        if exo.speed[i] < cp[CP_STUCK_SPEED] or abs(wk.path_off[i]) > cp[CP_OFF_PATH]:
             exo.stuck_time[i] += dt
         else:
             exo.stuck_time[i] = 0.0

@@ -35,6 +35,18 @@ Kernel (``numba.njit``, callable from other njit code)::
                      ego_heading, ego_length, ego_width, type_params, resp,
                      margin, ego_margin, dt, bucket_start, items, cell, out) -> None
 
+and the same with each agent held to a band around its path (``CORRIDOR``,
+``CORRIDOR_TIME``; two extra half-planes after the neighbours', dropped first
+when they cannot all hold)::
+
+    gamma_velocities_on_paths(..., bucket_start, items, cell, path_dir,
+                              path_offset, out) -> None
+
+with ``path_dir`` (n, 2) the unit tangent of each agent's path at its foot
+point and ``path_offset`` (n,) its signed offset from the path [m] (positive
+to the left; :func:`sim2d.paths.path_project`). A ``path_dir`` with no rows
+turns the band off.
+
 ``xy``, ``vel``, ``pref_vel``, ``out``: (n, 2) [m], [m/s]; ``heading``,
 ``length``, ``width``, ``ego_resp``: (n,) float64; ``kind``: (n,) int64;
 ``valid``, ``sees_ego``: (n,) bool; ``dt``: the step the velocity is held for
@@ -62,9 +74,9 @@ from sim2d import spatial
 CAR, BIKE, PEDESTRIAN = 0, 1, 2
 TYPE_NAMES = ("car", "bike", "pedestrian")
 
-TIME_HORIZON, MAX_SPEED, CONE, R_FRONT, R_REAR, MAX_NEIGHBOURS = range(6)
-NUM_PARAMS = 6
-MAX_LINES = 16
+TIME_HORIZON, MAX_SPEED, CONE, R_FRONT, R_REAR, MAX_NEIGHBOURS, CORRIDOR, CORRIDOR_TIME = range(8)
+NUM_PARAMS = 8
+MAX_LINES = 18
 _EPS = 1e-5
 
 
@@ -94,6 +106,12 @@ class GammaConfig:
     )
     """[a][b]: share of the avoidance an agent of type a takes against type b;
     [a][b] + [b][a] = 1. The nimbler type yields more."""
+    corridor: tuple[float, float, float] = (1.2, 1.5, 1.5)
+    """Half-width of the band around its path an agent keeps to [m] (``gamma_velocities_on_paths``):
+    the road's edges as obstacles, in GAMMA's words; without it dense traffic shoves cars
+    metres off the road."""
+    corridor_time: float = 1.0
+    """Time to come back into the band from outside it [s]."""
     margin: float = 0.4
     """Added to the combined radius between two agents [m]."""
     ego_margin: float = 0.8
@@ -107,11 +125,13 @@ class GammaConfig:
             v = getattr(self, name)
             if len(v) != 3 or min(v) <= 0:
                 raise ValueError(f"GammaConfig.{name} must be three positive numbers, not {v!r}")
-        if max(self.max_neighbours) > MAX_LINES - 3:
-            raise ValueError(f"GammaConfig.max_neighbours must be <= {MAX_LINES - 3}")
+        if max(self.max_neighbours) > MAX_LINES - 5:
+            raise ValueError(f"GammaConfig.max_neighbours must be <= {MAX_LINES - 5}")
         r = np.asarray(self.responsibility, dtype=np.float64)
         if r.shape != (3, 3) or np.any(r < 0) or np.any(r > 1) or not np.allclose(r + r.T, 1.0):
             raise ValueError("GammaConfig.responsibility must be 3 x 3 in [0, 1] with r + r.T = 1")
+        if len(self.corridor) != 3 or min(self.corridor) <= 0 or not self.corridor_time > 0:
+            raise ValueError("GammaConfig.corridor must be three positive widths and corridor_time > 0")
         if self.margin < 0 or self.ego_margin < 0:
             raise ValueError("GammaConfig.margin and ego_margin must be >= 0")
 
@@ -124,6 +144,8 @@ class GammaConfig:
         t[:, R_FRONT] = self.r_front
         t[:, R_REAR] = self.r_rear
         t[:, MAX_NEIGHBOURS] = self.max_neighbours
+        t[:, CORRIDOR] = self.corridor
+        t[:, CORRIDOR_TIME] = self.corridor_time
         return t
 
     def resp(self) -> np.ndarray:
@@ -316,7 +338,30 @@ def _consider(j, gap, nb_idx, nb_gap, count, cap):
 def gamma_velocities(xy, vel, heading, kind, length, width, pref_vel, valid, sees_ego, ego_resp,
                      ego_x, ego_y, ego_vx, ego_vy, ego_heading, ego_length, ego_width, type_params, resp,
                      margin, ego_margin, dt, bucket_start, items, cell, out):
+    _gamma(xy, vel, heading, kind, length, width, pref_vel, valid, sees_ego, ego_resp, ego_x, ego_y, ego_vx,
+           ego_vy, ego_heading, ego_length, ego_width, type_params, resp, margin, ego_margin, dt, bucket_start,
+           items, cell, _NO_PATHS, _NO_OFFSETS, out)
+
+
+@numba.njit(cache=True, nogil=True)
+def gamma_velocities_on_paths(xy, vel, heading, kind, length, width, pref_vel, valid, sees_ego, ego_resp,
+                              ego_x, ego_y, ego_vx, ego_vy, ego_heading, ego_length, ego_width, type_params, resp,
+                              margin, ego_margin, dt, bucket_start, items, cell, path_dir, path_offset, out):
+    _gamma(xy, vel, heading, kind, length, width, pref_vel, valid, sees_ego, ego_resp, ego_x, ego_y, ego_vx,
+           ego_vy, ego_heading, ego_length, ego_width, type_params, resp, margin, ego_margin, dt, bucket_start,
+           items, cell, path_dir, path_offset, out)
+
+
+_NO_PATHS = np.zeros((0, 2))
+_NO_OFFSETS = np.zeros(0)
+
+
+@numba.njit(cache=True, nogil=True)
+def _gamma(xy, vel, heading, kind, length, width, pref_vel, valid, sees_ego, ego_resp, ego_x, ego_y, ego_vx, ego_vy,
+           ego_heading, ego_length, ego_width, type_params, resp, margin, ego_margin, dt, bucket_start, items, cell,
+           path_dir, path_offset, out):
     n = xy.shape[0]
+    on_paths = path_dir.shape[0] == n
     lp = np.empty((MAX_LINES, 2))
     ld = np.empty((MAX_LINES, 2))
     pp = np.empty((MAX_LINES, 2))
@@ -424,10 +469,27 @@ def gamma_velocities(xy, vel, heading, kind, length, width, pref_vel, valid, see
             radius = combined_radius(hl, hw, hx, hy, 0.5 * ol, 0.5 * ow, oc, os_, ux, uy) + pad
             _orca_line(px, py, vx, vy, ox, oy, ovx, ovy, radius, inv_tau, dt, share, lp, ld, num_lines)
             num_lines += 1
+        num_safety = num_lines
+        if on_paths:
+            # The band around the path, as two lines after the neighbours': velocity
+            # across the path at most (room left) / corridor time. Collisions come
+            # first: if the band cannot be kept, the program stops before its lines.
+            tx, ty = path_dir[i, 0], path_dir[i, 1]
+            nx, ny = -ty, tx
+            half = type_params[a, CORRIDOR]
+            rate = 1.0 / type_params[a, CORRIDOR_TIME]
+            d = path_offset[i]
+            room_left = (half - d) * rate
+            lp[num_lines, 0], lp[num_lines, 1] = nx * room_left, ny * room_left
+            ld[num_lines, 0], ld[num_lines, 1] = -tx, -ty
+            room_right = (half + d) * rate
+            lp[num_lines + 1, 0], lp[num_lines + 1, 1] = -nx * room_right, -ny * room_right
+            ld[num_lines + 1, 0], ld[num_lines + 1, 1] = tx, ty
+            num_lines += 2
         max_speed = type_params[a, MAX_SPEED]
         fail = _lp2(lp, ld, num_lines, max_speed, pref_vel[i, 0], pref_vel[i, 1], False, res)
-        if fail < num_lines:
-            _lp3(lp, ld, num_lines, num_hard, fail, max_speed, res, pp, pd)
+        if fail < num_safety:
+            _lp3(lp, ld, num_safety, num_hard, fail, max_speed, res, pp, pd)
         out[i, 0] = res[0]
         out[i, 1] = res[1]
 

@@ -42,7 +42,7 @@ EGO_X, EGO_Y, EGO_HEADING, EGO_SPEED, EGO_PROGRESS, EGO_STEER, EGO_LENGTH, EGO_W
 C_STEP, C_NEXT_ID, C_COLLISIONS, C_HITS_NOW = range(4)
 # Entries of the motion parameter vector.
 (SP_DT, SP_SUBSTEPS, SP_V_MAX, SP_WHEELBASE, SP_MAX_STEER, SP_LOOK_MIN, SP_LOOK_GAIN, SP_MARGIN, SP_CELL, SP_PURSUIT,
- SP_EGO_MARGIN) = range(11)
+ SP_EGO_MARGIN, SP_KEEP_TO_PATHS) = range(12)
 
 
 @dataclass(frozen=True)
@@ -101,8 +101,11 @@ class SimConfig:
     """Noise on acceleration [m/s^2] (pedestrians: on each velocity component [m/s])."""
     sigma_steer: tuple[float, float, float] = (0.02, 0.03, 0.0)
     """Noise on steering [rad]."""
-    max_spawn_per_step: int = 8
+    max_spawn_per_step: int = 16
     """Spawn attempts per step."""
+    keep_to_paths: bool = True
+    """Agents keep to a band around their path (``gamma.gamma_velocities_on_paths``); without
+    it, jams shove cars metres off the road (measured in the soak test)."""
     gamma: gamma.GammaConfig = field(default_factory=gamma.GammaConfig)
     """ORCA / GAMMA parameters."""
 
@@ -149,7 +152,7 @@ class ExoState(NamedTuple):
         cand_prob: (N, M) natural probability of each candidate.
         cand_version: (N,) int64, +1 whenever the agent's candidate set changes.
         piece_lane, piece_arc, piece_s, piece_dir: (N, K) pieces of the true path.
-        stuck_time: (N,) time spent under the stuck speed [s].
+        stuck_time: (N,) time spent under the stuck speed, or off the path [s].
         is_final: (N,) bool, the true path cannot be extended.
         sees_ego: (N,) bool, attends to the ego.
         ego_resp: (N,) share of the avoidance towards the ego.
@@ -261,6 +264,8 @@ class Work(NamedTuple):
     pref: np.ndarray
     vstar: np.ndarray
     ctrl: np.ndarray
+    path_dir: np.ndarray
+    path_off: np.ndarray
     scratch: np.ndarray
     cand_points: np.ndarray
     cand_n: np.ndarray
@@ -311,16 +316,22 @@ def _step(ego, accel, route, route_n, exo, counters, net, types, gp, resp, sp, c
         k = exo.intent[i]
         c, s = math.cos(exo.heading[i]), math.sin(exo.heading[i])
         wk.vel[i, 0], wk.vel[i, 1] = exo.speed[i] * c, exo.speed[i] * s
+        pts, num = exo.cand_points[i, k], exo.cand_n[i, k]
         wk.pref[i, 0], wk.pref[i, 1] = paths.pursuit_velocity(
-            exo.cand_points[i, k], exo.cand_n[i, k], ds, exo.progress[i], exo.xy[i, 0], exo.xy[i, 1],
-            types[exo.kind[i], crowd_mod.TT_LOOKAHEAD], exo.pref_speed[i])
+            pts, num, ds, exo.progress[i], exo.xy[i, 0], exo.xy[i, 1], types[exo.kind[i], crowd_mod.TT_LOOKAHEAD],
+            exo.pref_speed[i])
+        s_here, wk.path_off[i] = paths.path_project(pts, num, ds, exo.xy[i, 0], exo.xy[i, 1], exo.progress[i], 1.0, 1.0)
+        _, _, ph = paths.path_point(pts, num, ds, s_here)
+        wk.path_dir[i, 0], wk.path_dir[i, 1] = math.cos(ph), math.sin(ph)
     cell = sp[SP_CELL]
     spatial.grid_build(exo.xy, exo.valid, cell, wk.bucket_start, wk.items)
     ev = ego[EGO_SPEED]
-    gamma.gamma_velocities(exo.xy, wk.vel, exo.heading, exo.kind, exo.length, exo.width, wk.pref, exo.valid,
-                           exo.sees_ego, exo.ego_resp, ego[EGO_X], ego[EGO_Y], ev * math.cos(ego[EGO_HEADING]),
-                           ev * math.sin(ego[EGO_HEADING]), ego[EGO_HEADING], ego[EGO_LENGTH], ego[EGO_WIDTH],
-                           gp, resp, sp[SP_MARGIN], sp[SP_EGO_MARGIN], dt, wk.bucket_start, wk.items, cell, wk.vstar)
+    band = sp[SP_KEEP_TO_PATHS] > 0.5
+    gamma.gamma_velocities_on_paths(
+        exo.xy, wk.vel, exo.heading, exo.kind, exo.length, exo.width, wk.pref, exo.valid, exo.sees_ego, exo.ego_resp,
+        ego[EGO_X], ego[EGO_Y], ev * math.cos(ego[EGO_HEADING]), ev * math.sin(ego[EGO_HEADING]), ego[EGO_HEADING],
+        ego[EGO_LENGTH], ego[EGO_WIDTH], gp, resp, sp[SP_MARGIN], sp[SP_EGO_MARGIN], dt, wk.bucket_start, wk.items,
+        cell, wk.path_dir if band else wk.path_dir[:0], wk.path_off, wk.vstar)
     for i in range(n):
         if not exo.valid[i]:
             continue
@@ -395,12 +406,12 @@ class Simulator:
         t[:, crowd_mod.TT_TARGET] = crowd.targets
         self.gp = c.gamma.type_params()
         self.resp = c.gamma.resp()
-        self.sp = np.zeros(11)
+        self.sp = np.zeros(12)
         self.sp[[SP_DT, SP_SUBSTEPS, SP_V_MAX, SP_WHEELBASE, SP_MAX_STEER, SP_LOOK_MIN, SP_LOOK_GAIN, SP_MARGIN,
-                 SP_CELL, SP_PURSUIT, SP_EGO_MARGIN]] = (c.dt, c.num_substeps, c.ego_v_max, c.ego_wheelbase,
-                                                         c.ego_max_steer, c.ego_lookahead_min, c.ego_lookahead_gain,
-                                                         c.gamma.margin, c.gamma.reach, c.pursuit_time,
-                                                         c.gamma.ego_margin)
+                 SP_CELL, SP_PURSUIT, SP_EGO_MARGIN, SP_KEEP_TO_PATHS]] = (
+            c.dt, c.num_substeps, c.ego_v_max, c.ego_wheelbase, c.ego_max_steer, c.ego_lookahead_min,
+            c.ego_lookahead_gain, c.gamma.margin, c.gamma.reach, c.pursuit_time, c.gamma.ego_margin,
+            float(c.keep_to_paths))
         k = crowd
         self.cp = np.zeros(crowd_mod.NUM_CP)
         cp = self.cp
@@ -426,13 +437,14 @@ class Simulator:
         cp[crowd_mod.CP_DS] = c.ds
         cp[crowd_mod.CP_DT] = c.dt
         cp[crowd_mod.CP_MIN_PATH] = c.min_path
+        cp[crowd_mod.CP_OFF_PATH] = k.off_path
         for a in (self.types, self.gp, self.resp, self.sp, self.cp):
             a.setflags(write=False)
         n, m, p = self.capacity, c.max_candidates, c.path_points
         kk = intentions.K_MAX
         self.work = Work(np.zeros(spatial.num_buckets_for(n) + 1, dtype=np.int64), np.zeros(n, dtype=np.int64),
                          np.zeros((n, 2)), np.zeros((n, 2)), np.zeros((n, 2)), np.zeros((n, 2)),
-                         intentions.work_buffer(), np.zeros((m, p, 2)), np.zeros(m, dtype=np.int64),
+                         np.zeros((n, 2)), np.zeros(n), intentions.work_buffer(), np.zeros((m, p, 2)), np.zeros(m, dtype=np.int64),
                          np.zeros(m, dtype=np.int64), np.zeros((m, kk), dtype=np.int64), np.zeros((m, kk)),
                          np.zeros((m, kk)), np.zeros((m, kk)))
 
