@@ -1,0 +1,101 @@
+"""Planner actors: samples with GRU states; local processes and Ray give what the in-process actor gives."""
+
+import csv
+
+import numpy as np
+import pytest
+import torch
+
+from leader.learning import actors as actors_mod
+from leader.learning import train as train_mod
+from leader.learning.learner import Learner, LearnerConfig
+from leader.learning.networks import NetConfig
+
+NET = NetConfig(hidden=16, generator_layers=2, critic_layers=2, noise_dim=4)
+SPEC = actors_mod.ActorSpec(maps=("straight",), split="train", trials=5, max_episode_steps=8, net=NET, seed=5)
+
+
+def weights(seed=0):
+    learner = Learner(NET, LearnerConfig(), seed=seed)
+    return {f"{name}.{k}": v.numpy().copy() for name, m in (("generator", learner.generator),
+                                                           ("critic", learner.critic))
+            for k, v in m.state_dict().items()}
+
+
+def test_actor_samples_carry_the_gru_states():
+    w = weights()
+    actor = actors_mod.PlannerActor(SPEC, 0)
+    res = actor.run(num_steps=20, warmup=False, weights=w, version=3)
+    assert res.steps == 8 and res.at_boundary and len(res.episodes) == 1 and res.version == 3
+    s = res.samples
+    assert s["b"].shape == (8, NET.b_dim) and s["z"].shape == (8, NET.z_dim) and s["q"].shape == (8, 20, 6)
+    assert np.all(s["q"][~s["mask"]] == 0.0)
+    # each sample holds the state its step started from: zeros first, then the networks' own history
+    assert np.all(s["h_gen"][0] == 0) and np.all(s["h_critic"][0] == 0)
+    assert np.any(s["h_gen"][1] != 0) and np.any(s["h_critic"][1] != 0)
+    gen = actor.generator
+    h = gen.initial_state()
+    eps = torch.randn(1, NET.noise_dim, generator=torch.Generator().manual_seed(actor.learned._seed))
+    _, h = gen(torch.from_numpy(s["b"][:1]), torch.from_numpy(s["z"][:1]), eps, torch.from_numpy(s["mask"][:1]), h)
+    np.testing.assert_allclose(s["h_gen"][1], h[0].detach().numpy(), rtol=1e-5, atol=1e-6)
+    c = actor.critic
+    _, hc = c(torch.from_numpy(s["b"][:1]), torch.from_numpy(s["z"][:1]), torch.from_numpy(s["q"][:1]),
+              c.initial_state())
+    np.testing.assert_allclose(s["h_critic"][1], hc[0].detach().numpy(), rtol=1e-5, atol=1e-6)
+    # warm-up plans with uniform q
+    res = actor.run(num_steps=3, warmup=True)
+    q, mask = res.samples["q"], res.samples["mask"]
+    counts = mask.sum(-1, keepdims=True)
+    np.testing.assert_allclose(q, np.where(mask, 1.0 / np.maximum(counts, 1), 0.0), rtol=1e-6)
+    assert res.episodes == [] and not res.at_boundary
+
+
+def run_backend(backend, **kw):
+    w = weights()
+    for i in range(2):
+        backend.submit(i, num_steps=5, warmup=False, weights=w, version=0)
+    results = []
+    while len(results) < 2:
+        results += backend.poll(timeout=5.0)
+    backend.close()
+    return {r.actor: r for r in results}
+
+
+def test_process_actors_give_what_the_in_process_actors_give():
+    local = run_backend(actors_mod.InProcessActors(SPEC, 2, [0, 4]))
+    procs = run_backend(actors_mod.ProcessActors(SPEC, 2, [0, 4]))
+    for i in range(2):
+        assert procs[i].steps == local[i].steps == 5
+        for k in local[i].samples:
+            np.testing.assert_array_equal(procs[i].samples[k], local[i].samples[k], err_msg=k)
+    # actors draw different episodes
+    assert not np.array_equal(local[0].samples["z"], local[1].samples["z"])
+
+
+def test_a_failing_actor_process_is_reported():
+    bad = actors_mod.ActorSpec(maps=("no-such-map",), split="train", trials=5, max_episode_steps=8, net=NET,
+                               seed=5)
+    backend = actors_mod.ProcessActors(bad, 1, [0])
+    backend.submit(0, num_steps=1, warmup=True)
+    with pytest.raises(actors_mod.ActorError, match="actor 0 failed"):
+        for _ in range(60):
+            backend.poll(timeout=2.0)
+    backend.close()
+
+
+@pytest.mark.slow
+def test_ray_backend_trains_with_two_actors(tmp_path):
+    ray = pytest.importorskip("ray")
+    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
+    try:
+        config = train_mod.TrainConfig(backend="ray", actors=2, maps="straight", max_episode_steps=8, trials=5,
+                                       hidden=16, generator_layers=2, critic_layers=2, noise_dim=4,
+                                       warmup_steps=8, batch=4, buffer_size=100, chunk_steps=4, weights_every=2,
+                                       total_steps=32, quiet=True, out=str(tmp_path / "run"))
+        counters = train_mod.train(config)
+    finally:
+        ray.shutdown()
+    assert counters["env_steps"] >= 32 and counters["updates"] > 0
+    with open(tmp_path / "run" / "curves.csv", newline="") as f:
+        rows = list(csv.DictReader(f))
+    assert {r["actor"] for r in rows} == {"0", "1"}
