@@ -6,8 +6,9 @@ Modules: ``lane_graph``, ``polyline``, ``scene`` (maps); ``paths``, ``kinematics
 """
 
 from sim2d.crowd import PAPER_CROWD, CrowdConfig
-from sim2d.observe import Observation, observe
+from sim2d.observe import Observation
 from sim2d.world import ExoState, Simulator, SimConfig, Streams, World, WorldState, make_streams
 
+# The observation function stays sim2d.observe.observe: exporting it here would hide the module.
 __all__ = ["PAPER_CROWD", "CrowdConfig", "ExoState", "Observation", "SimConfig", "Simulator", "Streams", "World",
-           "WorldState", "make_streams", "observe"]
+           "WorldState", "make_streams"]
