@@ -1,0 +1,162 @@
+"""``leader eval``: the paper's evaluation on held-out routes, its tables, and the learning curves.
+
+    leader eval --planners uniform,ttc,leader --runs 400 --out results/NAME            # main table
+    leader eval --planners uniform,ttc,leader --runs 150 --out results/NAME --stress   # OUT/stress/
+    leader eval --planners uniform,ttc,leader --runs 150 --out results/NAME --summit   # OUT/summit/
+    leader eval --plot-curves runs/RUN --out results/NAME                              # OUT/curves.png
+    leader eval --table-only --out results/NAME [--stress | --summit]                  # tables from the log
+
+Running the same command again resumes: finished runs are skipped.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+
+
+def register(subparsers) -> None:
+    p = subparsers.add_parser("eval", help="held-out evaluation: runs, the results table, learning curves",
+                              description=__doc__.split("\n\n")[0])
+    add_arguments(p)
+    p.set_defaults(func=run)
+
+
+def add_arguments(p) -> None:
+    from leader.evaluation import protocol
+
+    p.add_argument("--out", required=True, help="output folder (runs.jsonl, config.json, table.md, table.csv)")
+    p.add_argument("--planners", default="uniform,ttc,leader",
+                   help="comma-separated: uniform (DESPOT-Uniform), ttc (DESPOT-TTC), belief (q = b), leader")
+    p.add_argument("--runs", type=int, default=400, help="episodes per planner, spread evenly over the routes")
+    p.add_argument("--steps", type=int, default=120, help="decisions per episode at most (3 per second)")
+    p.add_argument("--trials", type=int, default=50, help="IS-DESPOT trials per decision, the same for every planner")
+    p.add_argument("--workers", type=int, default=2, help="worker processes (spawn); 0 runs in this process")
+    p.add_argument("--ray-address", default=None,
+                   help="run on Ray: 'local' starts a local Ray with --workers CPUs, else a cluster address")
+    p.add_argument("--maps", default=",".join(protocol.PROJECT_MAPS), help="project scenes of the main set")
+    sets = p.add_mutually_exclusive_group()
+    sets.add_argument("--stress", action="store_true",
+                      help="the rare-event set: same routes, more inattentive / cutting-in / non-yielding / "
+                           "crossing agents (see --stress-crowd); results in OUT/stress/")
+    sets.add_argument("--summit", action="store_true",
+                      help="the generalisation set on the real OSM extracts (LEADER_SUMMIT_DIR or "
+                           "../shared/maps/summit); results in OUT/summit/")
+    p.add_argument("--stress-crowd", default=None,
+                   help="crowd settings of --stress as NAME=VALUE,... (default: "
+                        + ",".join(f"{k}={v}" for k, v in protocol.STRESS_CROWD.items()) + ")")
+    p.add_argument("--summit-cache", default=None, help="where the imported real maps go "
+                                                         "(default ~/.cache/leader-py/summit)")
+    p.add_argument("--seed-base", type=int, default=protocol.SEED_BASE, help="run k has seed SEED_BASE + k")
+    p.add_argument("--checkpoint", default=None, help="LEADER checkpoint (default: the shipped one)")
+    p.add_argument("--table-only", action="store_true", help="only rewrite the tables from OUT's runs.jsonl")
+    p.add_argument("--plot-curves", metavar="RUN_DIR", default=None,
+                   help="plot the learning curves of a training run folder into OUT/curves.png instead")
+    p.add_argument("--baselines", default=None,
+                   help="with --plot-curves: an eval folder whose planners are drawn as levels "
+                        "(default: OUT if it holds runs)")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+
+def _parse_crowd(text: str | None) -> dict:
+    from leader.evaluation import protocol
+
+    if text is None:
+        return dict(protocol.STRESS_CROWD)
+    out = {}
+    for item in filter(None, (s.strip() for s in text.split(","))):
+        name, sep, value = item.partition("=")
+        if not sep:
+            raise ValueError(f"--stress-crowd wants NAME=VALUE, not {item!r}")
+        out[name.strip()] = float(value)
+    return out
+
+
+def _plot(args) -> int:
+    from leader.evaluation import curves, protocol, tables
+    from leader.metrics import summarise
+
+    out = Path(args.out)
+    try:
+        c = curves.load_curves(args.plot_curves)
+    except curves.CurvesError as exc:
+        print(f"leader eval: {exc}", file=sys.stderr)
+        return 2
+    base_dir = Path(args.baselines) if args.baselines else out
+    rows = protocol.RunLog(base_dir / protocol.RUNS_FILE).read()
+    baselines = {}
+    for p in tables.planners_in(rows):
+        mine = [r for r in rows if r["planner"] == p]
+        if p != "leader" and len(mine) > 1:
+            caps = {r.get("max_steps") for r in mine}
+            baselines[p] = dict(summarise(mine), max_steps=caps.pop() if len(caps) == 1 else None)
+    png = curves.plot_curves(c, out / "curves.png", baselines=baselines,
+                             title=f"LEADER learning curves ({Path(args.plot_curves).name})")
+    print(f"{png} (from {c.source}, x = {c.x_name}, "
+          f"{max(len(x) for x, _ in c.series.values())} points)")
+    return 0
+
+
+def run(args) -> int:
+    from leader.evaluation import protocol, tables
+
+    if args.plot_curves:
+        return _plot(args)
+    out = Path(args.out)
+    try:
+        if args.stress:
+            name, folder, title = "stress", out / "stress", "Rare-event stress set (held-out routes)"
+            crowd = _parse_crowd(args.stress_crowd)
+        elif args.summit:
+            name, folder, title = "summit", out / "summit", "Generalisation: the real OpenStreetMap maps"
+            crowd = {}
+        else:
+            name, folder, title = "main", out, "Held-out routes of the project maps"
+            crowd = {}
+        if args.table_only:
+            rows = protocol.RunLog(folder / protocol.RUNS_FILE).read()
+            print(tables.write_tables(rows, folder, title))
+            return 0
+        config = protocol.ProtocolConfig(
+            planners=tuple(p.strip() for p in args.planners.split(",") if p.strip()), runs=args.runs,
+            steps=args.steps, trials=args.trials, crowd=protocol.crowd_pairs(crowd), seed_base=args.seed_base,
+            checkpoint=args.checkpoint, name=name)
+        if args.summit:
+            from leader.evaluation import summit
+
+            try:
+                scenes = summit.summit_scenes(cache=Path(args.summit_cache) if args.summit_cache else None)
+            except summit.SummitMissing as exc:
+                print(f"leader eval: {exc}", file=sys.stderr)
+                return 0
+        else:
+            scenes = protocol.project_scenes([m.strip() for m in args.maps.split(",") if m.strip()])
+        jobs = protocol.make_jobs(config, scenes)
+    except ValueError as exc:
+        print(f"leader eval: {exc}", file=sys.stderr)
+        return 2
+    try:
+        outcome = protocol.run_protocol(jobs, config, folder, workers=args.workers, ray_address=args.ray_address,
+                                        progress=not args.no_progress)
+    except ValueError as exc:
+        print(f"leader eval: {exc}", file=sys.stderr)
+        return 2
+    rows = protocol.RunLog(folder / protocol.RUNS_FILE).read()
+    print(tables.write_tables(rows, folder, title))
+    print(json.dumps(dict(set=name, out=str(folder), jobs=len(jobs), done_before=outcome.done_before,
+                          ran=outcome.ran, failed=len(outcome.failed), wall_s=round(outcome.wall_s, 1))))
+    return 1 if outcome.failed else 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``python -m leader.commands.eval ...``: the same command without the ``leader`` front end."""
+    import argparse
+
+    p = argparse.ArgumentParser(prog="leader eval", description=__doc__.split("\n\n")[0])
+    add_arguments(p)
+    return run(p.parse_args(argv))
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,207 @@
+"""The paper's table (Table 1) from a run log: Markdown and CSV, mean +- two standard deviations of the mean.
+
+Rows are planners; the columns are the paper's four (cumulative reward,
+collision rate per 1000 steps, travelled distance, smoothness factor), then
+mean speed, the share of episodes with any collision, and what the fixed trial
+budget cost in wall time per decision (mean, and the mean over episodes of
+each episode's 99th percentile). One table over all maps, one per map.
+
+Because every planner drives run ``k`` from the same seed on the same route,
+LEADER's differences to a baseline are also given run by run (paired), which
+removes the spread that routes and crowds share.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import math
+import os
+from pathlib import Path
+
+import numpy as np
+
+from leader.metrics import summarise
+
+PLANNER_LABELS = {"uniform": "DESPOT-Uniform", "ttc": "DESPOT-TTC", "belief": "DESPOT-Belief (q = b)",
+                  "leader": "LEADER"}
+PLANNER_ORDER = ("uniform", "ttc", "belief", "leader")
+# (metric, column title, scale, higher is better); the paper's four first.
+COLUMNS = (
+    ("reward", "Cumulative reward", 1.0, True),
+    ("collisions_per_1000_steps", "Collision rate [/1000 steps]", 1.0, False),
+    ("distance_m", "Travelled distance [m]", 1.0, True),
+    ("smoothness", "Smoothness factor", 1.0, True),
+    ("mean_speed", "Mean speed [m/s]", 1.0, True),
+    ("any_collision_share", "Episodes with a collision", 1.0, False),
+    ("latency_mean_s", "Decision latency mean [ms]", 1000.0, None),
+    ("latency_p99_s", "Decision latency p99 [ms]", 1000.0, None),
+)
+PAIRED = ("reward", "collisions_per_1000_steps", "distance_m", "smoothness", "mean_speed")
+ALL = "all"
+
+
+def label(planner: str) -> str:
+    return PLANNER_LABELS.get(planner, planner)
+
+
+def planners_in(rows: list[dict]) -> list[str]:
+    present = {r["planner"] for r in rows}
+    return [p for p in PLANNER_ORDER if p in present] + sorted(present - set(PLANNER_ORDER))
+
+
+def maps_in(rows: list[dict]) -> list[str]:
+    seen: list[str] = []
+    for r in rows:
+        if r["map"] not in seen:
+            seen.append(r["map"])
+    return seen
+
+
+def summaries(rows: list[dict]) -> dict[tuple[str, str], dict]:
+    """``{(scope, planner): summarise(...)}`` for scope ``all`` and every map."""
+    out = {}
+    for scope in [ALL, *maps_in(rows)]:
+        for planner in planners_in(rows):
+            mine = [r for r in rows if r["planner"] == planner and scope in (ALL, r["map"])]
+            if mine:
+                out[scope, planner] = summarise(mine)
+    return out
+
+
+def fmt(mean: float, err: float, scale: float = 1.0) -> str:
+    """``mean +- err`` with the error to two significant digits and the mean to the same place."""
+    mean, err = mean * scale, err * scale
+    if not math.isfinite(err) or err == 0.0:
+        return f"{mean:.3g}"
+    decimals = max(0, 1 - int(math.floor(math.log10(abs(err)))))
+    return f"{mean:.{decimals}f} ± {err:.{decimals}f}"
+
+
+def _table(stats: dict[tuple[str, str], dict], scopes: list[str], planners: list[str], with_map: bool) -> str:
+    head = (["Map"] if with_map else []) + ["Planner", "Runs"] + [c[1] for c in COLUMNS]
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for scope in scopes:
+        for planner in planners:
+            s = stats.get((scope, planner))
+            if s is None:
+                continue
+            cells = ([scope] if with_map else []) + [label(planner), str(s["episodes"])]
+            cells += [fmt(s[m], s[m + "_2sem"], scale) for m, _, scale, _ in COLUMNS]
+            lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def paired(rows: list[dict], a: str, b: str, scope: str = ALL) -> dict:
+    """Planner ``a`` minus planner ``b`` on the runs both drove (same map, route, run index).
+
+    Returns:
+        ``{"pairs": n, METRIC: mean difference, METRIC + "_2sem": two SEM}``.
+    """
+    def keyed(p):
+        return {(r["map"], r["route"], int(r["run"])): r for r in rows
+                if r["planner"] == p and scope in (ALL, r["map"])}
+
+    ra, rb = keyed(a), keyed(b)
+    both = sorted(set(ra) & set(rb))
+    out: dict = {"pairs": len(both)}
+    for m in PAIRED:
+        d = np.array([ra[k][m] - rb[k][m] for k in both], dtype=np.float64)
+        out[m] = float(d.mean()) if len(d) else float("nan")
+        out[m + "_2sem"] = float(2 * d.std(ddof=1) / math.sqrt(len(d))) if len(d) > 1 else float("nan")
+    return out
+
+
+def apart(s_a: dict, s_b: dict, metric: str) -> int:
+    """+1 if ``a``'s interval lies wholly above ``b``'s, -1 if wholly below, 0 if they overlap."""
+    lo_a, hi_a = s_a[metric] - s_a[metric + "_2sem"], s_a[metric] + s_a[metric + "_2sem"]
+    lo_b, hi_b = s_b[metric] - s_b[metric + "_2sem"], s_b[metric] + s_b[metric + "_2sem"]
+    return 1 if lo_a > hi_b else -1 if hi_a < lo_b else 0
+
+
+def headline(stats: dict, learned: str = "leader", baselines=("uniform", "ttc"), scope: str = ALL) -> list[str]:
+    """The paper's claim checked on the overall table: one plain sentence per baseline, and a verdict."""
+    if (scope, learned) not in stats:
+        return [f"No {label(learned)} runs in this table."]
+    lines, met = [], True
+    s_l = stats[scope, learned]
+    for b in baselines:
+        if (scope, b) not in stats:
+            continue
+        s_b = stats[scope, b]
+        reward = apart(s_l, s_b, "reward")
+        col = apart(s_l, s_b, "collisions_per_1000_steps")
+        dist = apart(s_l, s_b, "distance_m")
+        smooth = apart(s_l, s_b, "smoothness")
+        ok = reward == 1 and col == -1 and dist >= 0 and smooth >= 0
+        met &= ok
+        word = {1: "higher, intervals apart", -1: "lower, intervals apart", 0: "intervals overlap"}
+        lines.append(
+            f"{label(learned)} vs {label(b)}: reward {s_l['reward']:.3g} vs {s_b['reward']:.3g} ({word[reward]}); "
+            f"collision rate {s_l['collisions_per_1000_steps']:.3g} vs {s_b['collisions_per_1000_steps']:.3g} "
+            f"({word[col]}); distance {s_l['distance_m']:.4g} vs {s_b['distance_m']:.4g} m ({word[dist]}); "
+            f"smoothness {s_l['smoothness']:.3g} vs {s_b['smoothness']:.3g} ({word[smooth]}).")
+    lines.append("Headline claim met (lower collision rate and higher reward than every baseline with the "
+                 "two-SEM intervals apart, distance and smoothness not worse): " + ("yes." if met else "no."))
+    return lines
+
+
+def markdown(rows: list[dict], title: str = "Results") -> str:
+    """The tables of a run log as Markdown: all maps, per map, and LEADER's paired differences."""
+    if not rows:
+        return f"## {title}\n\nNo runs.\n"
+    stats = summaries(rows)
+    planners = planners_in(rows)
+    maps = maps_in(rows)
+    steps = sorted({int(r["max_steps"]) for r in rows if "max_steps" in r})
+    trials = sorted({int(r["trials"]) for r in rows if "trials" in r})
+    out = [f"## {title}", ""]
+    out.append(f"Held-out runs per planner over {len(maps)} map(s) ({', '.join(maps)}); episodes of at most "
+               f"{'/'.join(map(str, steps))} decisions, {'/'.join(map(str, trials))} IS-DESPOT trials per "
+               "decision for every planner. Mean ± two standard deviations of the mean (2 SEM).")
+    counts = {p: stats[ALL, p]["episodes"] for p in planners}
+    if len(set(counts.values())) > 1:
+        out.append("")
+        out.append("Unequal run counts (a partial protocol): " + ", ".join(f"{label(p)} {n}" for p, n in
+                                                                           counts.items()) + ".")
+    out += ["", "### All maps", "", _table(stats, [ALL], planners, with_map=False), ""]
+    out += ["### Per map", "", _table(stats, maps, planners, with_map=True), ""]
+    if "leader" in planners:
+        others = [p for p in planners if p != "leader"]
+        if others:
+            out += ["### LEADER minus each baseline, run by run (same seed, route and run index)", ""]
+            head = ["Baseline", "Pairs"] + [t for m, t, _, _ in COLUMNS if m in PAIRED]
+            out += ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+            for b in others:
+                d = paired(rows, "leader", b)
+                cells = [label(b), str(d["pairs"])] + [fmt(d[m], d[m + "_2sem"]) for m in PAIRED]
+                out.append("| " + " | ".join(cells) + " |")
+            out.append("")
+            out += headline(stats, baselines=[b for b in ("uniform", "ttc") if b in others] or others)
+            out.append("")
+    return "\n".join(out)
+
+
+def csv_text(rows: list[dict]) -> str:
+    """One CSV row per (scope, planner): runs, each metric's mean and 2 SEM, the pooled collision rate."""
+    stats = summaries(rows)
+    names = [m for m, *_ in COLUMNS]
+    head = ["scope", "planner", "runs"] + [x for m in names for x in (m, m + "_2sem")]
+    head.append("collisions_per_1000_steps_pooled")
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(head)
+    for (scope, planner), s in stats.items():
+        w.writerow([scope, planner, s["episodes"]] + [f"{s[x]:.6g}" for m in names for x in (m, m + "_2sem")]
+                   + [f"{s['collisions_per_1000_steps_pooled']:.6g}"])
+    return buf.getvalue()
+
+
+def write_tables(rows: list[dict], out: str | os.PathLike, title: str = "Results") -> str:
+    """``OUT/table.md`` and ``OUT/table.csv``; returns the Markdown."""
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    md = markdown(rows, title)
+    (out / "table.md").write_text(md + "\n" if not md.endswith("\n") else md)
+    (out / "table.csv").write_text(csv_text(rows) if rows else "")
+    return md

@@ -1,0 +1,317 @@
+"""The evaluation: jobs and seeds, the resumable log, the table's aggregation by hand, curves, kill and resume."""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import math
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from leader.evaluation import curves, protocol, tables
+
+ROOT = Path(__file__).resolve().parents[2]
+FIXTURES = Path(__file__).resolve().parent / "fixtures"
+TINY = dict(steps=12, trials=3)
+
+
+def tiny_config(**kw) -> protocol.ProtocolConfig:
+    return protocol.ProtocolConfig(**{**dict(planners=("uniform", "ttc"), runs=4, **TINY), **kw})
+
+
+# ---------------------------------------------------------------------- jobs and seeds
+def test_runs_spread_evenly_over_the_fifteen_held_out_routes():
+    config = protocol.ProtocolConfig(planners=("uniform", "ttc", "leader"), runs=400)
+    jobs = protocol.make_jobs(config, protocol.project_scenes())
+    assert len(jobs) == 1200 and len({j.key for j in jobs}) == 1200
+    routes = protocol.route_table(protocol.project_scenes())
+    assert len(routes) == 15 and all(name.startswith("test-") for _, name in routes)
+    per_route = {}
+    for j in jobs:
+        if j.planner == "ttc":
+            per_route[j.scene.key, j.route] = per_route.get((j.scene.key, j.route), 0) + 1
+    assert len(per_route) == 15 and set(per_route.values()) == {26, 27}
+    # The seed derives from the run index, the same for every planner.
+    for j in jobs:
+        assert j.seed == protocol.SEED_BASE + j.run
+    by_run = {}
+    for j in jobs:
+        by_run.setdefault(j.run, set()).add((j.scene.key, j.route, j.seed))
+    assert all(len(v) == 1 for v in by_run.values())
+    # Run index first: any prefix of the job list is balanced over the planners.
+    assert [j.planner for j in jobs[:6]] == ["uniform", "ttc", "leader"] * 2
+
+
+def test_config_checks():
+    with pytest.raises(ValueError, match="unknown planner"):
+        protocol.ProtocolConfig(planners=("random",))
+    with pytest.raises(ValueError, match="unknown crowd setting"):
+        protocol.ProtocolConfig(crowd=(("p_martian", 0.5),))
+    with pytest.raises(ValueError, match=r"\[0, 1\]"):
+        protocol.ProtocolConfig(crowd=(("p_inattentive", 1.5),))
+
+
+def test_stress_crowd_reaches_the_simulator():
+    config = tiny_config(crowd=protocol.crowd_pairs(protocol.STRESS_CROWD), name="stress")
+    job = protocol.make_jobs(config, protocol.project_scenes(["highway"]))[0]
+    ep = protocol._episode(job, 1)
+    for name, value in protocol.STRESS_CROWD.items():
+        assert getattr(ep.sim.crowd, name) == value
+    # The rest of the route's crowd set-up is kept.
+    scene = job.scene.load()
+    assert ep.sim.crowd.num_cars == scene.crowd_for(scene.route(job.route))["num_cars"]
+
+
+def test_a_run_is_reproducible_from_its_job():
+    job = protocol.make_jobs(tiny_config(planners=("ttc",), runs=2), protocol.project_scenes(["magic"]))[1]
+    a, b = protocol.run_job(job), protocol.run_job(job)
+    timing = {"latency_mean_s", "latency_p99_s", "wall_s"}
+    assert {k: v for k, v in a.items() if k not in timing} == {k: v for k, v in b.items() if k not in timing}
+    assert a["steps"] == TINY["steps"] and a["trials"] == TINY["trials"] and a["seed"] == protocol.SEED_BASE + 1
+
+
+# ---------------------------------------------------------------------- the run log
+def row(planner="uniform", map="magic", route="test-0", run=0, **metrics):
+    base = dict(steps=10, reward=-1.0, collisions=0, collisions_per_1000_steps=0.0, distance_m=10.0,
+                smoothness=5.0, mean_speed=3.0, latency_mean_s=0.01, latency_p99_s=0.02)
+    return dict(set="main", planner=planner, map=map, route=route, run=run, max_steps=10, trials=3,
+                **{**base, **metrics})
+
+
+def test_log_tolerates_a_truncated_last_line_and_repairs_it(tmp_path):
+    log = protocol.RunLog(tmp_path / "runs.jsonl")
+    log.append(row(run=0))
+    log.append(row(run=1))
+    with open(log.path, "ab") as f:
+        f.write(b'{"set": "main", "planner": "unif')
+    assert [r["run"] for r in log.read()] == [0, 1]
+    log.repair()
+    log.append(row(run=2))
+    assert [r["run"] for r in log.read()] == [0, 1, 2]
+    assert log.path.read_bytes().count(b"\n") == 3
+
+
+def test_log_counts_a_key_once(tmp_path):
+    log = protocol.RunLog(tmp_path / "runs.jsonl")
+    log.append(row(run=0, reward=-1.0))
+    log.append(row(run=0, reward=-9.0))
+    assert len(log.read()) == 1 and log.read()[0]["reward"] == -1.0
+
+
+def test_resume_refuses_other_settings(tmp_path):
+    protocol.check_settings(tmp_path, tiny_config())
+    protocol.check_settings(tmp_path, tiny_config(planners=("ttc",), runs=99))  # planners and runs may grow
+    with pytest.raises(ValueError, match="trials"):
+        protocol.check_settings(tmp_path, tiny_config(trials=7))
+
+
+# ---------------------------------------------------------------------- the table, by hand
+def test_table_aggregation_by_hand(tmp_path):
+    rows = [
+        row("uniform", "magic", "test-0", 0, reward=-2.0, collisions=1, collisions_per_1000_steps=100.0),
+        row("uniform", "magic", "test-1", 1, reward=-4.0),
+        row("uniform", "meskel", "test-0", 2, reward=-6.0, distance_m=20.0),
+        row("leader", "magic", "test-0", 0, reward=-1.0),
+        row("leader", "magic", "test-1", 1, reward=-2.0),
+        row("leader", "meskel", "test-0", 2, reward=-3.0, distance_m=16.0),
+    ]
+    stats = tables.summaries(rows)
+    u = stats["all", "uniform"]
+    assert u["episodes"] == 3
+    assert u["reward"] == pytest.approx(-4.0)
+    # sample std of {-2, -4, -6} is 2; 2 * 2 / sqrt(3)
+    assert u["reward_2sem"] == pytest.approx(4 / math.sqrt(3))
+    assert u["collisions_per_1000_steps"] == pytest.approx(100 / 3)
+    assert u["any_collision_share"] == pytest.approx(1 / 3)
+    assert u["collisions_per_1000_steps_pooled"] == pytest.approx(1000 * 1 / 30)
+    assert stats["magic", "uniform"]["reward"] == pytest.approx(-3.0)
+    assert stats["meskel", "leader"]["episodes"] == 1
+    # Paired: leader - uniform per run: +1, +2, +3 -> mean 2, std 1, 2 SEM 2 / sqrt(3).
+    d = tables.paired(rows, "leader", "uniform")
+    assert d["pairs"] == 3 and d["reward"] == pytest.approx(2.0)
+    assert d["reward_2sem"] == pytest.approx(2 / math.sqrt(3))
+    assert d["distance_m"] == pytest.approx(-4 / 3)
+
+    md = tables.write_tables(rows, tmp_path, "Hand")
+    assert (tmp_path / "table.md").read_text().startswith("## Hand")
+    assert "| DESPOT-Uniform | 3 | -4.0 ± 2.3 |" in md
+    assert "| meskel | LEADER | 1 | -3 |" in md  # one run: no error bar
+    got = list(csv.DictReader(io.StringIO((tmp_path / "table.csv").read_text())))
+    overall = {r["planner"]: r for r in got if r["scope"] == "all"}
+    assert float(overall["leader"]["reward"]) == pytest.approx(-2.0)
+    assert float(overall["leader"]["reward_2sem"]) == pytest.approx(2 / math.sqrt(3), rel=1e-5)
+    assert {r["scope"] for r in got} == {"all", "magic", "meskel"}
+
+
+def test_format_and_interval_verdicts():
+    assert tables.fmt(-2.4437, 0.1123) == "-2.44 ± 0.11"
+    assert tables.fmt(102.12, 5.2) == "102.1 ± 5.2"
+    assert tables.fmt(0.0071, 0.0012) == "0.0071 ± 0.0012"
+    assert tables.fmt(0.25, 0.1, scale=1000) == "250 ± 100"
+    lo = dict(reward=-3.0, reward_2sem=0.1)
+    hi = dict(reward=-2.0, reward_2sem=0.1)
+    assert tables.apart(hi, lo, "reward") == 1 and tables.apart(lo, hi, "reward") == -1
+    assert tables.apart(hi, dict(reward=-2.1, reward_2sem=0.1), "reward") == 0
+
+
+def test_headline_says_met_or_not():
+    def s(reward, col, dist=100.0, smooth=3.0, e=0.01):
+        return dict(reward=reward, reward_2sem=e, collisions_per_1000_steps=col, collisions_per_1000_steps_2sem=e,
+                    distance_m=dist, distance_m_2sem=e, smoothness=smooth, smoothness_2sem=e)
+
+    stats = {("all", "uniform"): s(-2.4, 0.5), ("all", "ttc"): s(-2.6, 0.6), ("all", "leader"): s(-2.1, 0.2)}
+    assert tables.headline(stats)[-1].endswith("yes.")
+    stats["all", "leader"] = s(-2.1, 0.2, dist=90.0)  # lost distance
+    assert tables.headline(stats)[-1].endswith("no.")
+
+
+# ---------------------------------------------------------------------- learning curves
+def test_curves_from_the_training_log_fixture(tmp_path):
+    c = curves.load_curves(FIXTURES / "train_run")
+    assert c.x_name == "updates" and c.source.endswith("curves.csv")
+    x, y = c.series["reward"]
+    assert len(x) == 40 and np.all(np.diff(x) >= 0)
+    assert set(c.series) == {"reward", "collisions_per_1000_steps", "mean_speed"}
+    assert c.warmup_until == pytest.approx(900.0)  # updates of the critic-only warm-up count too
+    base = {"uniform": dict(reward=-30.0, reward_2sem=2.0, collisions_per_1000_steps=5.0,
+                            collisions_per_1000_steps_2sem=1.0, mean_speed=4.0, mean_speed_2sem=0.1)}
+    png = curves.plot_curves(c, tmp_path / "curves.png", baselines=base, title="fixture")
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and png.stat().st_size > 10_000
+
+
+def test_curves_from_jsonl_and_tensorboard(tmp_path):
+    run = tmp_path / "run"
+    run.mkdir()
+    with open(run / "log.jsonl", "w") as f:
+        for k in range(5):
+            f.write(json.dumps(dict(env_steps=100 * k, updates=90 * k, recent_reward=-k, recent_mean_speed=2.0)) + "\n")
+        f.write('{"env_steps": 5')  # a live writer's half line
+    c = curves.load_curves(run)
+    assert c.x_name == "updates" and list(c.series["reward"][1]) == [0, -1, -2, -3, -4]
+    assert "collisions_per_1000_steps" not in c.series
+
+    from torch.utils.tensorboard import SummaryWriter
+
+    tb_run = tmp_path / "tb_only"
+    w = SummaryWriter(str(tb_run / "tb"))
+    for step in range(0, 500, 50):
+        w.add_scalar("charts/episodic_return", -step / 100, step)
+        w.add_scalar("charts/collision_rate", 3.0, step)
+        w.add_scalar("charts/mean_speed", 4.0, step)
+    w.close()
+    c = curves.load_curves(tb_run)
+    assert c.x_name == "env_steps"
+    x, y = c.series["reward"]
+    assert list(x) == list(range(0, 500, 50)) and y[-1] == pytest.approx(-4.5)
+    curves.plot_curves(c, tmp_path / "tb.png")
+    with pytest.raises(curves.CurvesError):
+        curves.load_curves(tmp_path / "nothing-here")
+
+
+def test_smooth_is_a_trailing_mean():
+    assert list(curves.smooth(np.array([1.0, 3.0, 5.0, 7.0]), 2)) == [1.0, 2.0, 4.0, 6.0]
+
+
+# ---------------------------------------------------------------------- the command
+def eval_cmd(out: Path, *extra: str) -> list[str]:
+    return [sys.executable, "-m", "leader.commands.eval", "--planners", "uniform,ttc", "--runs", "6",
+            "--steps", str(TINY["steps"]), "--trials", str(TINY["trials"]), "--maps", "magic,highway",
+            "--out", str(out), *extra]
+
+
+def test_killed_evaluation_resumes_and_counts_each_run_once(tmp_path):
+    """End to end: `leader eval` on two worker processes, SIGKILL mid-run, a cut-off line, then resume."""
+    out = tmp_path / "ev"
+    log = out / "runs.jsonl"
+    proc = subprocess.Popen(eval_cmd(out, "--workers", "2", "--no-progress"), cwd=ROOT, start_new_session=True,
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    try:
+        deadline = time.monotonic() + 150
+        while time.monotonic() < deadline and proc.poll() is None:
+            if log.is_file() and log.read_bytes().count(b"\n") >= 3:
+                break
+            time.sleep(0.05)
+        assert proc.poll() is None, f"finished before it could be killed: {proc.stderr.read().decode()[-2000:]}"
+        os.killpg(proc.pid, signal.SIGKILL)  # the command and its workers, as a machine going down would
+        proc.wait(timeout=30)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+        proc.stderr.close()
+    first = protocol.RunLog(log).read()
+    assert 3 <= len(first) < 12
+    with open(log, "ab") as f:
+        f.write(b'{"set": "main", "planner": "ttc", "map": "mag')
+    done = subprocess.run(eval_cmd(out, "--workers", "1", "--no-progress"), cwd=ROOT, capture_output=True,
+                          text=True, timeout=300)
+    assert done.returncode == 0, done.stderr[-3000:]
+    summary = json.loads(done.stdout.strip().splitlines()[-1])
+    assert summary["done_before"] == len(first) and summary["ran"] == 12 - len(first)
+    lines = [json.loads(x) for x in log.read_text().splitlines()]
+    keys = [protocol.row_key(r) for r in lines]
+    assert len(keys) == len(set(keys)) == 12
+    assert {k[0] for k in keys} == {"uniform", "ttc"} and {k[3] for k in keys} == set(range(6))
+    # Run k drives route k mod 10 of magic's five test routes, then highway's.
+    assert {(k[1], k[2], k[3]) for k in keys} == {("magic", f"test-{k}", k) for k in range(5)} | {
+        ("highway", "test-0", 5)}
+    md = (out / "table.md").read_text()
+    assert "| DESPOT-Uniform | 6 |" in md and "| highway | DESPOT-TTC | 1 |" in md
+    assert (out / "table.csv").is_file() and json.loads((out / "config.json").read_text())["trials"] == 3
+
+
+def test_command_parses_and_plots_curves(tmp_path):
+    import argparse
+
+    from leader.commands import eval as eval_cmd_mod
+
+    parser = argparse.ArgumentParser()
+    sub = parser.add_subparsers(dest="command")
+    eval_cmd_mod.register(sub)
+    args = parser.parse_args(["eval", "--out", str(tmp_path), "--stress", "--runs", "3"])
+    assert args.stress and args.runs == 3 and args.func is eval_cmd_mod.run
+    args = parser.parse_args(["eval", "--out", str(tmp_path), "--plot-curves", str(FIXTURES / "train_run")])
+    assert args.func(args) == 0 and (tmp_path / "curves.png").is_file()
+    assert eval_cmd_mod._parse_crowd("p_cut_in=0.4, p_cross=0.2") == {"p_cut_in": 0.4, "p_cross": 0.2}
+
+
+def test_summit_missing_is_a_clear_skip(tmp_path, monkeypatch, capsys):
+    from leader.commands import eval as eval_cmd_mod
+
+    monkeypatch.setenv("LEADER_SUMMIT_DIR", str(tmp_path / "absent"))
+    assert eval_cmd_mod.main(["--out", str(tmp_path / "o"), "--summit", "--no-progress"]) == 0
+    assert "not at" in capsys.readouterr().err and not (tmp_path / "o" / "summit" / "runs.jsonl").exists()
+
+
+# ---------------------------------------------------------------------- real maps and Ray
+def test_summit_scenes_have_five_spread_routes(summit_dir, tmp_path):
+    from leader.evaluation import summit
+
+    refs = summit.summit_scenes(summit_dir, tmp_path / "cache")
+    assert [r.key for r in refs] == ["summit-magic", "summit-meskel_square", "summit-highway"]
+    for ref in refs:
+        scene = ref.load()
+        routes = scene.routes_for("test")
+        assert len(routes) == 5 and len({r.start for r in routes}) == 5
+        for r in routes:
+            assert scene.route_path(r).length >= summit.MIN_ROUTE_LENGTH
+    again = summit.summit_scenes(summit_dir, tmp_path / "cache")
+    assert [Path(r.source).read_text() for r in again] == [Path(r.source).read_text() for r in refs]
+
+
+@pytest.mark.slow
+def test_local_ray_runs_the_protocol(tmp_path):
+    pytest.importorskip("ray")
+    config = tiny_config(planners=("uniform",), runs=2, steps=6)
+    jobs = protocol.make_jobs(config, protocol.project_scenes(["magic"]))
+    outcome = protocol.run_protocol(jobs, config, tmp_path, workers=1, ray_address="local", progress=False)
+    assert outcome.ran == 2 and not outcome.failed
+    rows = protocol.RunLog(tmp_path / "runs.jsonl").read()
+    assert sorted(r["run"] for r in rows) == [0, 1] and all(r["steps"] == 6 for r in rows)
