@@ -186,8 +186,31 @@ def _episode(job: Job, steps: int):
     return Episode(scene, route, attention, config, seed=job.seed, crowd=crowd)
 
 
+@lru_cache(maxsize=None)
+def _file_digest(path: str, mtime_ns: int) -> str:
+    import hashlib
+
+    with open(path, "rb") as f:
+        return hashlib.sha256(f.read()).hexdigest()[:16]
+
+
+def checkpoint_digest(checkpoint: str | None) -> str:
+    """The first 16 hex digits of the SHA-256 of the checkpoint LEADER plans with (None: the shipped one)."""
+    from leader.learning.shipped import SHIPPED
+
+    path = Path(checkpoint) if checkpoint else SHIPPED
+    if path.is_dir():
+        path = path / "last.pt"
+    return _file_digest(str(path), path.stat().st_mtime_ns)
+
+
 def run_job(job: Job) -> dict:
-    """Drive one episode; its log line (key, seed, settings, metrics, wall time)."""
+    """Drive one episode; its log line (key, seed, settings, metrics, wall time).
+
+    LEADER's lines also name the checkpoint by its digest, so that runs of two
+    checkpoints are never mixed up unnoticed.
+    """
+    extra = {}
     if job.planner == "leader":
         import torch
 
@@ -199,9 +222,11 @@ def run_job(job: Job) -> dict:
     t0 = time.perf_counter()
     metrics = _episode(job, job.steps).run()
     wall = time.perf_counter() - t0
+    if job.planner == "leader":
+        extra["checkpoint_sha256"] = checkpoint_digest(job.checkpoint)
     return dict(set=job.set_name, planner=job.planner, map=job.scene.key, route=job.route, run=job.run,
                 seed=job.seed, max_steps=job.steps, trials=job.trials, **metrics.to_dict(),
-                wall_s=round(wall, 3), pid=os.getpid())
+                wall_s=round(wall, 3), pid=os.getpid(), **extra)
 
 
 # ---------------------------------------------------------------------- the run log
@@ -368,9 +393,23 @@ def _single_threaded_children() -> None:
         os.environ.setdefault(var, "1")
 
 
+def _exit_with_parent(parent: int) -> None:
+    # A worker whose parent was killed (SIGKILL gives it no chance to shut the
+    # pool down) would wait on its queue for ever: it leaves when it is orphaned.
+    import threading
+
+    def watch():
+        while os.getppid() == parent:
+            time.sleep(1.0)
+        os._exit(1)
+
+    threading.Thread(target=watch, daemon=True, name="exit-with-parent").start()
+
+
 def _run_pool(jobs: list[Job], workers: int, finished) -> None:
     _single_threaded_children()
-    pool = ProcessPoolExecutor(max_workers=workers, mp_context=get_context("spawn"))
+    pool = ProcessPoolExecutor(max_workers=workers, mp_context=get_context("spawn"),
+                               initializer=_exit_with_parent, initargs=(os.getpid(),))
     try:
         # A few jobs in flight per worker, not all of them: a kill loses little
         # queued work, and results land in the log in roughly run order.

@@ -164,6 +164,11 @@ def markdown(rows: list[dict], title: str = "Results") -> str:
         out.append("")
         out.append("Unequal run counts (a partial protocol): " + ", ".join(f"{label(p)} {n}" for p, n in
                                                                            counts.items()) + ".")
+    digests = sorted({r["checkpoint_sha256"] for r in rows if r.get("checkpoint_sha256")})
+    if digests:
+        out.append("")
+        out.append("LEADER checkpoint (SHA-256, first 16 hex digits): " + ", ".join(f"`{d}`" for d in digests)
+                   + (" -- more than one: these runs mix checkpoints." if len(digests) > 1 else "."))
     out += ["", "### All maps", "", _table(stats, [ALL], planners, with_map=False), ""]
     out += ["### Per map", "", _table(stats, maps, planners, with_map=True), ""]
     if "leader" in planners:

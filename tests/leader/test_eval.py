@@ -78,6 +78,27 @@ def test_a_run_is_reproducible_from_its_job():
     assert a["steps"] == TINY["steps"] and a["trials"] == TINY["trials"] and a["seed"] == protocol.SEED_BASE + 1
 
 
+def test_leader_plans_with_a_given_checkpoint(tmp_path):
+    """The learned planner through the protocol, on a generator with random weights."""
+    import dataclasses
+
+    import torch
+
+    from leader.learning.checkpoint import save_checkpoint
+    from leader.learning.networks import Generator, NetConfig
+
+    torch.manual_seed(0)
+    net = NetConfig()
+    path = save_checkpoint(tmp_path / "g.pt", {f"generator.{k}": v for k, v in Generator(net).state_dict().items()},
+                           {"net": dataclasses.asdict(net)})
+    config = tiny_config(planners=("leader",), runs=1, steps=4, checkpoint=str(path))
+    [job] = protocol.make_jobs(config, protocol.project_scenes(["meskel"]))
+    got = protocol.run_job(job)
+    assert got["planner"] == "leader" and got["steps"] == 4
+    assert got["checkpoint_sha256"] == protocol.checkpoint_digest(str(path)) and len(got["checkpoint_sha256"]) == 16
+    assert "`" + got["checkpoint_sha256"] + "`" in tables.markdown([got])
+
+
 # ---------------------------------------------------------------------- the run log
 def row(planner="uniform", map="magic", route="test-0", run=0, **metrics):
     base = dict(steps=10, reward=-1.0, collisions=0, collisions_per_1000_steps=0.0, distance_m=10.0,
@@ -227,6 +248,18 @@ def eval_cmd(out: Path, *extra: str) -> list[str]:
             "--out", str(out), *extra]
 
 
+def children(pid: int) -> list[int]:
+    out = []
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            fields = stat.read_text().rsplit(")", 1)[1].split()
+        except OSError:
+            continue
+        if int(fields[1]) == pid:
+            out.append(int(stat.parent.name))
+    return out
+
+
 def test_killed_evaluation_resumes_and_counts_each_run_once(tmp_path):
     """End to end: `leader eval` on two worker processes, SIGKILL mid-run, a cut-off line, then resume."""
     out = tmp_path / "ev"
@@ -240,11 +273,20 @@ def test_killed_evaluation_resumes_and_counts_each_run_once(tmp_path):
                 break
             time.sleep(0.05)
         assert proc.poll() is None, f"finished before it could be killed: {proc.stderr.read().decode()[-2000:]}"
-        os.killpg(proc.pid, signal.SIGKILL)  # the command and its workers, as a machine going down would
+        workers = children(proc.pid)
+        os.kill(proc.pid, signal.SIGKILL)  # the command only: no chance to shut its pool down
         proc.wait(timeout=30)
+        # Orphaned workers leave by themselves instead of waiting for work for ever.
+        deadline = time.monotonic() + 30
+        while time.monotonic() < deadline and any(Path(f"/proc/{w}").exists() for w in workers):
+            time.sleep(0.2)
+        assert not [w for w in workers if Path(f"/proc/{w}").exists()]
     finally:
-        if proc.poll() is None:
+        try:
             os.killpg(proc.pid, signal.SIGKILL)
+        except ProcessLookupError:
+            pass
+        proc.wait(timeout=30)
         proc.stderr.close()
     first = protocol.RunLog(log).read()
     assert 3 <= len(first) < 12
