@@ -411,6 +411,11 @@ def _gamma(xy, vel, heading, kind, length, width, pref_vel, valid, sees_ego, ego
                 if d2 > far2:
                     continue
                 d = math.sqrt(d2)
+                # A lower bound on the gap (circumscribed discs) prunes most candidates
+                # without changing the result: they could not make the list anyway.
+                gap_lb = d - half_diag[i] - half_diag[j] - margin
+                if count == cap and gap_lb >= nb_gap[cap - 1]:
+                    continue
                 if d < 1e-9:
                     gap = -1.0
                 else:
