@@ -58,3 +58,15 @@ def rank_levels(q: np.ndarray, valid: np.ndarray, tol: float = 1e-9) -> np.ndarr
     k = valid.sum(axis=-1, keepdims=True)
     level = np.where(k > 1, np.rint(3.0 * rank / np.maximum(k - 1, 1)), 3).astype(np.int64)
     return np.where(valid, np.clip(level, 0, 3), -1)
+
+
+def for_lines(rgb) -> np.ndarray:
+    """Vertex colours for viser's line segments, so that they show as ``rgb`` (uint8, any shape (..., 3)).
+
+    The browser takes line vertex colours as linear light and encodes its
+    output as sRGB, which would show every colour paler than asked; handing it
+    the sRGB-decoded value undoes that.
+    """
+    c = np.asarray(rgb, dtype=np.float64) / 255.0
+    linear = np.where(c <= 0.04045, c / 12.92, ((c + 0.055) / 1.055) ** 2.4)
+    return np.rint(255.0 * linear).astype(np.uint8)

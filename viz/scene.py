@@ -5,8 +5,8 @@ Node names (the tests look them up):
 - ``/map/road``: the lanes' surface, one mesh.
 - ``/map/lanes``: lane edges and centrelines, one line-segment node; junction
   lanes show only their centreline, in the junction colour.
-- ``/ego/route``, ``/ego/body``, ``/ego/label``: the ego's reference path,
-  body, and its action and speed.
+- ``/ego/route``, ``/ego/body``, ``/ego/label``: the ego's reference path
+  ahead of it, its body, and its action and speed.
 - ``/agents``: every exo-agent as one batched mesh, coloured by kind; the
   highlighted one blue. Clicking an instance highlights that agent.
 - ``/attention/highlight``: the highlighted agent's intention paths, coloured
@@ -25,13 +25,16 @@ from typing import Callable
 import numpy as np
 import viser
 
+from sim2d import world as world_mod
 from viz import geometry, palette
 from viz.frame import Frame
 from viz.panel import ACTION_LABELS
 
-# Heights of the layers above the ground [m]; the lines lie over the road.
-Z_ROAD, Z_LANES, Z_ROUTE, Z_OTHERS, Z_HIGHLIGHT = 0.0, 0.03, 0.05, 0.08, 0.12
-HIGHLIGHT_THICKNESS, OTHERS_THICKNESS, ROUTE_THICKNESS = 0.45, 0.3, 0.25
+# Heights of the layers above the ground [m]: far enough apart that the depth buffer
+# keeps their order from a camera tens of metres away (no z-fighting between lines on one lane).
+Z_ROAD, Z_LANES, Z_ROUTE, Z_OTHERS, Z_HIGHLIGHT = 0.0, 0.05, 0.25, 0.35, 0.5
+# Line widths in screen pixels, so paths stay readable however far the camera is.
+HIGHLIGHT_THICKNESS, OTHERS_THICKNESS, ROUTE_THICKNESS, LANE_THICKNESS = 6.0, 3.5, 4.0, 1.5
 _HIDDEN_Z = -1000.0
 
 
@@ -88,7 +91,7 @@ def attention_lines(frame: Frame, highlight_id: int | None) -> tuple[dict, dict]
                 order = sorted(np.flatnonzero(valid), key=lambda m: (levels[m], frame.q[slot, m]))
                 for rank, m in enumerate(order):
                     n = int(frame.path_num_points[slot, m])
-                    seg = geometry.polyline_segments(frame.paths[slot, m, :n], Z_HIGHLIGHT + 0.01 * rank)
+                    seg = geometry.polyline_segments(frame.paths[slot, m, :n], Z_HIGHLIGHT + 0.05 * rank)
                     hi_pts.append(seg)
                     hi_cols.append(np.broadcast_to(palette.RANK_COLOURS[levels[m]], seg.shape))
             else:
@@ -123,6 +126,7 @@ class SceneView:
         self._agents = None
         self.frame: Frame | None = None
         self.highlight_id: int | None = None
+        self.route_points, self.route_ds, self._route_from = np.zeros((0, 2)), 1.0, -1
         server.scene.set_up_direction("+z")
         self.set_map(lane_graph)
         body_v, body_f = geometry.body_mesh()
@@ -131,12 +135,13 @@ class SceneView:
         self.ego_label = server.scene.add_label("/ego/label", "", position=(0.0, 0.0, 3.0),
                                                 font_screen_scale=1.2, anchor="bottom-center")
         self.route = server.scene.add_line_segments(
-            "/ego/route", np.zeros((1, 2, 3)), palette.EGO, thickness=ROUTE_THICKNESS, visible=False)
+            "/ego/route", np.zeros((1, 2, 3)), palette.EGO, thickness=ROUTE_THICKNESS, thickness_units="screen", visible=False)
         self.highlight_lines = server.scene.add_line_segments(
             "/attention/highlight", np.zeros((1, 2, 3)), palette.PURPLE, thickness=HIGHLIGHT_THICKNESS,
-            visible=False)
+            thickness_units="screen", visible=False)
         self.other_lines = server.scene.add_line_segments(
-            "/attention/others", np.zeros((1, 2, 3)), palette.PURPLE, thickness=OTHERS_THICKNESS, visible=False)
+            "/attention/others", np.zeros((1, 2, 3)), palette.PURPLE, thickness=OTHERS_THICKNESS,
+            thickness_units="screen", visible=False)
 
     # ------------------------------------------------------------------ static
     def set_map(self, lane_graph) -> None:
@@ -146,33 +151,48 @@ class SceneView:
         self.road = scene.add_mesh_simple("/map/road", geo["road_vertices"], geo["road_faces"], color=palette.ROAD,
                                           side="double", flat_shading=True, cast_shadow=False,
                                           receive_shadow=False)
-        self.lanes = scene.add_line_segments("/map/lanes", geo["line_points"], geo["line_colours"],
-                                             thickness=0.12)
+        self.lanes = scene.add_line_segments("/map/lanes", geo["line_points"],
+                                             palette.for_lines(geo["line_colours"]),
+                                             thickness=LANE_THICKNESS, thickness_units="screen")
         self.lane_geometry = geo
         xmin, ymin, xmax, ymax = lane_graph.bounds
         self.map_centre = np.array([(xmin + xmax) / 2.0, (ymin + ymax) / 2.0])
         self.map_extent = max(xmax - xmin, ymax - ymin, 20.0)
 
     def set_route(self, route: np.ndarray) -> None:
-        """Draw the ego's reference path, (R, 2) [m]."""
-        seg = geometry.polyline_segments(np.asarray(route)[:, :2], Z_ROUTE)
+        """Set the ego's reference path, (R, 2) [m] at fixed vertex spacing; it is drawn ahead of the ego."""
+        self.route_points = np.asarray(route, dtype=np.float64)[:, :2]
+        steps = np.hypot(*np.diff(self.route_points, axis=0).T)
+        self.route_ds = float(np.median(steps)) if len(steps) else 1.0
+        self._route_from = -1
+
+    def _draw_route(self, progress: float) -> None:
+        start = int(np.clip(np.floor(progress / self.route_ds), 0, max(len(self.route_points) - 2, 0)))
+        if start == self._route_from:
+            return
+        self._route_from = start
+        seg = geometry.polyline_segments(self.route_points[start:], Z_ROUTE)
         if len(seg):
             self.route.points = seg.astype(np.float32)
-            self.route.colors = np.broadcast_to(np.array(palette.EGO, dtype=np.uint8), seg.shape).copy()
+            self.route.colors = np.broadcast_to(palette.for_lines(palette.EGO), seg.shape).copy()
         self.route.visible = bool(len(seg))
 
-    def aim_camera(self, xy: np.ndarray, heading: float = np.pi / 2, client=None, height: float = 60.0) -> None:
+    def aim_camera(self, xy: np.ndarray, heading: float = np.pi / 2, client=None, height: float = 45.0) -> None:
         """Point one client's camera (or the initial camera of new ones) at ``xy`` from above and behind.
 
         Args:
             xy: (2,) the point to look at [m].
             heading: the direction the view faces [rad] (the camera sits behind, against it).
             client: a viser client, or None for the camera new browsers start with.
-            height: camera height [m]; it stands back 0.6 times as far.
+            height: camera height [m]; it looks at a point 0.25 times as far ahead of ``xy``
+                from 0.6 times as far behind that point.
         """
-        target = (float(xy[0]), float(xy[1]), 0.0)
-        back = 0.6 * height
-        position = (float(xy[0]) - back * np.cos(heading), float(xy[1]) - back * np.sin(heading), height)
+        ahead = np.array([np.cos(heading), np.sin(heading)])
+        # Look a little ahead of the point: what lies in front matters more than what is behind.
+        look = np.asarray(xy, dtype=np.float64)[:2] + 0.25 * height * ahead
+        eye = look - 0.6 * height * ahead
+        target = (float(look[0]), float(look[1]), 0.0)
+        position = (float(eye[0]), float(eye[1]), height)
         cam = self.server.initial_camera if client is None else client.camera
         # A client camera's position setter drags look_at along: set it first.
         cam.position = position
@@ -226,20 +246,23 @@ class SceneView:
             self._agents.batched_colors = colours
 
             ego = frame.ego
+            self._draw_route(float(ego[world_mod.EGO_PROGRESS]))
             if self.ego_body is None:
-                v = self._body_vertices * np.array([ego[6], ego[7], geometry.EGO_HEIGHT])
+                v = self._body_vertices * np.array([ego[world_mod.EGO_LENGTH], ego[world_mod.EGO_WIDTH],
+                                                    geometry.EGO_HEIGHT])
                 self.ego_body = self.server.scene.add_mesh_simple("/ego/body", v, self._body_faces,
                                                                   color=palette.EGO, flat_shading=True,
                                                                   cast_shadow=False, receive_shadow=False)
-            self.ego_body.position = (float(ego[0]), float(ego[1]), 0.0)
-            self.ego_body.wxyz = tuple(geometry.yaw_quaternions(ego[2:3])[0])
-            self.ego_label.position = (float(ego[0]), float(ego[1]), geometry.EGO_HEIGHT + 1.0)
-            self.ego_label.text = f"{ACTION_LABELS.get(frame.action, '-')}  {ego[3]:.1f} m/s"
+            x, y = frame.ego_xy
+            self.ego_body.position = (float(x), float(y), 0.0)
+            self.ego_body.wxyz = tuple(geometry.yaw_quaternions(ego[world_mod.EGO_HEADING:world_mod.EGO_HEADING + 1])[0])
+            self.ego_label.position = (float(x), float(y), geometry.EGO_HEIGHT + 1.0)
+            self.ego_label.text = f"{ACTION_LABELS.get(frame.action, '-')}  {ego[world_mod.EGO_SPEED]:.1f} m/s"
 
             hi, lo = attention_lines(frame, highlight_id)
             for handle, lines in ((self.highlight_lines, hi), (self.other_lines, lo)):
                 if len(lines["points"]):
                     handle.points = lines["points"].astype(np.float32)
-                    handle.colors = lines["colours"]
+                    handle.colors = palette.for_lines(lines["colours"])
                 handle.visible = bool(len(lines["points"]))
         self.frame, self.highlight_id = frame, highlight_id

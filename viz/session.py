@@ -249,10 +249,11 @@ class LiveSession:
             self._autosave()
         try:
             episode, used, notice = make_episode(config)
+            start = frame_mod.start_frame(episode)
         except Exception as exc:  # noqa: BLE001 - a bad map or route keeps the old episode running
+            traceback.print_exc()
             self._say(f"cannot start {config.map} / {config.route}: {type(exc).__name__}: {exc}")
             return
-        start = frame_mod.start_frame(episode)
         with self.lock:
             self.config, self.episode, self.planner_used, self.notice = config, episode, used, notice
             self.frames, self.index, self._steps_requested = [start], 0, 0

@@ -73,7 +73,7 @@ def test_scene_nodes_show_lanes_ego_agents_and_attention(roundabout, server):
 
     lanes = node(server, "/map/lanes")
     assert lanes.points.shape == view.lane_geometry["line_points"].shape
-    assert (lanes.colors == np.array(palette.JUNCTION_CENTRELINE, np.uint8)).all(axis=-1).any()
+    assert (lanes.colors == palette.for_lines(palette.JUNCTION_CENTRELINE)).all(axis=-1).any()
     node(server, "/map/road")
     assert node(server, "/ego/route").visible
     body = node(server, "/ego/body")
@@ -96,7 +96,7 @@ def test_scene_nodes_show_lanes_ego_agents_and_attention(roundabout, server):
     assert hi_lines.visible
     slot = frame.observed_slot(highlight)
     levels = palette.rank_levels(frame.q[slot], frame.path_valid[slot])
-    want = {tuple(palette.RANK_COLOURS[lv]) for lv in levels[levels >= 0]}
+    want = {tuple(palette.for_lines(palette.RANK_COLOURS[lv])) for lv in levels[levels >= 0]}
     got = {tuple(c) for c in hi_lines.colors.reshape(-1, 3)}
     assert got == want
     num_segments = sum(int(frame.path_num_points[slot, m]) - 1 for m in np.flatnonzero(frame.path_valid[slot]))
@@ -106,7 +106,7 @@ def test_scene_nodes_show_lanes_ego_agents_and_attention(roundabout, server):
     num_others = int((frame.obs_valid & frame.path_valid.any(axis=1)).sum()) - 1
     if num_others:
         assert others.visible
-        assert {tuple(c) for c in others.colors.reshape(-1, 3)} == {palette.MOST_ATTENDED}
+        assert {tuple(c) for c in others.colors.reshape(-1, 3)} == {tuple(palette.for_lines(palette.MOST_ATTENDED))}
 
     # A click on an agent instance names that agent.
     view._clicked(type("Event", (), {"instance_index": 2})())
