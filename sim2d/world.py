@@ -17,6 +17,7 @@ against its neighbours and the ego), turns it into controls with noise
 by pure pursuit on its route with the caller's acceleration; ego-exo
 collisions are tested exactly after every substep (:mod:`sim2d.collision`);
 then the crowd manager (:mod:`sim2d.crowd`) removes, re-plans and spawns.
+The motion part is :mod:`sim2d.motion`, which the planner's model shares.
 
 Randomness: :func:`make_streams` spawns three generators from one
 ``numpy.random.SeedSequence``: ``world`` (the crowd at reset), ``crowd``
@@ -34,15 +35,15 @@ from typing import NamedTuple
 import numba
 import numpy as np
 
-from sim2d import collision, crowd as crowd_mod, gamma, intentions, kinematics, paths, spatial
+from sim2d import crowd as crowd_mod, gamma, intentions, motion, paths, spatial
 from sim2d.crowd import CrowdConfig
+# Entries of the motion parameter vector, defined with the kernels that read it.
+from sim2d.motion import (SP_CELL, SP_DT, SP_EGO_MARGIN, SP_KEEP_TO_PATHS, SP_LOOK_GAIN,  # noqa: F401
+                          SP_LOOK_MIN, SP_MARGIN, SP_MAX_STEER, SP_PURSUIT, SP_SUBSTEPS, SP_V_MAX, SP_WHEELBASE)
 
 # Entries of the ego vector and the counters.
 EGO_X, EGO_Y, EGO_HEADING, EGO_SPEED, EGO_PROGRESS, EGO_STEER, EGO_LENGTH, EGO_WIDTH = range(8)
 C_STEP, C_NEXT_ID, C_COLLISIONS, C_HITS_NOW = range(4)
-# Entries of the motion parameter vector.
-(SP_DT, SP_SUBSTEPS, SP_V_MAX, SP_WHEELBASE, SP_MAX_STEER, SP_LOOK_MIN, SP_LOOK_GAIN, SP_MARGIN, SP_CELL, SP_PURSUIT,
- SP_EGO_MARGIN, SP_KEEP_TO_PATHS) = range(12)
 
 
 @dataclass(frozen=True)
@@ -304,66 +305,21 @@ def compile_map(graph, config: "SimConfig | None" = None) -> MapArrays:
 # ---------------------------------------------------------------- the step kernel
 @numba.njit(cache=True, nogil=True)
 def _step(ego, accel, route, route_n, exo, counters, net, types, gp, resp, sp, cp, noise, uniforms, num_tries, wk):
-    n = exo.valid.shape[0]
-    dt = sp[SP_DT]
-    num_sub = int(sp[SP_SUBSTEPS])
-    h = dt / num_sub
     ds = cp[crowd_mod.CP_DS]
-    for i in range(n):
+    for i in range(exo.valid.shape[0]):
         exo.collided[i] = False
-        if not exo.valid[i]:
-            continue
-        k = exo.intent[i]
-        c, s = math.cos(exo.heading[i]), math.sin(exo.heading[i])
-        wk.vel[i, 0], wk.vel[i, 1] = exo.speed[i] * c, exo.speed[i] * s
-        pts, num = exo.cand_points[i, k], exo.cand_n[i, k]
-        wk.pref[i, 0], wk.pref[i, 1] = paths.pursuit_velocity(
-            pts, num, ds, exo.progress[i], exo.xy[i, 0], exo.xy[i, 1], types[exo.kind[i], crowd_mod.TT_LOOKAHEAD],
-            exo.pref_speed[i])
-        s_here, wk.path_off[i] = paths.path_project(pts, num, ds, exo.xy[i, 0], exo.xy[i, 1], exo.progress[i], 1.0, 1.0)
-        _, _, ph = paths.path_point(pts, num, ds, s_here)
-        wk.path_dir[i, 0], wk.path_dir[i, 1] = math.cos(ph), math.sin(ph)
-    cell = sp[SP_CELL]
-    spatial.grid_build(exo.xy, exo.valid, cell, wk.bucket_start, wk.items)
-    ev = ego[EGO_SPEED]
-    band = sp[SP_KEEP_TO_PATHS] > 0.5
-    gamma.gamma_velocities_on_paths(
-        exo.xy, wk.vel, exo.heading, exo.kind, exo.length, exo.width, wk.pref, exo.valid, exo.sees_ego, exo.ego_resp,
-        ego[EGO_X], ego[EGO_Y], ev * math.cos(ego[EGO_HEADING]), ev * math.sin(ego[EGO_HEADING]), ego[EGO_HEADING],
-        ego[EGO_LENGTH], ego[EGO_WIDTH], gp, resp, sp[SP_MARGIN], sp[SP_EGO_MARGIN], dt, wk.bucket_start, wk.items,
-        cell, wk.path_dir if band else wk.path_dir[:0], wk.path_off, wk.vstar)
-    for i in range(n):
-        if not exo.valid[i]:
-            continue
-        t = exo.kind[i]
-        wk.ctrl[i, 0], wk.ctrl[i, 1] = kinematics.agent_controls(
-            exo.heading[i], exo.speed[i], wk.vstar[i, 0], wk.vstar[i, 1], types[t, crowd_mod.TT_HOLONOMIC] > 0.5,
-            types[t, crowd_mod.TT_WHEELBASE], types[t, crowd_mod.TT_MAX_STEER], types[t, crowd_mod.TT_MAX_ACCEL],
-            types[t, crowd_mod.TT_MAX_DECEL], sp[SP_PURSUIT], noise[i, 0], noise[i, 1],
-            types[t, crowd_mod.TT_SIGMA0], types[t, crowd_mod.TT_SIGMA1], dt)
-    hits = 0
-    for _ in range(num_sub):
-        (ego[EGO_X], ego[EGO_Y], ego[EGO_HEADING], ego[EGO_SPEED], ego[EGO_PROGRESS],
-         ego[EGO_STEER]) = kinematics.ego_step(ego[EGO_X], ego[EGO_Y], ego[EGO_HEADING], ego[EGO_SPEED],
-                                               ego[EGO_PROGRESS], accel, route, route_n, ds, sp[SP_WHEELBASE],
-                                               sp[SP_V_MAX], sp[SP_MAX_STEER], sp[SP_LOOK_MIN], sp[SP_LOOK_GAIN], h)
-        for i in range(n):
-            if not exo.valid[i]:
-                continue
-            t = exo.kind[i]
-            exo.xy[i, 0], exo.xy[i, 1], exo.heading[i], exo.speed[i] = kinematics.agent_advance(
-                exo.xy[i, 0], exo.xy[i, 1], exo.heading[i], exo.speed[i], wk.ctrl[i, 0], wk.ctrl[i, 1],
-                types[t, crowd_mod.TT_HOLONOMIC] > 0.5, types[t, crowd_mod.TT_WHEELBASE], types[t, crowd_mod.TT_V_MAX], h)
-        hits += collision.ego_hits(ego[EGO_X], ego[EGO_Y], ego[EGO_HEADING], ego[EGO_LENGTH], ego[EGO_WIDTH],
-                                   exo.xy, exo.heading, exo.length, exo.width, exo.valid, exo.collided)
+    spatial.grid_build(exo.xy, exo.valid, sp[SP_CELL], wk.bucket_start, wk.items)
+    motion.choose_controls(exo.xy, exo.heading, exo.speed, exo.kind, exo.length, exo.width, exo.valid, exo.sees_ego,
+                           exo.ego_resp, exo.pref_speed, exo.cand_points, exo.cand_n, exo.intent, exo.progress, ego,
+                           ego[EGO_LENGTH], ego[EGO_WIDTH], types, gp, resp, sp, ds, noise, wk.bucket_start, wk.items,
+                           wk.vel, wk.pref, wk.path_dir, wk.path_off, wk.vstar, wk.ctrl)
+    motion.advance(ego, ego[EGO_LENGTH], ego[EGO_WIDTH], accel, route, route_n, exo.xy, exo.heading, exo.speed,
+                   exo.kind, exo.length, exo.width, exo.valid, wk.ctrl, types, sp, ds, exo.collided)
+    motion.update_progress(exo.xy, exo.speed, exo.valid, exo.cand_points, exo.cand_n, exo.intent, exo.progress, sp, ds)
     num_hit = 0
-    for i in range(n):
-        if exo.valid[i]:
-            k = exo.intent[i]
-            exo.progress[i], _ = paths.path_project(exo.cand_points[i, k], exo.cand_n[i, k], ds, exo.xy[i, 0],
-                                                    exo.xy[i, 1], exo.progress[i], 2.0, exo.speed[i] * dt + 3.0)
-            if exo.collided[i]:
-                num_hit += 1
+    for i in range(exo.valid.shape[0]):
+        if exo.valid[i] and exo.collided[i]:
+            num_hit += 1
     counters[C_STEP] += 1
     counters[C_HITS_NOW] = num_hit
     counters[C_COLLISIONS] += num_hit

@@ -13,16 +13,17 @@ agents' bodies and types, the crowd's and GAMMA's parameter tables, the
 model's own parameters, and scratch buffers. The data change every planning
 step; their dtypes and dimensions never do.
 
-Transition: the same kernels as :mod:`sim2d.world`'s step, in the same order,
-on the hypothesised intentions, with one cautious difference: an agent yields
-to the ego only while the ego lies ahead of it (within the yield cone, 30 deg
-by default), so an agent that crosses or merges keeps to its intention, and
-which intention it has is what decides a collision: preferred velocities by pursuit on each
-agent's path, GAMMA velocities against each other and the ego (all pairs: at
-most 20 agents), controls with noise, ``num_substeps`` substeps of the ego's
-pure pursuit and the agents' bicycles, exact box collisions after each. The
-transition noise is drawn from the scenario's random number (a splitmix64
-stream seeded by its bits), so a step is deterministic given it.
+Transition: the simulator's own motion kernels (:mod:`sim2d.motion`, which
+:mod:`sim2d.world` steps with) on the hypothesised intentions: preferred
+velocities by pursuit on each agent's path, GAMMA velocities against each
+other and the ego (all pairs: at most 20 agents), controls with noise,
+``num_substeps`` substeps of the ego's pure pursuit and the agents' bicycles,
+exact box collisions after each. One cautious difference: an agent yields to
+the ego only while the ego lies ahead of it (within the yield cone, 30 deg by
+default), so an agent that crosses or merges keeps to its intention, and
+which intention it has decides a collision. The transition noise is drawn
+from the scenario's random number (a splitmix64 stream seeded by its bits),
+so a step is deterministic given it.
 
 Reward (paper, appendix C): ``-20 (v^2 + 0.5)`` on collision, and the
 scenario ends; ``-0.1`` for ACC or DEC; ``(v - v_max) / v_max`` every step.
@@ -41,9 +42,8 @@ import math
 import numba
 import numpy as np
 
-from sim2d import collision, gamma, kinematics, paths
+from sim2d import gamma, motion
 from sim2d import crowd as crowd_mod
-from sim2d import world as world_mod
 
 ACC, CUR, DEC = 0, 1, 2
 NUM_ACTIONS = 3
@@ -60,7 +60,8 @@ NUM_MP = 15
 
 # Data tuple positions.
 (D_ROUTE, D_CAND, D_CAND_N, D_KIND, D_VALID, D_SEES_EGO, D_EGO_RESP, D_LENGTH, D_WIDTH, D_PREF, D_TYPES, D_GP,
- D_RESP, D_SP, D_EGO_SIZE, D_MP, D_XY, D_VEL, D_HEAD, D_PREFV, D_OUT, D_CTRL, D_HIT, D_EMPTY, D_SEES_NOW) = range(25)
+ D_RESP, D_SP, D_EGO_SIZE, D_MP, D_XY, D_VEL, D_HEAD, D_PREFV, D_OUT, D_CTRL, D_HIT, D_EMPTY, D_SEES_NOW, D_SPEED,
+ D_PROGRESS, D_INTENT, D_NOISE, D_PATH_DIR, D_PATH_OFF) = range(31)
 
 
 def state_dim(num_slots: int) -> int:
@@ -97,91 +98,52 @@ def step(state, action, rand, data):
     types, gp, resp, sp, ego_size, mp = data[D_TYPES], data[D_GP], data[D_RESP], data[D_SP], data[D_EGO_SIZE], data[D_MP]
     xy, vel, head, prefv, out, ctrl, hit, empty = (data[D_XY], data[D_VEL], data[D_HEAD], data[D_PREFV],
                                                     data[D_OUT], data[D_CTRL], data[D_HIT], data[D_EMPTY])
-    sees_now = data[D_SEES_NOW]
+    sees_now, speed, progress, intent = data[D_SEES_NOW], data[D_SPEED], data[D_PROGRESS], data[D_INTENT]
+    noise, path_dir, path_off = data[D_NOISE], data[D_PATH_DIR], data[D_PATH_OFF]
     n = valid.shape[0]
     ds = mp[MP_DS]
-    dt = sp[world_mod.SP_DT]
-    num_sub = int(sp[world_mod.SP_SUBSTEPS])
-    h = dt / num_sub
     accel = mp[MP_ACCEL] if action == ACC else (-mp[MP_ACCEL] if action == DEC else 0.0)
     seed = np.uint64(int(rand * 9007199254740992.0))
     noise_on = mp[MP_NOISE] > 0.0
-
+    yield_cone = mp[MP_YIELD_COS]
     for i in range(n):
         b = EGO_DIM + i * EXO_DIM
-        xy[i, 0], xy[i, 1], head[i] = state[b + A_X], state[b + A_Y], state[b + A_H]
-        if not valid[i]:
-            continue
-        k = int(state[b + A_INTENT])
-        c, s = math.cos(head[i]), math.sin(head[i])
-        vel[i, 0], vel[i, 1] = state[b + A_V] * c, state[b + A_V] * s
-        prefv[i, 0], prefv[i, 1] = paths.pursuit_velocity(
-            cand[i, k], cand_n[i, k], ds, state[b + A_S], xy[i, 0], xy[i, 1],
-            types[kind[i], crowd_mod.TT_LOOKAHEAD], pref_speed[i])
-    ev = state[E_V]
-    eh = state[E_H]
-    yield_cos = mp[MP_YIELD_COS]
-    for i in range(n):
+        xy[i, 0], xy[i, 1], head[i], speed[i] = state[b + A_X], state[b + A_Y], state[b + A_H], state[b + A_V]
+        progress[i], intent[i] = state[b + A_S], int(state[b + A_INTENT])
+        hit[i] = False
+        n0 = 0.0
+        n1 = 0.0
+        if noise_on and valid[i]:
+            seed, n0, n1 = _normal_pair(seed)
+        noise[i, 0], noise[i, 1] = n0, n1
         # An agent yields to the ego when it sees it and the ego lies ahead of
         # it, within the yield cone; crossing and merging agents keep to their
         # intention (cos <= -1: every agent that sees the ego yields, as in sim2d).
         sees_now[i] = sees_ego[i]
-        if sees_ego[i] and yield_cos > -1.0:
+        if sees_ego[i] and yield_cone > -1.0:
             dx, dy = state[E_X] - xy[i, 0], state[E_Y] - xy[i, 1]
             d = math.hypot(dx, dy)
-            if d > 1e-9 and (dx * math.cos(head[i]) + dy * math.sin(head[i])) < yield_cos * d:
+            if d > 1e-9 and (dx * math.cos(head[i]) + dy * math.sin(head[i])) < yield_cone * d:
                 sees_now[i] = False
-    gamma.gamma_velocities(xy, vel, head, kind, length, width, prefv, valid, sees_now, ego_resp,
-                           state[E_X], state[E_Y], ev * math.cos(eh), ev * math.sin(eh), eh, ego_size[0],
-                           ego_size[1], gp, resp, sp[world_mod.SP_MARGIN], sp[world_mod.SP_EGO_MARGIN], dt, empty, empty,
-                           sp[world_mod.SP_CELL], out)
+    ego = state[:EGO_DIM]
+    motion.choose_controls(xy, head, speed, kind, length, width, valid, sees_now, ego_resp, pref_speed, cand, cand_n,
+                           intent, progress, ego, ego_size[0], ego_size[1], types, gp, resp, sp, ds, noise, empty,
+                           empty, vel, prefv, path_dir, path_off, out, ctrl)
+    hits = motion.advance(ego, ego_size[0], ego_size[1], accel, route, int(mp[MP_ROUTE_N]), xy, head, speed, kind,
+                          length, width, valid, ctrl, types, sp, ds, hit)
+    motion.update_progress(xy, speed, valid, cand, cand_n, intent, progress, sp, ds)
     for i in range(n):
-        if not valid[i]:
-            continue
-        t = kind[i]
-        n0 = 0.0
-        n1 = 0.0
-        if noise_on:
-            seed, n0, n1 = _normal_pair(seed)
-        b = EGO_DIM + i * EXO_DIM
-        ctrl[i, 0], ctrl[i, 1] = kinematics.agent_controls(
-            head[i], state[b + A_V], out[i, 0], out[i, 1], types[t, crowd_mod.TT_HOLONOMIC] > 0.5,
-            types[t, crowd_mod.TT_WHEELBASE], types[t, crowd_mod.TT_MAX_STEER], types[t, crowd_mod.TT_MAX_ACCEL],
-            types[t, crowd_mod.TT_MAX_DECEL], sp[world_mod.SP_PURSUIT], n0, n1,
-            types[t, crowd_mod.TT_SIGMA0], types[t, crowd_mod.TT_SIGMA1], dt)
-    route_n = int(mp[MP_ROUTE_N])
-    collided = False
-    for _ in range(num_sub):
-        (state[E_X], state[E_Y], state[E_H], state[E_V], state[E_S], state[E_STEER]) = kinematics.ego_step(
-            state[E_X], state[E_Y], state[E_H], state[E_V], state[E_S], accel, route, route_n, ds,
-            sp[world_mod.SP_WHEELBASE], sp[world_mod.SP_V_MAX], sp[world_mod.SP_MAX_STEER],
-            sp[world_mod.SP_LOOK_MIN], sp[world_mod.SP_LOOK_GAIN], h)
-        for i in range(n):
-            if not valid[i]:
-                continue
-            t = kind[i]
+        if valid[i]:
             b = EGO_DIM + i * EXO_DIM
-            xy[i, 0], xy[i, 1], head[i], state[b + A_V] = kinematics.agent_advance(
-                xy[i, 0], xy[i, 1], head[i], state[b + A_V], ctrl[i, 0], ctrl[i, 1],
-                types[t, crowd_mod.TT_HOLONOMIC] > 0.5, types[t, crowd_mod.TT_WHEELBASE],
-                types[t, crowd_mod.TT_V_MAX], h)
-        if collision.ego_hits(state[E_X], state[E_Y], state[E_H], ego_size[0], ego_size[1], xy, head, length,
-                              width, valid, hit) > 0:
-            collided = True
-    for i in range(n):
-        if not valid[i]:
-            continue
-        b = EGO_DIM + i * EXO_DIM
-        k = int(state[b + A_INTENT])
-        state[b + A_X], state[b + A_Y], state[b + A_H] = xy[i, 0], xy[i, 1], head[i]
-        state[b + A_S], _ = paths.path_project(cand[i, k], cand_n[i, k], ds, xy[i, 0], xy[i, 1], state[b + A_S],
-                                               2.0, state[b + A_V] * dt + 3.0)
+            state[b + A_X], state[b + A_Y], state[b + A_H], state[b + A_V] = xy[i, 0], xy[i, 1], head[i], speed[i]
+            state[b + A_S] = progress[i]
     state[E_T] += 1.0
     v = state[E_V]
     v_max = mp[MP_V_MAX]
     reward = (v - v_max) / v_max
     if action != CUR:
         reward -= mp[MP_ACTION_COST]
+    collided = hits > 0
     if collided:
         state[E_DONE] = 1.0
         reward -= mp[MP_COLLISION] * (v * v + mp[MP_COLLISION_BASE]) + mp[MP_TERMINAL]
@@ -253,7 +215,7 @@ def upper_bound(state, depth, discount, data):
     """Drive at the speed limit as soon as possible, never collide, never pay for an action."""
     mp, sp = data[D_MP], data[D_SP]
     v_max = mp[MP_V_MAX]
-    gain = mp[MP_ACCEL] * sp[world_mod.SP_DT]
+    gain = mp[MP_ACCEL] * sp[motion.SP_DT]
     v = state[E_V]
     total = 0.0
     g = 1.0
@@ -314,7 +276,7 @@ def empty_data(num_slots: int, num_intentions: int, path_points: int, route_poin
         np.zeros((3, crowd_mod.NUM_TT)),               # D_TYPES
         np.zeros((3, gamma.NUM_PARAMS)),               # D_GP
         np.zeros((3, 3)),                              # D_RESP
-        np.zeros(world_mod.SP_EGO_MARGIN + 1),         # D_SP
+        np.zeros(motion.NUM_SP),                       # D_SP
         np.zeros(2),                                   # D_EGO_SIZE
         np.zeros(NUM_MP),                              # D_MP
         np.zeros((n, 2)),                              # D_XY (scratch)
@@ -326,4 +288,10 @@ def empty_data(num_slots: int, num_intentions: int, path_points: int, route_poin
         np.zeros(n, np.bool_),                         # D_HIT
         np.zeros(0, np.int64),                         # D_EMPTY
         np.zeros(n, np.bool_),                         # D_SEES_NOW (scratch)
+        np.zeros(n),                                   # D_SPEED
+        np.zeros(n),                                   # D_PROGRESS
+        np.zeros(n, np.int64),                         # D_INTENT
+        np.zeros((n, 2)),                              # D_NOISE
+        np.zeros((n, 2)),                              # D_PATH_DIR
+        np.zeros(n),                                   # D_PATH_OFF
     ]
