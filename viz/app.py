@@ -16,6 +16,7 @@ serving when a tab closes, and every tab sees the same simulation.
 from __future__ import annotations
 
 import functools
+import signal
 import threading
 import time
 import traceback
@@ -369,7 +370,14 @@ class VizApp:
 
 
 def serve_forever(app: VizApp) -> None:
-    """Run until Ctrl-C, then shut the session and the server down."""
+    """Run until Ctrl-C or SIGTERM, then shut the session and the server down (saving a recording)."""
+
+    def interrupt(signum, _frame):
+        raise KeyboardInterrupt
+
+    # A shell that starts us in the background ignores SIGINT; take both signals back.
+    signal.signal(signal.SIGINT, interrupt)
+    signal.signal(signal.SIGTERM, interrupt)
     try:
         while True:
             time.sleep(1.0)

@@ -126,8 +126,9 @@ class LiveSession:
         config: what to drive first.
         on_frame: ``on_frame(session, frame)`` after every new frame (session thread).
         on_notice: ``on_notice(text)`` for messages to show (session thread).
-        record_path: where :meth:`save` writes by default; episodes are also
-            saved there when they end.
+        record_path: where :meth:`save` writes by default; each episode is
+            also saved there when it ends, is reset, or the session stops
+            (the file holds the latest one).
     """
 
     def __init__(self, config: SessionConfig, on_frame: Callable | None = None, on_notice: Callable | None = None,
@@ -149,6 +150,7 @@ class LiveSession:
         self._steps_requested = 0
         self._reset_to: SessionConfig | None = config
         self._stop = False
+        self._saved = False
         self._thread: threading.Thread | None = None
 
     # ------------------------------------------------------------------ commands (any thread)
@@ -157,11 +159,14 @@ class LiveSession:
         self._thread.start()
 
     def stop(self, timeout: float = 5.0) -> None:
+        """Stop the thread (after the decision in progress); with a record path, save the episode so far."""
         with self.lock:
             self._stop = True
             self.lock.notify_all()
         if self._thread is not None:
             self._thread.join(timeout)
+        if self.record_path and self.decisions_in_episode() and not self._saved:
+            self._autosave()
 
     def play(self) -> None:
         with self.lock:
@@ -245,7 +250,7 @@ class LiveSession:
                 traceback.print_exc()
 
     def _do_reset(self, config: SessionConfig) -> None:
-        if self.record_path and self.decisions_in_episode():
+        if self.record_path and self.decisions_in_episode() and not self._saved:
             self._autosave()
         try:
             episode, used, notice = make_episode(config)
@@ -256,7 +261,7 @@ class LiveSession:
             return
         with self.lock:
             self.config, self.episode, self.planner_used, self.notice = config, episode, used, notice
-            self.frames, self.index, self._steps_requested = [start], 0, 0
+            self.frames, self.index, self._steps_requested, self._saved = [start], 0, 0, False
             self.lock.notify_all()
         if notice:
             self._say(notice)
@@ -265,6 +270,7 @@ class LiveSession:
     def _autosave(self) -> None:
         try:
             self._say(f"recorded {self.save()}")
+            self._saved = True
         except Exception as exc:  # noqa: BLE001
             self._say(f"could not record: {exc}")
 

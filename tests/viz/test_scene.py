@@ -228,6 +228,8 @@ def test_live_app_plays_pauses_steps_resets_and_survives_bad_values(monkeypatch,
     finally:
         app.close()
     assert not app.session._thread.is_alive()
+    # With a record path, stopping saves the episode in progress.
+    assert frame_mod.load_replay(tmp_path / "rec.npz").meta["planner"] == "DESPOT-Uniform"
 
 
 def test_replay_app_seeks_and_plays(roundabout, tmp_path):
