@@ -7,7 +7,7 @@ import importlib
 import sys
 
 # Subcommand modules in leader/commands/, in the order ``leader --help`` lists them.
-COMMANDS = ("maps", "drive", "bench")
+COMMANDS = ("maps", "drive", "train", "eval", "viz", "bench")
 
 
 def build_parser() -> argparse.ArgumentParser:
