@@ -20,7 +20,7 @@ $(VENV)/.installed: $(BIN)/activate pyproject.toml
 	touch $@
 
 demo: $(VENV)/.installed
-	$(BIN)/leader maps info maps/magic.toml
+	$(BIN)/leader viz
 
 test: $(VENV)/.installed
 	$(BIN)/python -m pytest -q
