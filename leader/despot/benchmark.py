@@ -65,7 +65,9 @@ def run(
         return), reward_se, trials_per_s, nodes_per_s (node expansions per
         second of search), tree_nodes_per_s (belief nodes created per
         second), steps (mean per episode), max_move_s (slowest search),
-        compile_s, seed, and the published figure where there is one.
+        compile_s, cpu_share (CPU time over wall time while the episodes ran:
+        under 1 where other processes took the cores a time budget counts
+        on), seed, and the published figure where there is one.
     """
     problem = make_problem(problem_name, max_steps)
     config = dataclasses.replace(
@@ -78,6 +80,7 @@ def run(
     trials = expansions = nodes = steps = 0
     search_time = max_move = 0.0
     generators = episode_generators(seed, episodes)
+    wall0, cpu0 = time.perf_counter(), time.process_time()
     bar = tqdm(generators, desc=problem_name, unit="episode", disable=not progress, leave=False)
     for world_rng, plan_rng in bar:
         result = run_episode(problem, planner, world_rng, plan_rng)
@@ -89,6 +92,7 @@ def run(
         search_time += result.search_time_s
         max_move = max(max_move, result.max_search_time_s)
         bar.set_postfix(reward=f"{np.mean(returns):.2f}")
+    cpu_share = (time.process_time() - cpu0) / (time.perf_counter() - wall0)
     returns = np.array(returns)
     se = float(returns.std(ddof=1) / np.sqrt(len(returns))) if len(returns) > 1 else float("nan")
     out = {
@@ -106,6 +110,7 @@ def run(
         "num_scenarios": config.num_scenarios,
         "depth": config.depth,
         "compile_s": round(compile_s, 2),
+        "cpu_share": round(cpu_share, 2),
         "seed": seed,
     }
     if problem_name in PUBLISHED:

@@ -175,22 +175,24 @@ class Planner:
                 cfg.rollout_depth, discount, xi, lam, float(cfg.target_gap), trials_left,
                 max_work, hard_work, resume)
             now = time.perf_counter()
-            if status == k.STATUS_ROOM and not tree.reserve(cfg.max_belief_nodes):
-                stop = "full"
+            if status == k.STATUS_ROOM:
+                if not tree.reserve(cfg.max_belief_nodes):
+                    stop = "full"
             elif status == k.STATUS_GAP:
                 stop = "gap"
             elif status == k.STATUS_BUDGET:
                 stop = "trials"
-            elif deadline is not None:
-                if work > 0:
-                    per_unit = (now - t_call) / work
-                    unit_cost = per_unit if unit_cost is None else 0.5 * (unit_cost + per_unit)
-                remaining = deadline - now
-                if remaining <= 0.0 or (status == k.STATUS_WORK and work == 0):
-                    stop = "time"  # out of time, or the next expansion would not fit
-                else:
-                    hard_work = max(1, int(_SAFETY * remaining / unit_cost))
-                    max_work = max(1, int(min(_BATCH_SECONDS, remaining) / unit_cost))
+            if stop or deadline is None:
+                continue
+            if work > 0:
+                per_unit = (now - t_call) / work
+                unit_cost = per_unit if unit_cost is None else 0.5 * (unit_cost + per_unit)
+            remaining = deadline - now
+            if remaining <= 0.0 or (status == k.STATUS_WORK and work == 0):
+                stop = "time"  # out of time, or the next expansion would not fit
+            elif unit_cost is not None:
+                hard_work = max(1, int(_SAFETY * remaining / unit_cost))
+                max_work = max(1, int(min(_BATCH_SECONDS, remaining) / unit_cost))
         if resume >= 0:  # an interrupted trial: keep what it expanded
             tree_mod._backup(tree.b_int, tree.b_float, tree.q_int, tree.q_float, resume,
                              model.num_actions, lam)

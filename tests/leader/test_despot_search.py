@@ -172,8 +172,10 @@ def test_regularisation_prunes_without_harm():
     assert plain.lower <= plain.upper + 1e-9
 
 
-def test_time_budget_stops_the_search():
-    config = dataclasses.replace(RS_TRIALS, max_trials=None, time_per_move=0.05)
+@pytest.mark.parametrize("capacity", [8, 1 << 14])
+def test_time_budget_stops_the_search(capacity):
+    config = dataclasses.replace(RS_TRIALS, max_trials=None, time_per_move=0.05,
+                                 belief_capacity=capacity)
     _, result = rs_search(config)
     assert result.stop in ("time", "gap")
     assert result.trials >= 1
