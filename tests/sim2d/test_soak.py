@@ -2,7 +2,6 @@
 
 import math
 import time
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -13,8 +12,8 @@ from sim2d.gamma import PEDESTRIAN
 from sim2d.lane_graph import load_lane_graph
 from sim2d.scene import load_scene
 
-ROOT = Path(__file__).resolve().parents[2]
-SUMMIT = ROOT.parent / "shared" / "maps" / "summit"
+from conftest import ROOT, SUMMIT_DIR as SUMMIT  # honours LEADER_SUMMIT_DIR
+
 PROJECT_MAPS = ("magic", "meskel", "highway", "straight", "tjunction", "crossroads", "roundabout")
 SUMMIT_MAPS = ("magic", "meskel_square", "highway")
 # SUMMIT's Magic Roundabout holds about 50 cars within 100 m of its central lane with
@@ -106,6 +105,6 @@ def test_soak_project_map(name):
 def test_soak_summit_map(name):
     path = SUMMIT / f"{name}.summit.net.xml"
     if not path.is_file():
-        pytest.skip(f"../shared/maps/summit is absent ({path} missing)")
+        pytest.skip(f"real SUMMIT networks not found ({path} missing; ../shared/maps/summit or LEADER_SUMMIT_DIR)")
     graph = load_lane_graph(path)
     _check(f"summit-{name}", *_soak(graph, _central_route(graph), SUMMIT_CROWDS.get(name, crowd.PAPER_CROWD), 7))
