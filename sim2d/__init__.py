@@ -1,14 +1,23 @@
 """sim2d: a light, deterministic 2D traffic simulator on OSM-derived lane graphs.
 
 Modules: ``lane_graph``, ``polyline``, ``scene`` (maps); ``paths``, ``kinematics``,
-``collision``, ``spatial``, ``gamma``, ``intentions`` (numba kernels); ``crowd``,
-``world``, ``observe`` (the simulation). The names below are the common entry points.
+``collision``, ``spatial``, ``gamma``, ``intentions``, ``motion`` (numba kernels);
+``crowd``, ``world``, ``observe`` (the simulation). The names below are the common
+entry points; they load on first use, so map code does not pay for numba.
 """
 
-from sim2d.crowd import PAPER_CROWD, CrowdConfig
-from sim2d.observe import Observation
-from sim2d.world import ExoState, Simulator, SimConfig, Streams, World, WorldState, make_streams
+import importlib
 
+_EXPORTS = {
+    "PAPER_CROWD": "sim2d.crowd", "CrowdConfig": "sim2d.crowd", "Observation": "sim2d.observe",
+    "ExoState": "sim2d.world", "Simulator": "sim2d.world", "SimConfig": "sim2d.world", "Streams": "sim2d.world",
+    "World": "sim2d.world", "WorldState": "sim2d.world", "make_streams": "sim2d.world",
+}
 # The observation function stays sim2d.observe.observe: exporting it here would hide the module.
-__all__ = ["PAPER_CROWD", "CrowdConfig", "ExoState", "Observation", "SimConfig", "Simulator", "Streams", "World",
-           "WorldState", "make_streams"]
+__all__ = sorted(_EXPORTS)
+
+
+def __getattr__(name):
+    if name in _EXPORTS:
+        return getattr(importlib.import_module(_EXPORTS[name]), name)
+    raise AttributeError(f"module 'sim2d' has no attribute {name!r}")
