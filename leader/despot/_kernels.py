@@ -3,8 +3,8 @@
 This file is a template, never imported as itself. :mod:`leader.despot.search`
 copies it into a generated module, with the line marked ``# MODEL`` replaced by
 imports of one model's ``step``, ``default_action`` and ``upper_bound``, so that
-numba inlines the model into the search and can cache the result on disk (its
-module docstring says why this way).
+the search calls them directly (no function pointers, no dispatch) and numba
+can cache the result on disk (its module docstring says why this way).
 
 Scenarios: row ``k`` of ``root_states`` (K, state_dim) with ``weights[k]``, and
 rows ``k`` of the random tables ``rand`` and ``prand`` (K, depth + rollout_depth):

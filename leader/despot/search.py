@@ -8,16 +8,21 @@ from it, and runs anytime trials until the budget is spent.
 
 Compiling against a model. The search calls the model's numba functions in
 its innermost loops, so they must be known when the search compiles. Three
-ways were measured (numba 0.68, the Tag search, 2 shared cores):
+ways were tried (numba 0.68):
 
-- a closure over the model's dispatchers: numba compiles it, but never caches
-  a closure (every process pays the full compile, about 8 s here);
+- a closure over the model's dispatchers: numba compiles it but never finds
+  it in its cache, so every process pays the full compile;
 - the model's functions as first-class arguments: the dispatcher becomes part
-  of the argument types and numba misses its cache on every run as well;
-- a generated module: the template :mod:`leader.despot._kernels` is copied to a
-  file whose first lines import the model's functions under fixed names. numba
-  inlines them and caches the result like any module's, so a warm process
-  loads the search from disk (about 1 s) instead of compiling it.
+  of the argument types, and the cache misses on every run as well;
+- a generated module (this one): the template :mod:`leader.despot._kernels`
+  is copied to a file whose first lines import the model's functions under
+  fixed names, and numba caches it like any module.
+
+Measured on the 2 shared cores this was written on, building a
+:class:`Planner` takes 6.6 s for Tag and 4.8 s for RockSample from a cold
+cache (what the other two ways pay in every process) and 0.02 to 0.2 s warm.
+In all three numba calls the model's functions directly (it specialises on
+the dispatcher), so compile time is what tells them apart.
 
 The generated file sits in a cache folder (``LEADER_DESPOT_CACHE``, else the
 package's ``__pycache__``, else the system's temporary folder) under a name
@@ -304,7 +309,8 @@ def _cache_dir() -> Path:
     if os.environ.get("LEADER_DESPOT_CACHE"):
         candidates.append(Path(os.environ["LEADER_DESPOT_CACHE"]))
     candidates.append(Path(__file__).parent / "__pycache__" / "generated")
-    candidates.append(Path(tempfile.gettempdir()) / f"leader-despot-{os.getuid()}")
+    user = getattr(os, "getuid", lambda: "user")()
+    candidates.append(Path(tempfile.gettempdir()) / f"leader-despot-{user}")
     for folder in candidates:
         try:
             folder.mkdir(parents=True, exist_ok=True)
