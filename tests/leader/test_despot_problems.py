@@ -25,7 +25,7 @@ def tag_model():
 
 def opponent_transitions(data) -> np.ndarray:
     """trans[robot, opponent, next] rebuilt from the model's gather tables."""
-    in_cells, in_prob = data[1], data[2]
+    in_cells, in_prob = data[tag.D_IN_CELLS], data[tag.D_IN_PROB]
     n = tag.NUM_CELLS
     trans = np.zeros((n, n, n))
     for r, c, j in itertools.product(range(n), range(n), range(in_cells.shape[2])):
@@ -75,7 +75,7 @@ def test_tag_belief_is_exact_bayes(tag_model):
     prior = rng.dirichlet(np.ones(29))
     belief = tag.TagBelief(3, prior, tag_model.data)
     for action in (tag.EAST, tag.TAG):
-        robot_after = tag_model.data[0][3, action]
+        robot_after = tag_model.data[tag.D_MOVE][3, action]
         twin = prior.copy()
         if action == tag.TAG:
             twin[3] = 0.0  # the episode went on: the tag missed
@@ -95,7 +95,7 @@ def test_tag_default_policy_ignores_the_hidden_opponent(tag_model):
 def test_tag_upper_bound_is_above_the_mdp_value(tag_model):
     """A NumPy value iteration of the fully observable game bounds what any
     robot can get; the heuristic must not fall under it."""
-    move = tag_model.data[0]
+    move = tag_model.data[tag.D_MOVE]
     trans = opponent_transitions(tag_model.data)
     value = np.zeros((29, 29))
     same = np.eye(29, dtype=bool)
@@ -118,7 +118,7 @@ def test_particle_belief_tracks_the_exact_one(tag_model):
     states, _ = exact.sample(4000, rng)
     particles = ParticleBelief(tag_model, states, rng)
     for action in (tag.EAST, tag.EAST, tag.NORTH):
-        robot_after = int(tag_model.data[0][exact.robot, action])
+        robot_after = int(tag_model.data[tag.D_MOVE][exact.robot, action])
         exact = exact.update(action, robot_after)
         particles = particles.update(action, robot_after)
     histogram = np.bincount(particles.particles[:, 1].astype(int), minlength=29)
@@ -147,7 +147,7 @@ def test_rocksample_step():
     assert rocksample.step(empty.copy(), rocksample.SAMPLE, 0.5, data)[0] == -100.0
     assert rocksample.step(empty.copy(), rocksample.SOUTH, 0.5, data)[0] == -100.0
     # A check reads right with the efficiency at that distance.
-    eff = data[2][0, 0, 7]
+    eff = data[rocksample.D_EFFICIENCY][0, 0, 7]
     assert eff == pytest.approx(0.5 * (1 + 2 ** (-np.hypot(1, 6) / 20)))
     reads = [rocksample.step(empty, rocksample.CHECK + 7, u, data)[1] for u in np.linspace(0, 1, 1000, endpoint=False)]
     assert np.mean(np.array(reads) == rocksample.OBS_GOOD) == pytest.approx(eff, abs=0.002)
@@ -183,7 +183,7 @@ def test_rocksample_upper_bound_is_the_known_rocks_value():
 def test_rocksample_belief():
     model = rocksample.make_model(7, 8)
     belief = rocksample.RockBelief(0, 3, np.full(8, 0.5), model.data)
-    eff = model.data[2][0, 3, 2]
+    eff = model.data[rocksample.D_EFFICIENCY][0, 3, 2]
     checked = belief.update(rocksample.CHECK + 2, rocksample.OBS_GOOD)
     assert checked.good[2] == pytest.approx(eff)
     assert checked.good[[0, 1, 3]] == pytest.approx([0.5] * 3)

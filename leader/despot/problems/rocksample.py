@@ -56,6 +56,14 @@ LAYOUTS = {
 }
 MAX_ROCKS = 20  # the upper bound's table has num_rocks * 2**num_rocks entries
 
+# The model's data, by index.
+D_GRID = 0  # (size, size) rock index at (x, y), or -1
+D_ROCKS = 1  # (num_rocks, 2) rock cells (x, y)
+D_EFFICIENCY = 2  # (size, size, num_rocks) a check's chance of reading right
+D_KNOWN = 3  # (num_rocks, 2**num_rocks) values with known rocks, see _known_rocks_values
+D_POWERS = 4  # (2 size + 2,) discount**t
+D_SIZES = 5  # [size, num_rocks]
+
 
 def layout(size: int, num_rocks: int) -> np.ndarray:
     """(num_rocks, 2) int64 rock cells (x, y) of RockSample(size, num_rocks)."""
@@ -101,12 +109,13 @@ def _tables(size: int, rock_xy: np.ndarray, discount: float) -> tuple[np.ndarray
     efficiency = 0.5 * (1.0 + 2.0 ** (-dist / HALF_EFFICIENCY_DISTANCE))
     known = _known_rocks_values(rock_xy, size, discount)
     powers = discount ** np.arange(2 * size + 2, dtype=np.float64)
+    # In the order of the D_* indices.
     return grid, rock_xy, efficiency, known, powers, np.array([size, k], np.int64)
 
 
 @nb.njit(cache=True)
 def step(state, action, rand, data):
-    grid = data[0]
+    grid = data[D_GRID]
     size = grid.shape[0]
     x = int(state[0])
     y = int(state[1])
@@ -129,7 +138,7 @@ def step(state, action, rand, data):
         return (REWARD_GOOD if good else REWARD_BAD), np.int64(OBS_NONE), False
     rock = action - CHECK
     good = state[2 + rock] > 0.5
-    right = rand < data[2][x, y, rock]
+    right = rand < data[D_EFFICIENCY][x, y, rock]
     return 0.0, np.int64(OBS_GOOD if good == right else OBS_BAD), False
 
 
@@ -140,10 +149,10 @@ def default_action(state, depth, rand, data):
 
 @nb.njit(cache=True)
 def upper_bound(state, depth, discount, data):
-    rock_xy = data[1]
-    known = data[3]
-    powers = data[4]
-    size = data[0].shape[0]
+    rock_xy = data[D_ROCKS]
+    known = data[D_KNOWN]
+    powers = data[D_POWERS]
+    size = data[D_GRID].shape[0]
     x = int(state[0])
     y = int(state[1])
     k = rock_xy.shape[0]
@@ -205,7 +214,7 @@ class RockBelief:
         return rows, weights
 
     def update(self, action, obs):
-        size = self.data[0].shape[0]
+        size = self.data[D_GRID].shape[0]
         if action < SAMPLE:
             nx, ny = self.x + _DX[action], self.y + _DY[action]
             if 0 <= nx < size and 0 <= ny < size:
@@ -213,12 +222,12 @@ class RockBelief:
             return self
         good = self.good.copy()
         if action == SAMPLE:
-            rock = self.data[0][self.x, self.y]
+            rock = self.data[D_GRID][self.x, self.y]
             if rock >= 0:
                 good[rock] = 0.0
             return dataclasses.replace(self, good=good)
         rock = action - CHECK
-        eff = self.data[2][self.x, self.y, rock]
+        eff = self.data[D_EFFICIENCY][self.x, self.y, rock]
         like_good = eff if obs == OBS_GOOD else 1.0 - eff
         num = like_good * good[rock]
         good[rock] = num / (num + (1.0 - like_good) * (1.0 - good[rock]))

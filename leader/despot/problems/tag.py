@@ -55,6 +55,15 @@ B0 = 3  # first column of the belief buffers
 STATE_DIM = B0 + 2 * NUM_CELLS
 OBS_SEEN = NUM_CELLS  # added to the robot's cell when it sees the opponent
 
+# The model's data, by index.
+D_MOVE = 0  # (cells, actions) the robot's next cell
+D_IN_CELLS = 1  # (robot, cell, j) cells the opponent reaches `cell` from
+D_IN_PROB = 2  # (robot, cell, j) with these probabilities (zero-padded)
+D_OPP_CDF = 3  # (robot, opponent, j) cumulative probabilities of its outcomes
+D_DIST = 4  # (cells, cells) shortest-path distances
+D_MDP_ACTION = 5  # (robot, opponent) the fully observable game's best action
+D_OPP_CELLS = 6  # (robot, opponent, j) the outcomes' cells
+
 
 def _tables(discount: float) -> tuple[np.ndarray, ...]:
     """The model's data: moves, opponent transitions, distances, MDP policy."""
@@ -127,11 +136,12 @@ def _tables(discount: float) -> tuple[np.ndarray, ...]:
             reward = REWARD_MOVE if a != TAG else np.where(same, REWARD_TAG, REWARD_MISS)
             q[a] = reward + discount * np.where(same & (a == TAG), 0.0, future)
         new = q.max(axis=0)
-        if np.max(np.abs(new - value)) < 1e-10:
-            value = new
-            break
+        done = np.max(np.abs(new - value)) < 1e-10
         value = new
+        if done:
+            break
     mdp_action = np.argmax(q, axis=0).astype(np.int64)
+    # In the order of the D_* indices.
     return move, in_cells, in_prob, opp_cdf, dist, mdp_action, opp_cells
 
 
@@ -186,14 +196,15 @@ def step(state, action, rand, data):
     if action == TAG and robot == opponent:
         return REWARD_TAG, np.int64(robot + OBS_SEEN), True
     reward = REWARD_MISS if action == TAG else REWARD_MOVE
-    opp_cdf = data[3]
+    opp_cdf = data[D_OPP_CDF]
     j = 0
     while rand >= opp_cdf[robot, opponent, j]:
         j += 1
-    new_opponent = data[6][robot, opponent, j]
-    new_robot = data[0][robot, action]
+    new_opponent = data[D_OPP_CELLS][robot, opponent, j]
+    new_robot = data[D_MOVE][robot, action]
     seen = new_robot == new_opponent
-    _advance_belief(state, robot, action, new_robot, seen, data[1], data[2])
+    _advance_belief(state, robot, action, new_robot, seen, data[D_IN_CELLS],
+                    data[D_IN_PROB])
     state[0] = new_robot
     state[1] = new_opponent
     return reward, np.int64(new_robot + OBS_SEEN if seen else new_robot), False
@@ -201,7 +212,7 @@ def step(state, action, rand, data):
 
 @nb.njit(cache=True)
 def default_action(state, depth, rand, data):
-    mdp_action = data[5]
+    mdp_action = data[D_MDP_ACTION]
     robot = int(state[0])
     belief = _belief_view(state)
     mode = 0
@@ -213,7 +224,7 @@ def default_action(state, depth, rand, data):
 
 @nb.njit(cache=True)
 def upper_bound(state, depth, discount, data):
-    d = data[4][int(state[0]), int(state[1])]
+    d = data[D_DIST][int(state[0]), int(state[1])]
     moves = float(d) if discount == 1.0 else (1.0 - discount**d) / (1.0 - discount)
     return REWARD_MOVE * moves + REWARD_TAG * discount**d
 
@@ -261,7 +272,8 @@ class TagBelief:
         seen = obs >= OBS_SEEN
         new_robot = int(obs - OBS_SEEN if seen else obs)
         row = self.row(0)
-        _advance_belief(row, self.robot, action, new_robot, seen, self.data[1], self.data[2])
+        _advance_belief(row, self.robot, action, new_robot, seen, self.data[D_IN_CELLS],
+                        self.data[D_IN_PROB])
         belief = _belief_view(row).copy()
         return dataclasses.replace(self, robot=new_robot, opponent=belief / belief.sum())
 
