@@ -25,9 +25,10 @@ A model is a POMDP written as three numba functions over one state row (a
 
 All three must be module-level ``@numba.njit(cache=True)`` functions: the
 search is compiled once per model by generating a module that imports them by
-name (see :mod:`leader.despot.search`). ``data`` is passed to every call; it may
-change between searches (the next planning step's lanes, say) as long as its
-arrays keep their dtypes and dimensions, or numba compiles again.
+name (see :mod:`leader.despot.search`). ``data`` is passed to every call; a
+search may take other data (the next planning step's lanes, say:
+``planner.search(states, weights, rng, data)``) as long as its arrays keep their
+dtypes, dimensions and writeability, or numba compiles again.
 """
 
 from __future__ import annotations
@@ -85,7 +86,3 @@ class Model:
             isinstance(a, np.ndarray) for a in self.data
         ):
             raise TypeError(f"model {self.name!r}: data must be a tuple of numpy arrays")
-
-    def with_data(self, data: tuple[np.ndarray, ...]) -> Model:
-        """The same model with new read-only data (same dtypes and dimensions)."""
-        return dataclasses.replace(self, data=data)
