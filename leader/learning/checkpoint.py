@@ -45,6 +45,10 @@ def save_checkpoint(path: str | os.PathLike, tensors: dict[str, object], meta: d
             torch.save(payload, f)
             f.flush()
             os.fsync(f.fileno())
+        # mkstemp makes the file private; a checkpoint gets the permissions of any other new file
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(tmp, 0o666 & ~umask)
         os.replace(tmp, path)
     finally:
         if os.path.exists(tmp):
