@@ -144,13 +144,13 @@ def _episode(job):
     return dict(planner=planner, map=map_name, route=route_name, seed=seed, **m.to_dict())
 
 
-def bench_compare(maps, planners, episodes, max_steps, trials, workers, checkpoint):
+def bench_compare(maps, planners, episodes, max_steps, trials, workers, checkpoint, seed_base=1000):
     import multiprocessing as mp
 
     from leader.metrics import summarise
     from sim2d.scene import project_scene
 
-    jobs = [(p, m, r.name, 1000 + k, trials, max_steps, checkpoint)
+    jobs = [(p, m, r.name, seed_base + k, trials, max_steps, checkpoint)
             for m in maps for r in project_scene(m).routes_for("train") for k in range(episodes) for p in planners]
     t0 = time.perf_counter()
     with mp.get_context("spawn").Pool(workers) as pool:
@@ -167,7 +167,8 @@ def bench_compare(maps, planners, episodes, max_steps, trials, workers, checkpoi
                 out[k] = s[k]
                 if k + "_2sem" in s:
                     out[k + "_2sem"] = s[k + "_2sem"]
-            emit(bench="compare", maps=scope, planner=p, trials=trials, max_steps=max_steps, **out)
+            emit(bench="compare", maps=scope, planner=p, trials=trials, max_steps=max_steps, seed_base=seed_base,
+                 **out)
     emit(bench="compare_wall", seconds=round(wall, 1), episodes=len(rows), workers=workers)
 
 
@@ -182,6 +183,7 @@ def main(argv=None) -> int:
     p.add_argument("--episodes", type=int, default=2, help="episodes per route and planner")
     p.add_argument("--max-steps", type=int, default=120, help="decisions per comparison episode")
     p.add_argument("--workers", type=int, default=2, help="processes for the comparison episodes")
+    p.add_argument("--seed-base", type=int, default=1000, help="episode k of a route uses seed SEED_BASE + k")
     p.add_argument("--planners", default="uniform,ttc,leader")
     p.add_argument("--checkpoint", default=None, help="LEADER checkpoint (default: the shipped one)")
     p.add_argument("--skip-speed", action="store_true", help="only the comparison")
@@ -193,7 +195,7 @@ def main(argv=None) -> int:
         bench_learner(a.updates)
         bench_generator(a.checkpoint, a.calls)
     if not a.skip_compare:
-        bench_compare(maps, a.planners.split(","), a.episodes, a.max_steps, a.trials, a.workers, a.checkpoint)
+        bench_compare(maps, a.planners.split(","), a.episodes, a.max_steps, a.trials, a.workers, a.checkpoint, a.seed_base)
     return 0
 
 
