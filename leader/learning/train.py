@@ -315,7 +315,7 @@ def train(config: TrainConfig, print_fn=print) -> dict:
     recent: list[dict] = []
     losses = {"critic_loss": [], "generator_loss": []}
     current = weights()
-    if config.resume:
+    if config.resume and any(k.startswith("actor_weights.") for k in tensors):
         current = {k[len("actor_weights."):]: v.numpy() for k, v in tensors.items() if k.startswith("actor_weights.")}
     sent_version = [-1] * config.actors
     idle = list(range(config.actors))
