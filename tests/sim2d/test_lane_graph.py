@@ -180,31 +180,28 @@ def test_bad_networks(tmp_path):
         load_lane_graph(text)
 
 
-@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
-@given(data=st.binary(max_size=400))
-def test_loader_on_random_bytes(tmp_path, data):
-    path = tmp_path / "random.net.xml"
-    path.write_bytes(b'<?xml version="1.0"?><net version="1.20">' + data)
+def load_or_refuse(path, content: bytes) -> None:
+    """Whatever the bytes, the loader gives a graph with lanes or a MapError naming the file."""
+    path.write_bytes(content)
     try:
         g = load_lane_graph(path)
     except MapError as exc:
         assert str(path) in str(exc)
     else:
         assert g.num_lanes > 0
+
+
+@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(data=st.binary(max_size=400))
+def test_loader_on_random_bytes(tmp_path, data):
+    load_or_refuse(tmp_path / "random.net.xml", b'<?xml version="1.0"?><net version="1.20">' + data)
 
 
 @settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(cut=st.integers(min_value=0, max_value=100_000))
 def test_loader_on_truncated_network(tmp_path, tee, cut):
     text = open(tee.source, "rb").read()
-    path = tmp_path / "cut.net.xml"
-    path.write_bytes(text[: cut % len(text)])
-    try:
-        g = load_lane_graph(path)
-    except MapError as exc:
-        assert str(path) in str(exc)
-    else:
-        assert g.num_lanes > 0
+    load_or_refuse(tmp_path / "cut.net.xml", text[: cut % len(text)])
 
 
 @settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
