@@ -1,0 +1,168 @@
+"""Why a planner collides: what its attention looks at, and how fast the ego was going when it was hit.
+
+Replays episodes of the evaluation protocol (the same jobs, hence the same
+seeds, routes and crowds as the table's first runs) step by step and
+measures, per planner:
+
+- collisions and the ego's speed at each one (a collision at walking pace or
+  standing still is one the ego could hardly have avoided; the reward charges
+  ``20 (v^2 + 0.5)``, so fast collisions dominate the cumulative reward);
+- the attention q on *contested* agents (two or more valid intentions): its
+  largest entry, how often its favourite intention is the belief's favourite
+  or the one with the shortest time to collision (DESPOT-TTC's favourite,
+  where TTC is not tied), and the belief mass b on q's favourite;
+- the effective sample size of importance sampling with q for the belief b,
+  as a share of the scenarios: per agent ``1 / sum_theta b^2 / q`` (1 when
+  q = b), and per decision the product over the contested agents (their
+  intentions are sampled independently). A share near 0 means the K sampled
+  scenarios say almost nothing about the belief.
+
+    python -m leader.evaluation.diagnostics --runs 30 --out results/table1/diagnostics.json
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+CONTESTED_MIN = 2  # valid intentions that make an agent contested
+STOPPED_SPEED = 0.5  # [m/s] an ego this slow at a collision was (nearly) standing still
+TIE_TOL = 1e-9
+
+
+def attention_stats(q: np.ndarray, belief: np.ndarray, ttc_scores: np.ndarray, valid: np.ndarray) -> dict:
+    """One decision's attention measures (arrays (N, M); ``valid`` masks real intentions of real agents).
+
+    Returns sums and counts (so that decisions can be pooled) under the keys
+    ``contested``, ``max_q``, ``agree_b``, ``agree_ttc``, ``ttc_untied``,
+    ``b_at_q``, ``agent_ess`` (the per-agent ESS shares) and the decision's ``log_ess`` (natural log of the joint ESS
+    share; 0 when no agent is contested).
+    """
+    q = np.where(valid, q, 0.0)
+    b = np.where(valid, belief, 0.0)
+    contested = valid.sum(axis=1) >= CONTESTED_MIN
+    out = dict(contested=int(contested.sum()), max_q=0.0, agree_b=0, agree_ttc=0, ttc_untied=0, b_at_q=0.0,
+               log_ess=0.0, agent_ess=0.0)
+    if not contested.any():
+        return out
+    qc, bc, vc = q[contested], b[contested], valid[contested]
+    tc = np.where(vc, ttc_scores[contested], -np.inf)
+    fav = qc.argmax(axis=1)
+    rows = np.arange(len(qc))
+    out["max_q"] = float(qc.max(axis=1).sum())
+    out["agree_b"] = int((fav == bc.argmax(axis=1)).sum())
+    t_best = tc.max(axis=1)
+    untied = (np.sum(vc & (np.abs(tc - t_best[:, None]) <= TIE_TOL), axis=1) == 1)
+    out["ttc_untied"] = int(untied.sum())
+    out["agree_ttc"] = int((untied & (fav == tc.argmax(axis=1))).sum())
+    out["b_at_q"] = float(bc[rows, fav].sum())
+    bn = bc / np.maximum(bc.sum(axis=1, keepdims=True), 1e-300)
+    second = np.where(vc, bn * bn / np.maximum(qc, 1e-300), 0.0).sum(axis=1)
+    out["log_ess"] = float(-np.log(np.maximum(second, 1e-300)).sum())
+    out["agent_ess"] = float((1.0 / np.maximum(second, 1e-300)).sum())
+    return out
+
+
+@dataclass
+class PlannerDiagnostics:
+    """Pooled measures of one planner's episodes."""
+
+    planner: str
+    episodes: int = 0
+    steps: int = 0
+    collision_speeds: list = field(default_factory=list)
+    contested: int = 0
+    max_q: float = 0.0
+    agree_b: int = 0
+    agree_ttc: int = 0
+    ttc_untied: int = 0
+    b_at_q: float = 0.0
+    agent_ess: float = 0.0
+    log_ess: list = field(default_factory=list)
+
+    def add(self, stats: dict) -> None:
+        for k in ("contested", "max_q", "agree_b", "agree_ttc", "ttc_untied", "b_at_q", "agent_ess"):
+            setattr(self, k, getattr(self, k) + stats[k])
+        if stats["contested"]:
+            self.log_ess.append(stats["log_ess"])
+
+    def summary(self) -> dict:
+        speeds = np.asarray(self.collision_speeds, dtype=float)
+        n = max(self.contested, 1)
+        ess = np.exp(np.asarray(self.log_ess)) if self.log_ess else np.array([np.nan])
+        return dict(
+            planner=self.planner, episodes=self.episodes, steps=self.steps, collisions=int(len(speeds)),
+            collisions_per_1000_steps=1000.0 * len(speeds) / max(self.steps, 1),
+            collision_speed_mean=float(speeds.mean()) if len(speeds) else None,
+            collision_speed_median=float(np.median(speeds)) if len(speeds) else None,
+            collisions_ego_stopped_share=float(np.mean(speeds < STOPPED_SPEED)) if len(speeds) else None,
+            collision_penalty_per_episode=float((20.0 * (speeds ** 2 + 0.5)).sum() / max(self.episodes, 1)),
+            contested_agent_decisions=self.contested, mean_max_q=self.max_q / n,
+            q_favourite_is_b_favourite=self.agree_b / n,
+            q_favourite_is_ttc_favourite=self.agree_ttc / max(self.ttc_untied, 1),
+            mean_b_on_q_favourite=self.b_at_q / n, agent_ess_share_mean=self.agent_ess / n,
+            ess_share_median=float(np.median(ess)), ess_share_below_0_1=float(np.mean(ess < 0.1)))
+
+
+def diagnose(jobs, progress=None) -> dict[str, PlannerDiagnostics]:
+    """Replay ``jobs`` (protocol jobs) step by step and pool the measures per planner."""
+    from leader.attention import TTCAttention
+    from leader.evaluation.protocol import _episode
+
+    ttc = TTCAttention()
+    out: dict[str, PlannerDiagnostics] = {}
+    for job in jobs:
+        d = out.setdefault(job.planner, PlannerDiagnostics(job.planner))
+        ep = _episode(job, job.steps)
+        while not ep.done:
+            rec = ep.step()
+            z = rec.obs
+            valid = z.path_valid & z.exo_valid[:, None]
+            d.add(attention_stats(rec.q, rec.belief, ttc.scores(z), valid))
+            d.collision_speeds.extend([rec.speed] * rec.collisions)
+        d.episodes += 1
+        d.steps += len(ep.records)
+        if progress is not None:
+            progress(job)
+    return out
+
+
+def main(argv: list[str] | None = None) -> int:
+    from leader.evaluation import protocol
+
+    p = argparse.ArgumentParser(prog="python -m leader.evaluation.diagnostics", description=__doc__.split("\n\n")[0])
+    p.add_argument("--planners", default="uniform,ttc,leader")
+    p.add_argument("--runs", type=int, default=30, help="the protocol's first RUNS runs per planner")
+    p.add_argument("--steps", type=int, default=80)
+    p.add_argument("--trials", type=int, default=50)
+    p.add_argument("--maps", default=",".join(protocol.PROJECT_MAPS))
+    p.add_argument("--checkpoint", default=None)
+    p.add_argument("--out", default=None, help="JSON file for the summaries (else stdout only)")
+    args = p.parse_args(argv)
+    config = protocol.ProtocolConfig(planners=tuple(s.strip() for s in args.planners.split(",") if s.strip()),
+                                     runs=args.runs, steps=args.steps, trials=args.trials,
+                                     checkpoint=args.checkpoint)
+    jobs = protocol.make_jobs(config, protocol.project_scenes([m.strip() for m in args.maps.split(",")]))
+    done = [0]
+
+    def tick(job):
+        done[0] += 1
+        print(f"\r{done[0]}/{len(jobs)} {job.planner} {job.scene.key} {job.route}", end="", file=sys.stderr)
+
+    result = [d.summary() for d in diagnose(jobs, tick).values()]
+    print(file=sys.stderr)
+    for row in result:
+        print(json.dumps(row))
+    if args.out:
+        Path(args.out).parent.mkdir(parents=True, exist_ok=True)
+        Path(args.out).write_text(json.dumps(dict(settings=vars(args), planners=result), indent=2) + "\n")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

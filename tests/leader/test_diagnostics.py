@@ -1,0 +1,53 @@
+"""The evaluation's attention and collision diagnostics, on hand-made decisions and one short replay."""
+
+import numpy as np
+import pytest
+
+from leader.evaluation import diagnostics as dg
+from leader.evaluation import protocol
+
+
+def test_attention_stats_by_hand():
+    # agent 0: contested, three intentions; agent 1: one intention (not contested); agent 2: padding.
+    valid = np.array([[True, True, True], [True, False, False], [False, False, False]])
+    b = np.array([[0.5, 0.3, 0.2], [1.0, 0, 0], [0, 0, 0]])
+    q = np.array([[0.1, 0.8, 0.1], [1.0, 0, 0], [0.3, 0.3, 0.4]])
+    ttc = np.array([[0.1, 2.0, 0.5], [1.0, 0, 0], [9.0, 9.0, 9.0]])
+    s = dg.attention_stats(q, b, ttc, valid)
+    assert s["contested"] == 1
+    assert s["max_q"] == pytest.approx(0.8)
+    assert s["agree_b"] == 0  # q favours intention 1, b intention 0
+    assert s["ttc_untied"] == 1 and s["agree_ttc"] == 1
+    assert s["b_at_q"] == pytest.approx(0.3)
+    second = 0.25 / 0.1 + 0.09 / 0.8 + 0.04 / 0.1
+    assert s["agent_ess"] == pytest.approx(1.0 / second)
+    assert s["log_ess"] == pytest.approx(-np.log(second))
+
+
+def test_attention_stats_q_equal_b_has_full_ess_and_ties_are_not_counted():
+    valid = np.array([[True, True], [True, True]])
+    b = np.array([[0.6, 0.4], [0.5, 0.5]])
+    ttc = np.array([[1.0, 1.0], [3.0, 1.0]])  # agent 0's TTC is tied
+    s = dg.attention_stats(b.copy(), b, ttc, valid)
+    assert s["contested"] == 2
+    assert s["agent_ess"] == pytest.approx(2.0)
+    assert s["log_ess"] == pytest.approx(0.0, abs=1e-12)
+    assert s["ttc_untied"] == 1 and s["agree_ttc"] == 1
+
+
+def test_no_contested_agent_gives_zero_counts():
+    valid = np.array([[True, False]])
+    s = dg.attention_stats(np.array([[1.0, 0]]), np.array([[1.0, 0]]), np.array([[1.0, 0]]), valid)
+    assert s["contested"] == 0 and s["log_ess"] == 0.0
+
+
+def test_short_replay_counts_steps_and_collisions_like_the_episode():
+    config = protocol.ProtocolConfig(planners=("uniform",), runs=1, steps=6, trials=5)
+    jobs = protocol.make_jobs(config, protocol.project_scenes(["magic"]))
+    result = dg.diagnose(jobs)["uniform"]
+    metrics = protocol._episode(jobs[0], jobs[0].steps).run()
+    summary = result.summary()
+    assert summary["episodes"] == 1 and summary["steps"] == 6
+    assert summary["collisions"] == metrics.to_dict()["collisions"]
+    # uniform attention over two or more intentions never puts more than 1/2 on one
+    assert summary["contested_agent_decisions"] > 0 and summary["mean_max_q"] <= 0.5 + 1e-9
