@@ -17,7 +17,16 @@ measures, per planner:
   intentions are sampled independently). A share near 0 means the K sampled
   scenarios say almost nothing about the belief.
 
+Its critic check asks whether LEADER's critic knows what q does to the
+planner: along LEADER's own episodes, at every ``every``-th decision, the
+planner plans again from the same belief and observation with LEADER's q,
+uniform q and TTC's q (the same fresh seeds for each), and the critic values
+the same three. If the critic's differences between them do not follow the
+planner's, a generator that minimises the critic learns nothing about the
+planner.
+
     python -m leader.evaluation.diagnostics --runs 30 --out results/table1/diagnostics.json
+    python -m leader.evaluation.diagnostics --critic-check --runs 5 --out results/table1/critic_check.json
 """
 
 from __future__ import annotations
@@ -132,6 +141,93 @@ def diagnose(jobs, progress=None) -> dict[str, PlannerDiagnostics]:
     return out
 
 
+CHECK_ATTENTIONS = ("leader", "uniform", "ttc")
+
+
+def _load_critic(checkpoint):
+    from leader.learning.checkpoint import load_checkpoint
+    from leader.learning.networks import Critic, NetConfig
+    from leader.learning.shipped import SHIPPED
+
+    path = Path(checkpoint) if checkpoint else SHIPPED
+    if path.is_dir():
+        path = path / "last.pt"
+    tensors, meta = load_checkpoint(path)
+    critic = Critic(NetConfig(**meta["net"]))
+    critic.load_state_dict({k[len("critic."):]: v for k, v in tensors.items() if k.startswith("critic.")})
+    return critic.eval(), float(meta.get("learner", {}).get("value_scale", 10.0))
+
+
+def critic_check(jobs, checkpoint=None, every: int = 4, replans: int = 3, progress=None) -> dict:
+    """The planner's V-hat and the critic's value for LEADER's, uniform and TTC's q at the same decisions.
+
+    ``jobs`` are LEADER's protocol jobs. Returns the per-decision arrays
+    ``planner`` (decisions x 3 x replans: V-hat of each of ``replans`` searches
+    with fresh seeds) and ``critic`` (decisions x 3, in V-hat's units), the
+    attentions in :data:`CHECK_ATTENTIONS` order, and their summaries.
+    """
+    import torch
+
+    from leader.attention import TTCAttention, UniformAttention
+    from leader.evaluation.protocol import _episode
+    from leader.learning.encoding import encode_belief, encode_obs
+
+    critic, scale = _load_critic(checkpoint)
+    uniform, ttc = UniformAttention(), TTCAttention()
+    planned, valued = [], []
+    for job in jobs:
+        ep = _episode(job, job.steps)
+        h = critic.initial_state()
+        while not ep.done:
+            rec = ep.step()
+            z, b = rec.obs, rec.belief
+            tb, tz = torch.from_numpy(encode_belief(b, z))[None], torch.from_numpy(encode_obs(z))[None]
+            qs = [rec.q, uniform(b, z), ttc(b, z)]
+            if rec.t % every == 0:
+                with torch.no_grad():
+                    valued.append([scale * float(critic(tb, tz, torch.from_numpy(np.asarray(q, np.float32))[None],
+                                                        h)[0]) for q in qs])
+                seeds = [np.random.SeedSequence([job.seed, rec.t, r]) for r in range(replans)]
+                planned.append([[ep.planner.plan(z, b, q, np.random.default_rng(s)).value for s in seeds]
+                                for q in qs])
+            with torch.no_grad():
+                _, h = critic(tb, tz, torch.from_numpy(np.asarray(rec.q, np.float32))[None], h)
+        if progress is not None:
+            progress(job)
+    planned, valued = np.asarray(planned), np.asarray(valued)
+    return dict(planner=planned, critic=valued, summary=critic_summary(planned, valued))
+
+
+def critic_summary(replanned: np.ndarray, valued: np.ndarray) -> dict:
+    """How well the critic's values (decisions x attentions) follow the planner's, levels and differences.
+
+    ``replanned`` is decisions x attentions x replans. ``vhat_noise_share`` is
+    the share of V-hat's variance (LEADER's q) that is search noise: the mean
+    variance between replans of one decision over the variance of all of
+    them. A critic cannot explain more than the rest (``1 - noise share``)
+    of a single V-hat's variance.
+    """
+    def corr(a, b):
+        return float(np.corrcoef(a, b)[0, 1]) if len(a) > 2 and np.std(a) > 0 and np.std(b) > 0 else None
+
+    planned = replanned.mean(axis=2)
+    lead = replanned[:, 0, :]
+    noise = (float(lead.var(axis=1, ddof=1).mean() / max(lead.var(), 1e-12)) if replanned.shape[2] > 1
+             else None)
+    out = dict(decisions=int(len(planned)), attentions=list(CHECK_ATTENTIONS), replans=int(replanned.shape[2]),
+               vhat_noise_share=noise,
+               planner_mean=planned.mean(axis=0).tolist(), critic_mean=valued.mean(axis=0).tolist(),
+               level_correlation=corr(planned[:, 0], valued[:, 0]),
+               level_r2=float(1 - np.mean((planned[:, 0] - valued[:, 0]) ** 2) / max(np.var(planned[:, 0]), 1e-12)))
+    for k, name in enumerate(CHECK_ATTENTIONS[1:], start=1):
+        dp, dc = planned[:, 0] - planned[:, k], valued[:, 0] - valued[:, k]
+        out[f"leader_minus_{name}"] = dict(
+            planner_mean=float(dp.mean()), critic_mean=float(dc.mean()),
+            planner_sd=float(dp.std()), critic_sd=float(dc.std()), correlation=corr(dp, dc),
+            sign_agreement=float(np.mean(np.sign(dp) == np.sign(dc))))
+    return out
+
+
 def main(argv: list[str] | None = None) -> int:
     from leader.evaluation import protocol
 
@@ -143,7 +239,11 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--maps", default=",".join(protocol.PROJECT_MAPS))
     p.add_argument("--checkpoint", default=None)
     p.add_argument("--out", default=None, help="JSON file for the summaries (else stdout only)")
+    p.add_argument("--critic-check", action="store_true", help="the critic check on LEADER's episodes instead")
+    p.add_argument("--every", type=int, default=4, help="critic check: every EVERY-th decision")
     args = p.parse_args(argv)
+    if args.critic_check:
+        args.planners = "leader"
     config = protocol.ProtocolConfig(planners=tuple(s.strip() for s in args.planners.split(",") if s.strip()),
                                      runs=args.runs, steps=args.steps, trials=args.trials,
                                      checkpoint=args.checkpoint)
@@ -154,7 +254,10 @@ def main(argv: list[str] | None = None) -> int:
         done[0] += 1
         print(f"\r{done[0]}/{len(jobs)} {job.planner} {job.scene.key} {job.route}", end="", file=sys.stderr)
 
-    result = [d.summary() for d in diagnose(jobs, tick).values()]
+    if args.critic_check:
+        result = [critic_check(jobs, args.checkpoint, every=args.every, progress=tick)["summary"]]
+    else:
+        result = [d.summary() for d in diagnose(jobs, tick).values()]
     print(file=sys.stderr)
     for row in result:
         print(json.dumps(row))

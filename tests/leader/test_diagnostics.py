@@ -51,3 +51,18 @@ def test_short_replay_counts_steps_and_collisions_like_the_episode():
     assert summary["collisions"] == metrics.to_dict()["collisions"]
     # uniform attention over two or more intentions never puts more than 1/2 on one
     assert summary["contested_agent_decisions"] > 0 and summary["mean_max_q"] <= 0.5 + 1e-9
+
+
+def test_critic_summary_of_a_perfect_and_of_a_blind_critic():
+    rng = np.random.default_rng(0)
+    truth = rng.normal(size=(50, 3))
+    replans = truth[:, :, None] + np.array([-0.1, 0.0, 0.1])  # the same spread around every decision's value
+    perfect = dg.critic_summary(replans, truth)
+    assert perfect["level_correlation"] == pytest.approx(1.0)
+    assert perfect["level_r2"] == pytest.approx(1.0)
+    assert perfect["leader_minus_uniform"]["correlation"] == pytest.approx(1.0)
+    assert perfect["leader_minus_uniform"]["sign_agreement"] == 1.0
+    within = 0.01  # var of (-0.1, 0, 0.1) with ddof=1
+    assert perfect["vhat_noise_share"] == pytest.approx(within / replans[:, 0, :].var())
+    blind = dg.critic_summary(replans, np.zeros((50, 3)))
+    assert blind["level_correlation"] is None and blind["level_r2"] < 0.1
