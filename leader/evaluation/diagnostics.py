@@ -27,6 +27,7 @@ planner.
 
     python -m leader.evaluation.diagnostics --runs 30 --out results/table1/diagnostics.json
     python -m leader.evaluation.diagnostics --critic-check --runs 5 --out results/table1/critic_check.json
+    python -m leader.evaluation.diagnostics --replay-fit runs/leader-s1 --out results/table1/replay_fit.json
 """
 
 from __future__ import annotations
@@ -144,6 +145,47 @@ def diagnose(jobs, progress=None) -> dict[str, PlannerDiagnostics]:
 CHECK_ATTENTIONS = ("leader", "uniform", "ttc")
 
 
+def replay_fit(checkpoint, chunk: int = 2000) -> dict:
+    """The critic's fit to its own replay buffer (the data it trained on), oldest and newest fifths apart.
+
+    ``checkpoint`` is a training run's ``last.pt`` (or its folder): exported and
+    shipped checkpoints hold no buffer. Values in V-hat's units.
+    """
+    import torch
+
+    from leader.learning.checkpoint import CheckpointError, load_checkpoint
+
+    path = Path(checkpoint)
+    if path.is_dir():
+        path = path / "last.pt"
+    critic, scale = _load_critic(path)
+    tensors, meta = load_checkpoint(path)
+    if "replay.value" not in tensors:
+        raise CheckpointError(path, "holds no replay buffer (an exported checkpoint?): pass a run's last.pt")
+    size, cursor = int(meta["replay"]["replay.size"]), int(meta["replay"]["replay.cursor"])
+    target = tensors["replay.value"][:size].numpy().astype(np.float64)
+    preds = []
+    with torch.no_grad():
+        for i in range(0, size, chunk):
+            sl = slice(i, min(i + chunk, size))
+            v, _ = critic(tensors["replay.b"][sl].float(), tensors["replay.z"][sl].float(),
+                          tensors["replay.q"][sl].float(), tensors["replay.h_critic"][sl].float())
+            preds.append(v.numpy() * scale)
+    pred = np.concatenate(preds).astype(np.float64)
+    oldest_first = np.r_[cursor:size, 0:cursor] if size == len(tensors["replay.value"]) else np.arange(size)
+
+    def fit(idx):
+        err = pred[idx] - target[idx]
+        return dict(samples=int(len(idx)), r2=float(1 - np.mean(err ** 2) / max(target[idx].var(), 1e-12)),
+                    correlation=float(np.corrcoef(pred[idx], target[idx])[0, 1]), rmse=float(np.sqrt(np.mean(err ** 2))))
+
+    fifth = max(size // 5, 1)
+    return dict(checkpoint=str(path), updates=int(meta.get("updates", 0)),
+                total_added=int(meta["replay"].get("replay.total_added", size)), vhat_mean=float(target.mean()),
+                vhat_sd=float(target.std()), all=fit(np.arange(size)), oldest_fifth=fit(oldest_first[:fifth]),
+                newest_fifth=fit(oldest_first[-fifth:]))
+
+
 def _load_critic(checkpoint):
     from leader.learning.checkpoint import load_checkpoint
     from leader.learning.networks import Critic, NetConfig
@@ -241,7 +283,22 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--out", default=None, help="JSON file for the summaries (else stdout only)")
     p.add_argument("--critic-check", action="store_true", help="the critic check on LEADER's episodes instead")
     p.add_argument("--every", type=int, default=4, help="critic check: every EVERY-th decision")
+    p.add_argument("--replay-fit", metavar="RUN", default=None,
+                   help="only the critic's fit to a training run's replay buffer (RUN/last.pt)")
     args = p.parse_args(argv)
+    if args.replay_fit:
+        from leader.learning.checkpoint import CheckpointError
+
+        try:
+            result = replay_fit(args.replay_fit)
+        except CheckpointError as exc:
+            print(f"diagnostics: {exc}", file=sys.stderr)
+            return 2
+        print(json.dumps(result))
+        if args.out:
+            Path(args.out).parent.mkdir(parents=True, exist_ok=True)
+            Path(args.out).write_text(json.dumps(result, indent=2) + "\n")
+        return 0
     if args.critic_check:
         args.planners = "leader"
     config = protocol.ProtocolConfig(planners=tuple(s.strip() for s in args.planners.split(",") if s.strip()),

@@ -68,6 +68,15 @@ def test_smoke_run_end_to_end(tmp_path):
     st, sm = load_checkpoint(small)
     assert not any(k.startswith(("replay.", "opt_", "actor_weights.")) for k in st)
     assert small.stat().st_size < (run / "last.pt").stat().st_size
+
+    # the critic's fit to its replay buffer reads the run's checkpoint and refuses the exported one
+    from leader.evaluation.diagnostics import replay_fit
+
+    fit = replay_fit(run)
+    assert fit["all"]["samples"] == 60 and fit["oldest_fifth"]["samples"] == fit["newest_fifth"]["samples"] == 12
+    assert fit["all"]["r2"] <= 1.0 and fit["all"]["rmse"] >= 0.0 and fit["updates"] == meta["updates"]
+    with pytest.raises(CheckpointError, match="no replay buffer"):
+        replay_fit(small)
     from leader.driving.loop import DriveConfig, Episode, make_attention
     from sim2d.scene import project_scene
 
