@@ -122,13 +122,13 @@ class PlannerDiagnostics:
 def diagnose(jobs, progress=None) -> dict[str, PlannerDiagnostics]:
     """Replay ``jobs`` (protocol jobs) step by step and pool the measures per planner."""
     from leader.attention import TTCAttention
-    from leader.evaluation.protocol import _episode
+    from leader.evaluation.protocol import job_episode
 
     ttc = TTCAttention()
     out: dict[str, PlannerDiagnostics] = {}
     for job in jobs:
         d = out.setdefault(job.planner, PlannerDiagnostics(job.planner))
-        ep = _episode(job, job.steps)
+        ep = job_episode(job, job.steps)
         while not ep.done:
             rec = ep.step()
             z = rec.obs
@@ -211,14 +211,14 @@ def critic_check(jobs, checkpoint=None, every: int = 4, replans: int = 3, progre
     import torch
 
     from leader.attention import TTCAttention, UniformAttention
-    from leader.evaluation.protocol import _episode
+    from leader.evaluation.protocol import job_episode
     from leader.learning.encoding import encode_belief, encode_obs
 
     critic, scale = _load_critic(checkpoint)
     uniform, ttc = UniformAttention(), TTCAttention()
     planned, valued = [], []
     for job in jobs:
-        ep = _episode(job, job.steps)
+        ep = job_episode(job, job.steps)
         h = critic.initial_state()
         while not ep.done:
             rec = ep.step()

@@ -175,7 +175,8 @@ def make_jobs(config: ProtocolConfig, scenes: list[SceneRef]) -> list[Job]:
 _WARM: set = set()
 
 
-def _episode(job: Job, steps: int):
+def job_episode(job: Job, steps: int):
+    """The episode a job drives, capped at ``steps`` decisions (the same seed, route and crowd every time)."""
     from leader.driving.loop import DriveConfig, Episode, make_attention
 
     scene = job.scene.load()
@@ -217,10 +218,10 @@ def run_job(job: Job) -> dict:
         torch.set_num_threads(1)
     warm = (job.planner, job.trials, job.checkpoint)
     if warm not in _WARM:
-        _episode(job, 2).run()
+        job_episode(job, 2).run()
         _WARM.add(warm)
     t0 = time.perf_counter()
-    metrics = _episode(job, job.steps).run()
+    metrics = job_episode(job, job.steps).run()
     wall = time.perf_counter() - t0
     if job.planner == "leader":
         extra["checkpoint_sha256"] = checkpoint_digest(job.checkpoint)

@@ -45,7 +45,7 @@ def test_short_replay_counts_steps_and_collisions_like_the_episode():
     config = protocol.ProtocolConfig(planners=("uniform",), runs=1, steps=6, trials=5)
     jobs = protocol.make_jobs(config, protocol.project_scenes(["magic"]))
     result = dg.diagnose(jobs)["uniform"]
-    metrics = protocol._episode(jobs[0], jobs[0].steps).run()
+    metrics = protocol.job_episode(jobs[0], jobs[0].steps).run()
     summary = result.summary()
     assert summary["episodes"] == 1 and summary["steps"] == 6
     assert summary["collisions"] == metrics.to_dict()["collisions"]

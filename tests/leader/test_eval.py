@@ -62,7 +62,7 @@ def test_config_checks():
 def test_stress_crowd_reaches_the_simulator():
     config = tiny_config(crowd=protocol.crowd_pairs(protocol.STRESS_CROWD), name="stress")
     job = protocol.make_jobs(config, protocol.project_scenes(["highway"]))[0]
-    ep = protocol._episode(job, 1)
+    ep = protocol.job_episode(job, 1)
     for name, value in protocol.STRESS_CROWD.items():
         assert getattr(ep.sim.crowd, name) == value
     # The rest of the route's crowd set-up is kept.
