@@ -5,6 +5,9 @@
     leader eval --planners uniform,ttc,leader --runs 150 --out results/NAME --summit   # OUT/summit/
     leader eval --plot-curves runs/RUN --out results/NAME                              # OUT/curves.png
     leader eval --table-only --out results/NAME [--stress | --summit]                  # tables from the log
+    leader eval --diagnose attention --runs 30 --steps 80 --out results/NAME           # OUT/diagnostics.json
+    leader eval --diagnose critic --runs 15 --every 6 --steps 80 --out results/NAME    # OUT/critic_check.json
+    leader eval --diagnose replay --run-dir runs/RUN --out results/NAME                # OUT/replay_fit.json
 
 Running the same command again resumes: finished runs are skipped.
 """
@@ -56,7 +59,62 @@ def add_arguments(p) -> None:
     p.add_argument("--baselines", default=None,
                    help="with --plot-curves: an eval folder whose planners are drawn as levels "
                         "(default: OUT if it holds runs)")
+    p.add_argument("--diagnose", choices=DIAGNOSES, default=None,
+                   help="instead of the protocol: 'attention' replays the main set's first --runs runs per planner "
+                        "and measures their attention and collisions; 'critic' re-plans LEADER's decisions with "
+                        "three attentions and compares the critic's values; 'replay' fits the critic to the "
+                        "replay buffer of --run-dir (leader/evaluation/diagnostics.py)")
+    p.add_argument("--every", type=int, default=6, help="with --diagnose critic: every EVERY-th decision")
+    p.add_argument("--run-dir", default=None, help="with --diagnose replay: a training run folder (its last.pt)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+
+DIAGNOSES = ("attention", "critic", "replay")
+DIAGNOSIS_FILES = {"attention": "diagnostics.json", "critic": "critic_check.json", "replay": "replay_fit.json"}
+
+
+def _diagnose(args) -> int:
+    from leader.evaluation import diagnostics, protocol
+    from leader.learning.checkpoint import CheckpointError
+
+    out = Path(args.out) / DIAGNOSIS_FILES[args.diagnose]
+    try:
+        if args.diagnose == "replay":
+            if not args.run_dir:
+                raise ValueError("--diagnose replay needs --run-dir (a training run folder)")
+            result = diagnostics.replay_fit(args.run_dir)
+            print(json.dumps(result))
+            print(diagnostics.write_json(out, result))
+            return 0
+        if args.every < 1:
+            raise ValueError("--every must be at least 1")
+        planners = ("leader",) if args.diagnose == "critic" else tuple(
+            p.strip() for p in args.planners.split(",") if p.strip())
+        config = protocol.ProtocolConfig(planners=planners, runs=args.runs, steps=args.steps, trials=args.trials,
+                                         seed_base=args.seed_base, checkpoint=args.checkpoint)
+        jobs = protocol.make_jobs(config, protocol.project_scenes([m.strip() for m in args.maps.split(",")]))
+        bar = None
+        if not args.no_progress:
+            from tqdm import tqdm
+
+            bar = tqdm(total=len(jobs), desc=f"diagnose {args.diagnose}")
+        tick = (lambda job: bar.update(1)) if bar is not None else None
+        if args.diagnose == "critic":
+            result = [diagnostics.critic_check(jobs, args.checkpoint, every=args.every, progress=tick)["summary"]]
+        else:
+            result = [d.summary() for d in diagnostics.diagnose(jobs, tick).values()]
+        if bar is not None:
+            bar.close()
+    except (ValueError, CheckpointError) as exc:
+        print(f"leader eval: {exc}", file=sys.stderr)
+        return 2
+    for row in result:
+        print(json.dumps(row))
+    settings = dict(diagnose=args.diagnose, planners=list(planners), runs=args.runs, steps=args.steps,
+                    trials=args.trials, maps=args.maps, seed_base=args.seed_base, checkpoint=args.checkpoint,
+                    every=args.every)
+    print(diagnostics.write_json(out, dict(settings=settings, planners=result)))
+    return 0
 
 
 def _parse_crowd(text: str | None) -> dict:
@@ -103,6 +161,8 @@ def run(args) -> int:
 
     if args.plot_curves:
         return _plot(args)
+    if args.diagnose:
+        return _diagnose(args)
     out = Path(args.out)
     try:
         if args.stress:

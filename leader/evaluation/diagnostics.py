@@ -25,16 +25,14 @@ the same three. If the critic's differences between them do not follow the
 planner's, a generator that minimises the critic learns nothing about the
 planner.
 
-    python -m leader.evaluation.diagnostics --runs 30 --out results/table1/diagnostics.json
-    python -m leader.evaluation.diagnostics --critic-check --runs 5 --out results/table1/critic_check.json
-    python -m leader.evaluation.diagnostics --replay-fit runs/leader-s1 --out results/table1/replay_fit.json
+    leader eval --diagnose attention --runs 30 --steps 80 --out results/table1   # OUT/diagnostics.json
+    leader eval --diagnose critic --runs 15 --every 6 --steps 80 --out results/table1   # OUT/critic_check.json
+    leader eval --diagnose replay --run-dir runs/leader-s1 --out results/table1   # OUT/replay_fit.json
 """
 
 from __future__ import annotations
 
-import argparse
 import json
-import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -50,8 +48,9 @@ def attention_stats(q: np.ndarray, belief: np.ndarray, ttc_scores: np.ndarray, v
 
     Returns sums and counts (so that decisions can be pooled) under the keys
     ``contested``, ``max_q``, ``agree_b``, ``agree_ttc``, ``ttc_untied``,
-    ``b_at_q``, ``agent_ess`` (the per-agent ESS shares) and the decision's ``log_ess`` (natural log of the joint ESS
-    share; 0 when no agent is contested).
+    ``b_at_q``, ``agent_ess`` (the per-agent ESS shares) and the decision's
+    ``log_ess`` (natural log of the joint ESS share; 0 when no agent is
+    contested).
     """
     q = np.where(valid, q, 0.0)
     b = np.where(valid, belief, 0.0)
@@ -224,8 +223,8 @@ def critic_check(jobs, checkpoint=None, every: int = 4, replans: int = 3, progre
             rec = ep.step()
             z, b = rec.obs, rec.belief
             tb, tz = torch.from_numpy(encode_belief(b, z))[None], torch.from_numpy(encode_obs(z))[None]
-            qs = [rec.q, uniform(b, z), ttc(b, z)]
             if rec.t % every == 0:
+                qs = [rec.q, uniform(b, z), ttc(b, z)]
                 with torch.no_grad():
                     valued.append([scale * float(critic(tb, tz, torch.from_numpy(np.asarray(q, np.float32))[None],
                                                         h)[0]) for q in qs])
@@ -270,59 +269,12 @@ def critic_summary(replanned: np.ndarray, valued: np.ndarray) -> dict:
     return out
 
 
-def main(argv: list[str] | None = None) -> int:
-    from leader.evaluation import protocol
-
-    p = argparse.ArgumentParser(prog="python -m leader.evaluation.diagnostics", description=__doc__.split("\n\n")[0])
-    p.add_argument("--planners", default="uniform,ttc,leader")
-    p.add_argument("--runs", type=int, default=30, help="the protocol's first RUNS runs per planner")
-    p.add_argument("--steps", type=int, default=80)
-    p.add_argument("--trials", type=int, default=50)
-    p.add_argument("--maps", default=",".join(protocol.PROJECT_MAPS))
-    p.add_argument("--checkpoint", default=None)
-    p.add_argument("--out", default=None, help="JSON file for the summaries (else stdout only)")
-    p.add_argument("--critic-check", action="store_true", help="the critic check on LEADER's episodes instead")
-    p.add_argument("--every", type=int, default=4, help="critic check: every EVERY-th decision")
-    p.add_argument("--replay-fit", metavar="RUN", default=None,
-                   help="only the critic's fit to a training run's replay buffer (RUN/last.pt)")
-    args = p.parse_args(argv)
-    if args.replay_fit:
-        from leader.learning.checkpoint import CheckpointError
-
-        try:
-            result = replay_fit(args.replay_fit)
-        except CheckpointError as exc:
-            print(f"diagnostics: {exc}", file=sys.stderr)
-            return 2
-        print(json.dumps(result))
-        if args.out:
-            Path(args.out).parent.mkdir(parents=True, exist_ok=True)
-            Path(args.out).write_text(json.dumps(result, indent=2) + "\n")
-        return 0
-    if args.critic_check:
-        args.planners = "leader"
-    config = protocol.ProtocolConfig(planners=tuple(s.strip() for s in args.planners.split(",") if s.strip()),
-                                     runs=args.runs, steps=args.steps, trials=args.trials,
-                                     checkpoint=args.checkpoint)
-    jobs = protocol.make_jobs(config, protocol.project_scenes([m.strip() for m in args.maps.split(",")]))
-    done = [0]
-
-    def tick(job):
-        done[0] += 1
-        print(f"\r{done[0]}/{len(jobs)} {job.planner} {job.scene.key} {job.route}", end="", file=sys.stderr)
-
-    if args.critic_check:
-        result = [critic_check(jobs, args.checkpoint, every=args.every, progress=tick)["summary"]]
-    else:
-        result = [d.summary() for d in diagnose(jobs, tick).values()]
-    print(file=sys.stderr)
-    for row in result:
-        print(json.dumps(row))
-    if args.out:
-        Path(args.out).parent.mkdir(parents=True, exist_ok=True)
-        Path(args.out).write_text(json.dumps(dict(settings=vars(args), planners=result), indent=2) + "\n")
-    return 0
+def write_json(path: Path, payload: dict) -> Path:
+    """Write ``payload`` as indented JSON through a temporary file (a killed run leaves the old file)."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_suffix(".tmp")
+    tmp.write_text(json.dumps(payload, indent=2) + "\n")
+    tmp.replace(path)
+    return path
 
 
-if __name__ == "__main__":
-    sys.exit(main())

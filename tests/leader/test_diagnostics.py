@@ -1,5 +1,7 @@
 """The evaluation's attention and collision diagnostics, on hand-made decisions and one short replay."""
 
+import json
+
 import numpy as np
 import pytest
 
@@ -66,3 +68,17 @@ def test_critic_summary_of_a_perfect_and_of_a_blind_critic():
     assert perfect["vhat_noise_share"] == pytest.approx(within / replans[:, 0, :].var())
     blind = dg.critic_summary(replans, np.zeros((50, 3)))
     assert blind["level_correlation"] is None and blind["level_r2"] < 0.1
+
+
+def test_diagnose_command_writes_its_file_and_names_bad_input(tmp_path, capsys):
+    from leader.commands import eval as eval_cmd
+
+    rc = eval_cmd.main(["--diagnose", "attention", "--planners", "ttc", "--runs", "1", "--steps", "3",
+                        "--trials", "5", "--maps", "magic", "--no-progress", "--out", str(tmp_path)])
+    assert rc == 0
+    saved = json.loads((tmp_path / "diagnostics.json").read_text())
+    assert saved["settings"]["planners"] == ["ttc"] and saved["planners"][0]["steps"] == 3
+    assert eval_cmd.main(["--diagnose", "replay", "--out", str(tmp_path)]) == 2
+    assert "--run-dir" in capsys.readouterr().err
+    assert eval_cmd.main(["--diagnose", "replay", "--run-dir", str(tmp_path), "--out", str(tmp_path)]) == 2
+    assert "last.pt" in capsys.readouterr().err
