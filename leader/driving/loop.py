@@ -30,6 +30,11 @@ from sim2d import world as world_mod
 from sim2d.scene import Route, Scene
 
 ACCELERATIONS = {dm.ACC: 3.0, dm.CUR: 0.0, dm.DEC: -3.0}
+
+
+def collision_penalty(speed):
+    """The reward's charge for a collision at ego speed ``speed`` [m/s] (paper, appendix C): 20 (v^2 + 0.5)."""
+    return 20.0 * (speed * speed + 0.5)
 ACTION_NAMES = {dm.ACC: "ACC", dm.CUR: "CUR", dm.DEC: "DEC"}
 
 
@@ -168,7 +173,7 @@ class Episode:
         v_max = self.config.sim.ego_v_max
         reward = (v - v_max) / v_max - (0.1 if result.action != dm.CUR else 0.0)
         if new:
-            reward -= 20.0 * (v * v + 0.5)
+            reward -= collision_penalty(v)
         rec = StepRecord(t=len(self.records), belief=b, obs=z, q=q, action=int(result.action),
                          value=float(result.value), trials=int(result.trials), latency_s=latency, reward=reward,
                          collisions=new, ego_xy=self.state.ego[[world_mod.EGO_X, world_mod.EGO_Y]].copy(), speed=v)

@@ -101,6 +101,8 @@ class PlannerDiagnostics:
             self.log_ess.append(stats["log_ess"])
 
     def summary(self) -> dict:
+        from leader.driving.loop import collision_penalty
+
         speeds = np.asarray(self.collision_speeds, dtype=float)
         n = max(self.contested, 1)
         ess = np.exp(np.asarray(self.log_ess)) if self.log_ess else np.array([np.nan])
@@ -110,7 +112,7 @@ class PlannerDiagnostics:
             collision_speed_mean=float(speeds.mean()) if len(speeds) else None,
             collision_speed_median=float(np.median(speeds)) if len(speeds) else None,
             collisions_ego_stopped_share=float(np.mean(speeds < STOPPED_SPEED)) if len(speeds) else None,
-            collision_penalty_per_episode=float((20.0 * (speeds ** 2 + 0.5)).sum() / max(self.episodes, 1)),
+            collision_penalty_per_episode=float(collision_penalty(speeds).sum() / max(self.episodes, 1)),
             contested_agent_decisions=self.contested, mean_max_q=self.max_q / n,
             q_favourite_is_b_favourite=self.agree_b / n,
             q_favourite_is_ttc_favourite=self.agree_ttc / max(self.ttc_untied, 1),

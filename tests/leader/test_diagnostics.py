@@ -82,3 +82,11 @@ def test_diagnose_command_writes_its_file_and_names_bad_input(tmp_path, capsys):
     assert "--run-dir" in capsys.readouterr().err
     assert eval_cmd.main(["--diagnose", "replay", "--run-dir", str(tmp_path), "--out", str(tmp_path)]) == 2
     assert "last.pt" in capsys.readouterr().err
+
+
+def test_collision_summary_by_hand():
+    d = dg.PlannerDiagnostics("x", episodes=2, steps=100, collision_speeds=[0.0, 3.0])
+    s = d.summary()
+    assert s["collisions"] == 2 and s["collisions_per_1000_steps"] == pytest.approx(20.0)
+    assert s["collision_penalty_per_episode"] == pytest.approx((20 * 0.5 + 20 * 9.5) / 2)
+    assert s["collisions_ego_stopped_share"] == 0.5 and s["collision_speed_mean"] == pytest.approx(1.5)
