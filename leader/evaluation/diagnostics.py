@@ -159,8 +159,8 @@ def replay_fit(checkpoint, chunk: int = 2000) -> dict:
     path = Path(checkpoint)
     if path.is_dir():
         path = path / "last.pt"
-    critic, scale = _load_critic(path)
     tensors, meta = load_checkpoint(path)
+    critic, scale = _critic_of(tensors, meta)
     if "replay.value" not in tensors:
         raise CheckpointError(path, "holds no replay buffer (an exported checkpoint?): pass a run's last.pt")
     size, cursor = int(meta["replay"]["replay.size"]), int(meta["replay"]["replay.cursor"])
@@ -189,13 +189,18 @@ def replay_fit(checkpoint, chunk: int = 2000) -> dict:
 
 def _load_critic(checkpoint):
     from leader.learning.checkpoint import load_checkpoint
-    from leader.learning.networks import Critic, NetConfig
     from leader.learning.shipped import SHIPPED
 
     path = Path(checkpoint) if checkpoint else SHIPPED
     if path.is_dir():
         path = path / "last.pt"
-    tensors, meta = load_checkpoint(path)
+    return _critic_of(*load_checkpoint(path))
+
+
+def _critic_of(tensors, meta):
+    """The critic of a checkpoint's tensors and metadata, and the scale V-hat was divided by."""
+    from leader.learning.networks import Critic, NetConfig
+
     critic = Critic(NetConfig(**meta["net"]))
     critic.load_state_dict({k[len("critic."):]: v for k, v in tensors.items() if k.startswith("critic.")})
     return critic.eval(), float(meta.get("learner", {}).get("value_scale", 10.0))
