@@ -30,12 +30,12 @@ from sim2d import world as world_mod
 from sim2d.scene import Route, Scene
 
 ACCELERATIONS = {dm.ACC: 3.0, dm.CUR: 0.0, dm.DEC: -3.0}
+ACTION_NAMES = {dm.ACC: "ACC", dm.CUR: "CUR", dm.DEC: "DEC"}
 
 
 def collision_penalty(speed):
     """The reward's charge for a collision at ego speed ``speed`` [m/s] (paper, appendix C): 20 (v^2 + 0.5)."""
-    return 20.0 * (speed * speed + 0.5)
-ACTION_NAMES = {dm.ACC: "ACC", dm.CUR: "CUR", dm.DEC: "DEC"}
+    return dm.COLLISION * (speed * speed + dm.COLLISION_BASE)
 
 
 @dataclass(frozen=True)

@@ -227,8 +227,13 @@ def upper_bound(state, depth, discount, data):
 
 
 # ---------------------------------------------------------------- data
-def model_params(route_n: int, ds: float, v_max: float, *, accel: float = 3.0, collision: float = 20.0,
-                 collision_base: float = 0.5, action_cost: float = 0.1, noise: bool = True, obs_res: float = 1.0,
+# The reward's collision charge, COLLISION * (v^2 + COLLISION_BASE) (paper, appendix C).
+COLLISION = 20.0
+COLLISION_BASE = 0.5
+
+
+def model_params(route_n: int, ds: float, v_max: float, *, accel: float = 3.0, collision: float = COLLISION,
+                 collision_base: float = COLLISION_BASE, action_cost: float = 0.1, noise: bool = True, obs_res: float = 1.0,
                  headway: float = 3.0, standoff: float = 3.0, corridor: float = 2.0, num_slots: int = 20,
                  yield_cone_deg: float | None = 30.0, discount: float = 0.95) -> np.ndarray:
     """The model's parameters.
