@@ -205,6 +205,10 @@ def test_page_draws_the_scene_and_the_attention_colours(browser, live_app, tmp_p
         n = app.session.decisions_in_episode()
         app.session.play()
         assert app.session.wait_for(n + 2, timeout=60)
+        # the server notices the closed tab when its socket closes, which need not be within two decisions
+        deadline = time.monotonic() + 30
+        while len(app.server.get_clients()) != 1 and time.monotonic() < deadline:
+            time.sleep(0.1)
         assert len(app.server.get_clients()) == 1
     finally:
         if not second.is_closed():
