@@ -32,6 +32,7 @@ import numpy as np
 
 from sim2d import collision, intentions, paths, spatial
 from sim2d.gamma import PEDESTRIAN
+from sim2d.layout import C_NEXT_ID, EGO_HEADING, EGO_LENGTH, EGO_WIDTH, EGO_X, EGO_Y
 
 # Columns of the per-type table (rows: car, bike, pedestrian).
 (TT_LENGTH, TT_WIDTH, TT_WHEELBASE, TT_MAX_STEER, TT_MAX_ACCEL, TT_MAX_DECEL, TT_V_MAX, TT_PREF_SPEED,
@@ -324,7 +325,7 @@ def _clear_of_others(exo, x, y, h, l, w, gap, skip):
 @numba.njit(cache=True, nogil=True)
 def try_spawn(slot, kind_i, ego, exo, counters, net, types, cp, r_in, r_out, u, wk):
     """Try to place a new agent of ``kind_i`` in ``slot`` with uniforms ``u`` (8,); True if placed."""
-    ex, ey = ego[0], ego[1]
+    ex, ey = ego[EGO_X], ego[EGO_Y]
     if kind_i == PEDESTRIAN:
         g = net.ped_spawn
     else:
@@ -341,7 +342,8 @@ def try_spawn(slot, kind_i, ego, exo, counters, net, types, cp, r_in, r_out, u, 
     # Cheap tests first: room around the spot, then the paths from it.
     l, w = types[kind_i, TT_LENGTH], types[kind_i, TT_WIDTH]
     gap = cp[CP_CLEARANCE] if kind_i != PEDESTRIAN else 0.3
-    if collision.box_separation(x, y, h, l, w, ex, ey, ego[2], ego[6], ego[7]) < max(gap, cp[CP_EGO_CLEARANCE]):
+    ego_gap = collision.box_separation(x, y, h, l, w, ex, ey, ego[EGO_HEADING], ego[EGO_LENGTH], ego[EGO_WIDTH])
+    if ego_gap < max(gap, cp[CP_EGO_CLEARANCE]):
         return False
     if not _clear_of_others(exo, x, y, h, l, w, gap, -1):
         return False
@@ -351,8 +353,8 @@ def try_spawn(slot, kind_i, ego, exo, counters, net, types, cp, r_in, r_out, u, 
         return False
     _commit(slot, exo, wk, m, u[2], cp)
     exo.valid[slot] = True
-    exo.agent_id[slot] = counters[1]
-    counters[1] += 1
+    exo.agent_id[slot] = counters[C_NEXT_ID]
+    counters[C_NEXT_ID] += 1
     exo.kind[slot] = kind_i
     exo.xy[slot, 0], exo.xy[slot, 1] = x, y
     exo.heading[slot] = h
@@ -416,7 +418,7 @@ def maintain(ego, exo, counters, net, types, cp, uniforms, num_spawn_tries, r_in
     ``uniforms``: (n + num_spawn_tries * UNIFORMS_PER_SPAWN,) in [0, 1).
     """
     n = exo.valid.shape[0]
-    ex, ey = ego[0], ego[1]
+    ex, ey = ego[EGO_X], ego[EGO_Y]
     dt = cp[CP_DT]
     ds = cp[CP_DS]
     r_remove2 = cp[CP_REMOVE_RADIUS] ** 2

@@ -18,8 +18,9 @@ Arrays (n agents, M candidates, P path vertices): ``xy`` (n, 2) [m],
 ``width``, ``pref_speed``, ``ego_resp``, ``progress`` (n,), ``valid``,
 ``sees_ego`` (n,) bool, ``cand_points`` (n, M, P, 2), ``cand_n`` (n, M) int64,
 ``intent`` (n,) int64 (which candidate each agent follows), ``noise`` (n, 2)
-standard normals. ``ego`` is the world's (8,) ego vector (``EGO_*`` of
-:mod:`sim2d.world`: only x, y, heading, speed, progress, steer change).
+standard normals. ``ego`` is an ego vector (:mod:`sim2d.layout`): the kernels
+read and write its first ``EGO_MOTION_DIM`` slots (x, y, heading, speed,
+progress, steer) and no others.
 ``types``, ``gp``, ``resp``, ``sp`` are the simulator's parameter tables.
 Neighbours come from the grid in ``bucket_start`` / ``items``; pass empty
 arrays (shape (0,)) to test all pairs (the planner's 20 agents).
@@ -33,8 +34,8 @@ import numba
 
 from sim2d import collision, gamma, kinematics, paths
 from sim2d import crowd as crowd_mod
+from sim2d.layout import EGO_HEADING, EGO_PROGRESS, EGO_SPEED, EGO_STEER, EGO_X, EGO_Y
 
-EGO_X, EGO_Y, EGO_HEADING, EGO_SPEED, EGO_PROGRESS, EGO_STEER = range(6)
 # Entries of the simulator's motion parameter vector ``sp``.
 (SP_DT, SP_SUBSTEPS, SP_V_MAX, SP_WHEELBASE, SP_MAX_STEER, SP_LOOK_MIN, SP_LOOK_GAIN, SP_MARGIN, SP_CELL, SP_PURSUIT,
  SP_EGO_MARGIN, SP_KEEP_TO_PATHS) = range(12)

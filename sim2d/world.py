@@ -41,9 +41,10 @@ from sim2d.crowd import CrowdConfig
 from sim2d.motion import (SP_CELL, SP_DT, SP_EGO_MARGIN, SP_KEEP_TO_PATHS, SP_LOOK_GAIN,  # noqa: F401
                           SP_LOOK_MIN, SP_MARGIN, SP_MAX_STEER, SP_PURSUIT, SP_SUBSTEPS, SP_V_MAX, SP_WHEELBASE)
 
-# Entries of the ego vector and the counters.
-EGO_X, EGO_Y, EGO_HEADING, EGO_SPEED, EGO_PROGRESS, EGO_STEER, EGO_LENGTH, EGO_WIDTH = range(8)
-C_STEP, C_NEXT_ID, C_COLLISIONS, C_HITS_NOW = range(4)
+# Slots of the ego vector and the counters, defined once for the world, the kernels and the planner.
+from sim2d.layout import (C_COLLISIONS, C_HITS_NOW, C_NEXT_ID, C_STEP, EGO_DIM, EGO_HEADING,  # noqa: F401
+                          EGO_LENGTH, EGO_MOTION_DIM, EGO_PROGRESS, EGO_SPEED, EGO_STEER, EGO_WIDTH, EGO_X, EGO_Y,
+                          NUM_COUNTERS)
 
 
 @dataclass(frozen=True)
@@ -191,14 +192,14 @@ class WorldState(NamedTuple):
     """Everything that changes, plus the episode's route.
 
     Attributes:
-        ego: (8,) x, y [m], heading [rad], speed [m/s], progress along the route [m],
-            steering [rad], length, width [m] (``EGO_*`` indices).
+        ego: (EGO_DIM,) x, y [m], heading [rad], speed [m/s], progress along the route [m],
+            steering [rad], length, width [m] (``EGO_*`` slots of :mod:`sim2d.layout`).
         route: (R, 2) the ego's reference path (fixed spacing ``ds``).
         route_n: valid vertices of ``route``.
         on_route: (L,) bool, lanes of the route (what counts as a cut-in).
         exo: the crowd.
-        counters: (4,) int64: steps done, next agent id, ego-exo collisions so far
-            (agent-steps in contact), agents in contact in the last step (``C_*``).
+        counters: (NUM_COUNTERS,) int64: steps done, next agent id, ego-exo collisions so far
+            (agent-steps in contact), agents in contact in the last step (``C_*`` of :mod:`sim2d.layout`).
     """
 
     ego: np.ndarray
@@ -362,7 +363,7 @@ class Simulator:
         t[:, crowd_mod.TT_TARGET] = crowd.targets
         self.gp = c.gamma.type_params()
         self.resp = c.gamma.resp()
-        self.sp = np.zeros(12)
+        self.sp = np.zeros(motion.NUM_SP)
         self.sp[[SP_DT, SP_SUBSTEPS, SP_V_MAX, SP_WHEELBASE, SP_MAX_STEER, SP_LOOK_MIN, SP_LOOK_GAIN, SP_MARGIN,
                  SP_CELL, SP_PURSUIT, SP_EGO_MARGIN, SP_KEEP_TO_PATHS]] = (
             c.dt, c.num_substeps, c.ego_v_max, c.ego_wheelbase, c.ego_max_steer, c.ego_lookahead_min,
@@ -427,7 +428,10 @@ class Simulator:
         c = self.config
         buf, rn = self.route_buffer(route)
         x, y, h = paths.path_point(buf, rn, c.ds, 0.0)
-        ego = np.array([x, y, h, min(max(ego_speed, 0.0), c.ego_v_max), 0.0, 0.0, c.ego_length, c.ego_width])
+        ego = np.zeros(EGO_DIM)
+        ego[EGO_X], ego[EGO_Y], ego[EGO_HEADING] = x, y, h
+        ego[EGO_SPEED] = min(max(ego_speed, 0.0), c.ego_v_max)
+        ego[EGO_LENGTH], ego[EGO_WIDTH] = c.ego_length, c.ego_width
         on_route = np.zeros(self.graph.num_lanes, dtype=np.bool_)
         lanes = getattr(route, "lanes", ())
         on_route[list(lanes)] = True
@@ -442,7 +446,7 @@ class Simulator:
             piece_lane=np.full((n, kk), -2, dtype=np.int64), piece_arc=np.zeros((n, kk)), piece_s=np.zeros((n, kk)),
             piece_dir=np.ones((n, kk)), stuck_time=np.zeros(n), is_final=np.zeros(n, dtype=np.bool_),
             sees_ego=np.ones(n, dtype=np.bool_), ego_resp=np.ones(n), collided=np.zeros(n, dtype=np.bool_))
-        counters = np.zeros(4, dtype=np.int64)
+        counters = np.zeros(NUM_COUNTERS, dtype=np.int64)
         state = WorldState(ego, buf, rn, on_route, exo, counters)
         tries = 40 * n
         uniforms = rng.world.random(n + tries * crowd_mod.UNIFORMS_PER_SPAWN)
