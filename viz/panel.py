@@ -10,10 +10,11 @@ import html
 
 import numpy as np
 
+from leader.driving import reward
 from viz import palette
 from viz.frame import Frame
 
-ACTION_LABELS = {-1: "-", 0: "ACC", 1: "CUR", 2: "DEC"}
+ACTION_LABELS = {-1: "-", **dict(enumerate(reward.ACTION_NAMES))}
 
 
 def _rgb(c) -> str:

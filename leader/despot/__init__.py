@@ -9,7 +9,7 @@ Modules:
 - :mod:`~leader.despot.config`: :class:`PlannerConfig` and its presets
   (``DESPOT_BENCHMARK``, ``LEADER``).
 - :mod:`~leader.despot.model`: :class:`Model`, the interface a problem
-  implements (``step``, ``default_action``, ``upper_bound``, read-only data).
+  implements (``step``, ``default_action``, ``upper_bound``, its data).
 - :mod:`~leader.despot.search`: :class:`Planner` and :class:`SearchResult`;
   how the search is compiled per model.
 - :mod:`~leader.despot.tree`: the tree's preallocated tables and the kernels

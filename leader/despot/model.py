@@ -1,7 +1,11 @@
 """The model interface the search is compiled against.
 
 A model is a POMDP written as three numba functions over one state row (a
-1-D float64 array) and a tuple of read-only arrays, its *data*:
+1-D float64 array) and its *data*: a tuple (plain or a module-level
+``NamedTuple``, which numba reads by attribute) of arrays, scalars, or such
+tuples. The model reads its data and never writes it, except for buffers it
+keeps apart and names as scratch (the driving model's ``Data.scratch``),
+whose contents mean nothing between calls:
 
 ``step(state, action, rand, data) -> (reward, obs, terminal)``
     Advances ``state`` in place by one step of ``action`` (int64), using the
@@ -27,8 +31,9 @@ All three must be module-level ``@numba.njit(cache=True)`` functions: the
 search is compiled once per model by generating a module that imports them by
 name (see :mod:`leader.despot.search`). ``data`` is passed to every call; a
 search may take other data (the next planning step's lanes, say:
-``planner.search(states, weights, rng, data)``) as long as its arrays keep their
-dtypes, dimensions and writeability, or numba compiles again.
+``planner.search(states, weights, rng, data)``) as long as its structure, its
+scalars' types and its arrays' dtypes, dimensions and writeability stay the
+same, or numba compiles again.
 """
 
 from __future__ import annotations
@@ -41,7 +46,7 @@ import numpy as np
 
 @dataclasses.dataclass(frozen=True)
 class Model:
-    """A POMDP for the search: its numba functions, sizes and read-only data."""
+    """A POMDP for the search: its numba functions, sizes and data."""
 
     name: str
     """Short name, used in messages and generated module names."""
@@ -61,8 +66,8 @@ class Model:
     upper_bound: Any
     """numba dispatcher: ``upper_bound(state, depth, discount, data) -> value``."""
 
-    data: tuple[np.ndarray, ...] = ()
-    """Read-only arrays handed to every model call."""
+    data: tuple = ()
+    """The data handed to every model call: a tuple of arrays, scalars or such tuples."""
 
     discount: float | None = None
     """The discount the model's bounds were computed for, or None where they
@@ -82,7 +87,17 @@ class Model:
                     f"model {self.name!r}: {field} must be defined at module level, "
                     f"not inside a function ({fn.py_func.__qualname__})"
                 )
-        if not isinstance(self.data, tuple) or not all(
-            isinstance(a, np.ndarray) for a in self.data
-        ):
-            raise TypeError(f"model {self.name!r}: data must be a tuple of numpy arrays")
+        if not _is_data(self.data):
+            raise TypeError(
+                f"model {self.name!r}: data must be a tuple of numpy arrays, numbers or such tuples"
+            )
+
+
+def _is_data(value: Any) -> bool:
+    """Whether ``value`` is a tuple of arrays, numbers or (recursively) such tuples."""
+    if not isinstance(value, tuple):
+        return False
+    return all(
+        isinstance(v, (np.ndarray, bool, int, float, np.number, np.bool_)) or _is_data(v)
+        for v in value
+    )

@@ -121,7 +121,7 @@ class Planner:
         states: np.ndarray,
         weights: np.ndarray,
         rng: np.random.Generator,
-        data: tuple[np.ndarray, ...] | None = None,
+        data: tuple | None = None,
     ) -> SearchResult:
         """Plan from K scenarios' start states.
 
@@ -130,8 +130,8 @@ class Planner:
                 proposal q (from the belief p itself for plain DESPOT).
             weights: (K,) importance weights p/q, non-negative, summing to one.
             rng: the generator the random tables are drawn from.
-            data: the model's read-only arrays for this search; default
-                ``model.data``.
+            data: the model's data for this search (see
+                :mod:`leader.despot.model`); default ``model.data``.
 
         Returns:
             The chosen action, its value and the search's statistics.
@@ -236,7 +236,7 @@ class Planner:
             stop=stop,
         )
 
-    def _compile_signatures(self, data: tuple[np.ndarray, ...]) -> None:
+    def _compile_signatures(self, data: tuple) -> None:
         """Compile (or load from cache) the kernels for this model's argument types."""
         tree = self.tree
         states = np.zeros((1, self.model.state_dim))

@@ -21,22 +21,13 @@ import numpy as np
 
 from leader.belief import BeliefConfig, IntentionBelief
 from leader.despot.config import PlannerConfig
-from leader.driving import model as dm
+from leader.driving import reward as reward_mod
 from leader.driving.observe import observe
 from leader.driving.planner import LEADER_PLANNER, DrivingPlanner
 from leader.metrics import EpisodeMetrics, episode_metrics
 from leader.observation import DrivingObs
 from sim2d import world as world_mod
 from sim2d.scene import Route, Scene
-
-ACCELERATIONS = {dm.ACC: 3.0, dm.CUR: 0.0, dm.DEC: -3.0}
-ACTION_NAMES = {dm.ACC: "ACC", dm.CUR: "CUR", dm.DEC: "DEC"}
-
-
-def collision_penalty(speed):
-    """The reward's charge for a collision at ego speed ``speed`` [m/s] (paper, appendix C): 20 (v^2 + 0.5)."""
-    return dm.COLLISION * (speed * speed + dm.COLLISION_BASE)
-
 
 @dataclass(frozen=True)
 class DriveConfig:
@@ -165,15 +156,12 @@ class Episode:
         result = self.planner.plan(z, b, q, self.plan_rng)
         self.belief.predict(z.exo_id, self.planner.predict(z, result.action))
         latency = time.perf_counter() - t0
-        self.sim.step_inplace(self.state, ACCELERATIONS[result.action], self.streams)
+        self.sim.step_inplace(self.state, reward_mod.acceleration(result.action), self.streams)
         hit_ids = set(int(a) for a in self.state.collision_ids)
         new = len(hit_ids - self._in_contact)
         self._in_contact = hit_ids
         v = float(self.state.ego[world_mod.EGO_SPEED])
-        v_max = self.config.sim.ego_v_max
-        reward = (v - v_max) / v_max - (0.1 if result.action != dm.CUR else 0.0)
-        if new:
-            reward -= collision_penalty(v)
+        reward = reward_mod.reward(v, self.config.sim.ego_v_max, result.action, new > 0)
         rec = StepRecord(t=len(self.records), belief=b, obs=z, q=q, action=int(result.action),
                          value=float(result.value), trials=int(result.trials), latency_s=latency, reward=reward,
                          collisions=new, ego_xy=self.state.ego[[world_mod.EGO_X, world_mod.EGO_Y]].copy(), speed=v)

@@ -1,17 +1,21 @@
 """The driving POMDP of the paper's appendix C, as a model for the IS-DESPOT search.
 
-State row (float64), ``STATE_DIM = EGO_DIM + NUM_SLOTS * EXO_DIM``:
+State row (float64), ``state_dim(N) = EXO_START + N * EXO_DIM``:
 
-- ego: x, y [m], heading [rad], speed [m/s], progress along the reference
-  path [m], steering [rad], the collided flag, the step count (``E_*``);
-- per exo slot ``i`` at ``EGO_DIM + i * EXO_DIM``: x, y, heading, speed,
+- ego: the motion slots of :mod:`sim2d.layout` (``EGO_X`` .. ``EGO_STEER``:
+  x, y [m], heading [rad], speed [m/s], progress along the reference path [m],
+  steering [rad]), the same layout as the world's ego (whose box is here data);
+- per exo slot ``i`` at ``EXO_START + i * EXO_DIM``: x, y, heading, speed,
   progress along its intention path [m], and the intention (the index of the
   candidate path it follows: the hidden part of the state) (``A_*``).
 
-Data (``model_data``): the reference path, each slot's candidate paths, the
-agents' bodies and types, the crowd's and GAMMA's parameter tables, the
-model's own parameters, and scratch buffers. The data change every planning
-step; their dtypes and dimensions never do.
+Data (:class:`Data`, what the search passes to every call): ``inputs``
+(:class:`Inputs`, read only) holds the reference path, each slot's candidate
+paths, the agents' bodies and types, the crowd's and GAMMA's parameter
+tables and the model's scalars (:class:`Params`); ``scratch``
+(:class:`Scratch`) the buffers a step writes, whose contents mean nothing
+between calls. The inputs change every planning step; their dtypes and
+dimensions never do.
 
 Transition: the simulator's own motion kernels (:mod:`sim2d.motion`, which
 :mod:`sim2d.world` steps with) on the hypothesised intentions: preferred
@@ -25,10 +29,11 @@ which intention it has decides a collision. The transition noise is drawn
 from the scenario's random number (a splitmix64 stream seeded by its bits),
 so a step is deterministic given it.
 
-Reward (paper, appendix C): ``-20 (v^2 + 0.5)`` on collision, and the
-scenario ends; ``-0.1`` for ACC or DEC; ``(v - v_max) / v_max`` every step.
-One addition in the planner's model only: a collision also charges the value
-of standing still for ever, ``1 / (1 - gamma)`` (``MP_TERMINAL``). A terminal
+Actions and reward: those of :mod:`leader.driving.reward` (paper, appendix
+C): ``-20 (v^2 + 0.5)`` on collision, and the scenario ends; ``-0.1`` for ACC
+or DEC; ``(v - v_max) / v_max`` every step. The one difference to the world's
+reward, in the planner's model only: a collision also charges the value of
+standing still for ever, ``1 / (1 - gamma)`` (``Params.terminal``). A terminal
 state drops the speed term of all later steps, so without it nudging a
 stopped car at walking pace (-20 (0.5^2 + 0.5) = -15) beats waiting behind
 it (about -1 per step, -20 discounted). The world's reward, which the metrics
@@ -38,34 +43,130 @@ sum, is the paper's.
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numba
 import numpy as np
 
-from sim2d import gamma, motion
+from leader.driving import reward as reward_mod
+from leader.driving.reward import ACC, CUR, DEC, NUM_ACTIONS  # noqa: F401  (the model's actions)
+from sim2d import gamma, layout, motion
 from sim2d import crowd as crowd_mod
 
-ACC, CUR, DEC = 0, 1, 2
-NUM_ACTIONS = 3
-
-E_X, E_Y, E_H, E_V, E_S, E_STEER, E_DONE, E_T = range(8)
-EGO_DIM = 8
+EXO_START = layout.EGO_MOTION_DIM
+"""Slot of the first agent's entries in a state row (the ego's come first)."""
 A_X, A_Y, A_H, A_V, A_S, A_INTENT = range(6)
 EXO_DIM = 6
 
-# Model parameters (the last data array).
-(MP_ROUTE_N, MP_DS, MP_V_MAX, MP_ACCEL, MP_COLLISION, MP_COLLISION_BASE, MP_ACTION_COST, MP_NOISE,
- MP_OBS_RES, MP_HEADWAY, MP_STANDOFF, MP_CORRIDOR, MP_NUM_SLOTS, MP_YIELD_COS, MP_TERMINAL) = range(15)
-NUM_MP = 15
 
-# Data tuple positions.
-(D_ROUTE, D_CAND, D_CAND_N, D_KIND, D_VALID, D_SEES_EGO, D_EGO_RESP, D_LENGTH, D_WIDTH, D_PREF, D_TYPES, D_GP,
- D_RESP, D_SP, D_EGO_SIZE, D_MP, D_XY, D_VEL, D_HEAD, D_PREFV, D_OUT, D_CTRL, D_HIT, D_EMPTY, D_SEES_NOW, D_SPEED,
- D_PROGRESS, D_INTENT, D_NOISE, D_PATH_DIR, D_PATH_OFF) = range(31)
+class Params(NamedTuple):
+    """The model's scalars for one decision (:func:`model_params`)."""
+
+    route_n: int
+    """Vertices of the reference path."""
+    ds: float
+    """Vertex spacing of all paths [m]."""
+    v_max: float
+    """The ego's speed limit [m/s]."""
+    noise: bool
+    """Draw the transition noise."""
+    obs_res: float
+    """Grid of the discretised observation [m]."""
+    headway: float
+    """The default policy's look-ahead [s]."""
+    standoff: float
+    """The default policy's gap ahead of the ego [m]."""
+    corridor: float
+    """Half width of the ego's corridor in the default policy [m]."""
+    yield_cos: float
+    """Agents yield to the ego only when it lies within the angle of this cosine of their heading (< -1: always)."""
+    terminal: float
+    """The planner's own charge on a collision on top of the reward's: 1 / (1 - discount)."""
+
+
+class Inputs(NamedTuple):
+    """What the model reads (N slots, M candidates, P path vertices, R route vertices); never written."""
+
+    route: np.ndarray
+    """(R, 2) the ego's reference path (fixed spacing ``params.ds``) [m]."""
+    cand_points: np.ndarray
+    """(N, M, P, 2) each slot's candidate paths [m]."""
+    cand_n: np.ndarray
+    """(N, M) int64 valid vertices (0: no candidate)."""
+    kind: np.ndarray
+    """(N,) int64 agent type (0 car, 1 bike, 2 pedestrian)."""
+    valid: np.ndarray
+    """(N,) bool, the slot holds an agent with a candidate path."""
+    sees_ego: np.ndarray
+    """(N,) bool, the agent attends to the ego."""
+    ego_resp: np.ndarray
+    """(N,) share of the avoidance towards the ego."""
+    length: np.ndarray
+    """(N,) box length [m]."""
+    width: np.ndarray
+    """(N,) box width [m]."""
+    pref_speed: np.ndarray
+    """(N,) preferred speed [m/s]."""
+    types: np.ndarray
+    """(3, crowd.NUM_TT) the simulator's per-type table."""
+    gp: np.ndarray
+    """(3, gamma.NUM_PARAMS) GAMMA's per-type parameters."""
+    resp: np.ndarray
+    """(3, 3) GAMMA's responsibility shares."""
+    sp: np.ndarray
+    """(motion.NUM_SP,) the simulator's motion parameters."""
+    ego_length: float
+    """[m]"""
+    ego_width: float
+    """[m]"""
+    params: Params
+
+
+class Scratch(NamedTuple):
+    """Buffers a step writes (N slots); their contents mean nothing between calls."""
+
+    xy: np.ndarray
+    """(N, 2)"""
+    vel: np.ndarray
+    """(N, 2)"""
+    heading: np.ndarray
+    """(N,)"""
+    pref_vel: np.ndarray
+    """(N, 2)"""
+    vstar: np.ndarray
+    """(N, 2)"""
+    ctrl: np.ndarray
+    """(N, 2)"""
+    collided: np.ndarray
+    """(N,) bool"""
+    no_grid: np.ndarray
+    """(0,) int64: no neighbour grid, the motion kernels test all pairs."""
+    sees_now: np.ndarray
+    """(N,) bool"""
+    speed: np.ndarray
+    """(N,)"""
+    progress: np.ndarray
+    """(N,)"""
+    intent: np.ndarray
+    """(N,) int64"""
+    noise: np.ndarray
+    """(N, 2)"""
+    path_dir: np.ndarray
+    """(N, 2)"""
+    path_off: np.ndarray
+    """(N,)"""
+
+
+class Data(NamedTuple):
+    """The model's data: what it reads, and its scratch buffers."""
+
+    inputs: Inputs
+    scratch: Scratch
 
 
 def state_dim(num_slots: int) -> int:
-    return EGO_DIM + num_slots * EXO_DIM
+    """Length of a state row with ``num_slots`` exo slots [floats]."""
+    return EXO_START + num_slots * EXO_DIM
 
 
 # ---------------------------------------------------------------- noise from one number
@@ -92,62 +193,66 @@ def _normal_pair(seed):
 # ---------------------------------------------------------------- the model functions
 @numba.njit(cache=True, nogil=True)
 def step(state, action, rand, data):
-    route, cand, cand_n = data[D_ROUTE], data[D_CAND], data[D_CAND_N]
-    kind, valid, sees_ego, ego_resp = data[D_KIND], data[D_VALID], data[D_SEES_EGO], data[D_EGO_RESP]
-    length, width, pref_speed = data[D_LENGTH], data[D_WIDTH], data[D_PREF]
-    types, gp, resp, sp, ego_size, mp = data[D_TYPES], data[D_GP], data[D_RESP], data[D_SP], data[D_EGO_SIZE], data[D_MP]
-    xy, vel, head, prefv, out, ctrl, hit, empty = (data[D_XY], data[D_VEL], data[D_HEAD], data[D_PREFV],
-                                                    data[D_OUT], data[D_CTRL], data[D_HIT], data[D_EMPTY])
-    sees_now, speed, progress, intent = data[D_SEES_NOW], data[D_SPEED], data[D_PROGRESS], data[D_INTENT]
-    noise, path_dir, path_off = data[D_NOISE], data[D_PATH_DIR], data[D_PATH_OFF]
+    """One step of the driving POMDP (the search's ``step``; see :mod:`leader.despot.model`).
+
+    Args:
+        state: (state_dim(N),) float64 row, advanced in place.
+        action: ACC, CUR or DEC (:mod:`leader.driving.reward`).
+        rand: uniform in [0, 1): seeds the step's transition noise.
+        data: :class:`Data` (its ``scratch`` is overwritten).
+
+    Returns:
+        (reward, observation key (int64), collided): the model's reward of
+        :mod:`leader.driving.reward` plus ``params.terminal`` on a collision,
+        which ends the scenario.
+    """
+    inp, tmp = data.inputs, data.scratch
+    prm = inp.params
+    valid = inp.valid
+    xy, heading, speed, progress, intent = tmp.xy, tmp.heading, tmp.speed, tmp.progress, tmp.intent
+    sees_now, noise = tmp.sees_now, tmp.noise
     n = valid.shape[0]
-    ds = mp[MP_DS]
-    accel = mp[MP_ACCEL] if action == ACC else (-mp[MP_ACCEL] if action == DEC else 0.0)
+    accel = reward_mod.acceleration(action)
     seed = np.uint64(int(rand * 9007199254740992.0))
-    noise_on = mp[MP_NOISE] > 0.0
-    yield_cone = mp[MP_YIELD_COS]
     for i in range(n):
-        b = EGO_DIM + i * EXO_DIM
-        xy[i, 0], xy[i, 1], head[i], speed[i] = state[b + A_X], state[b + A_Y], state[b + A_H], state[b + A_V]
+        b = EXO_START + i * EXO_DIM
+        xy[i, 0], xy[i, 1], heading[i], speed[i] = state[b + A_X], state[b + A_Y], state[b + A_H], state[b + A_V]
         progress[i], intent[i] = state[b + A_S], int(state[b + A_INTENT])
-        hit[i] = False
+        tmp.collided[i] = False
         n0 = 0.0
         n1 = 0.0
-        if noise_on and valid[i]:
+        if prm.noise and valid[i]:
             seed, n0, n1 = _normal_pair(seed)
         noise[i, 0], noise[i, 1] = n0, n1
         # An agent yields to the ego when it sees it and the ego lies ahead of
         # it, within the yield cone; crossing and merging agents keep to their
         # intention (cos <= -1: every agent that sees the ego yields, as in sim2d).
-        sees_now[i] = sees_ego[i]
-        if sees_ego[i] and yield_cone > -1.0:
-            dx, dy = state[E_X] - xy[i, 0], state[E_Y] - xy[i, 1]
+        sees_now[i] = inp.sees_ego[i]
+        if inp.sees_ego[i] and prm.yield_cos > -1.0:
+            dx, dy = state[layout.EGO_X] - xy[i, 0], state[layout.EGO_Y] - xy[i, 1]
             d = math.hypot(dx, dy)
-            if d > 1e-9 and (dx * math.cos(head[i]) + dy * math.sin(head[i])) < yield_cone * d:
+            if d > 1e-9 and (dx * math.cos(heading[i]) + dy * math.sin(heading[i])) < prm.yield_cos * d:
                 sees_now[i] = False
-    ego = state[:EGO_DIM]
-    motion.choose_controls(xy, head, speed, kind, length, width, valid, sees_now, ego_resp, pref_speed, cand, cand_n,
-                           intent, progress, ego, ego_size[0], ego_size[1], types, gp, resp, sp, ds, noise, empty,
-                           empty, vel, prefv, path_dir, path_off, out, ctrl)
-    hits = motion.advance(ego, ego_size[0], ego_size[1], accel, route, int(mp[MP_ROUTE_N]), xy, head, speed, kind,
-                          length, width, valid, ctrl, types, sp, ds, hit)
-    motion.update_progress(xy, speed, valid, cand, cand_n, intent, progress, sp, ds)
+    ego = state[:EXO_START]
+    motion.choose_controls(xy, heading, speed, inp.kind, inp.length, inp.width, valid, sees_now, inp.ego_resp,
+                           inp.pref_speed, inp.cand_points, inp.cand_n, intent, progress, ego, inp.ego_length,
+                           inp.ego_width, inp.types, inp.gp, inp.resp, inp.sp, prm.ds, noise, tmp.no_grid, tmp.no_grid,
+                           tmp.vel, tmp.pref_vel, tmp.path_dir, tmp.path_off, tmp.vstar, tmp.ctrl)
+    hits = motion.advance(ego, inp.ego_length, inp.ego_width, accel, inp.route, prm.route_n, xy, heading, speed,
+                          inp.kind, inp.length, inp.width, valid, tmp.ctrl, inp.types, inp.sp, prm.ds, tmp.collided)
+    motion.update_progress(xy, speed, valid, inp.cand_points, inp.cand_n, intent, progress, inp.sp, prm.ds)
     for i in range(n):
         if valid[i]:
-            b = EGO_DIM + i * EXO_DIM
-            state[b + A_X], state[b + A_Y], state[b + A_H], state[b + A_V] = xy[i, 0], xy[i, 1], head[i], speed[i]
+            b = EXO_START + i * EXO_DIM
+            state[b + A_X], state[b + A_Y], state[b + A_H], state[b + A_V] = xy[i, 0], xy[i, 1], heading[i], speed[i]
             state[b + A_S] = progress[i]
-    state[E_T] += 1.0
-    v = state[E_V]
-    v_max = mp[MP_V_MAX]
-    reward = (v - v_max) / v_max
-    if action != CUR:
-        reward -= mp[MP_ACTION_COST]
+    v = state[layout.EGO_SPEED]
+    reward = reward_mod.driving_reward(v, prm.v_max, action)
     collided = hits > 0
     if collided:
-        state[E_DONE] = 1.0
-        reward -= mp[MP_COLLISION] * (v * v + mp[MP_COLLISION_BASE]) + mp[MP_TERMINAL]
-    return reward, _obs_key(state, valid, mp[MP_OBS_RES]), collided
+        # The paper's collision charge, plus the planner's own terminal value.
+        reward -= reward_mod.collision_penalty(v) + prm.terminal
+    return reward, _obs_key(state, valid, prm.obs_res), collided
 
 
 @numba.njit(cache=True, nogil=True)
@@ -156,11 +261,11 @@ def _obs_key(state, valid, res):
     # agent's position. Equal keys share an observation branch in the tree.
     key = np.uint64(1469598103934665603)
     prime = np.uint64(1099511628211)
-    key = (key ^ np.uint64(int(state[E_V] * 4.0) & 0xFFFF)) * prime
-    key = (key ^ np.uint64(int(state[E_S] / res) & 0xFFFFF)) * prime
+    key = (key ^ np.uint64(int(state[layout.EGO_SPEED] * 4.0) & 0xFFFF)) * prime
+    key = (key ^ np.uint64(int(state[layout.EGO_PROGRESS] / res) & 0xFFFFF)) * prime
     for i in range(valid.shape[0]):
         if valid[i]:
-            b = EGO_DIM + i * EXO_DIM
+            b = EXO_START + i * EXO_DIM
             key = (key ^ np.uint64(int(math.floor(state[b + A_X] / res)) & 0xFFFFF)) * prime
             key = (key ^ np.uint64(int(math.floor(state[b + A_Y] / res)) & 0xFFFFF)) * prime
     return np.int64(key & np.uint64(0x7FFFFFFFFFFFFFFF))
@@ -171,21 +276,31 @@ def default_action(state, depth, rand, data):
     """Keep to the speed limit; brake for an agent that is, or will soon be, in the way.
 
     Extrapolates the ego and every agent at constant velocity over the next
-    ``MP_HEADWAY`` seconds; an agent inside the ego's corridor ahead at any of
-    those times means DEC. Acts only on what the ego observes (positions,
+    ``params.headway`` seconds; an agent inside the ego's corridor ahead at any
+    of those times means DEC. Acts only on what the ego observes (positions,
     headings, speeds), never on the intentions, so its rollouts are lower bounds.
+
+    Args:
+        state: (state_dim(N),) float64 row (read only).
+        depth: the step's index from the root (unused).
+        rand: uniform in [0, 1) (unused: the policy is deterministic).
+        data: :class:`Data`.
+
+    Returns:
+        ACC, CUR or DEC.
     """
-    valid, mp, ego_size = data[D_VALID], data[D_MP], data[D_EGO_SIZE]
-    x, y, hd, v = state[E_X], state[E_Y], state[E_H], state[E_V]
+    inp = data.inputs
+    valid, prm = inp.valid, inp.params
+    x, y, hd, v = state[layout.EGO_X], state[layout.EGO_Y], state[layout.EGO_HEADING], state[layout.EGO_SPEED]
     c, s = math.cos(hd), math.sin(hd)
-    reach = 0.5 * ego_size[0] + mp[MP_STANDOFF]
-    half = mp[MP_CORRIDOR]
-    horizon = mp[MP_HEADWAY]
+    reach = 0.5 * inp.ego_length + prm.standoff
+    half = prm.corridor
+    horizon = prm.headway
     blocked = False
     for i in range(valid.shape[0]):
         if not valid[i]:
             continue
-        b = EGO_DIM + i * EXO_DIM
+        b = EXO_START + i * EXO_DIM
         dx, dy = state[b + A_X] - x, state[b + A_Y] - y
         if dx * dx + dy * dy > 2500.0:
             continue
@@ -197,7 +312,7 @@ def default_action(state, depth, rand, data):
             px, py = dx + rvx * tau, dy + rvy * tau
             ahead = c * px + s * py
             side = -s * px + c * py
-            if -0.5 * ego_size[0] < ahead < reach + v * 0.5 and abs(side) < half:
+            if -0.5 * inp.ego_length < ahead < reach + v * 0.5 and abs(side) < half:
                 blocked = True
                 break
             tau += 0.5
@@ -205,18 +320,28 @@ def default_action(state, depth, rand, data):
             break
     if blocked:
         return DEC if v > 0.05 else CUR
-    if v < mp[MP_V_MAX] - 1e-6:
+    if v < prm.v_max - 1e-6:
         return ACC
     return CUR
 
 
 @numba.njit(cache=True, nogil=True)
 def upper_bound(state, depth, discount, data):
-    """Drive at the speed limit as soon as possible, never collide, never pay for an action."""
-    mp, sp = data[D_MP], data[D_SP]
-    v_max = mp[MP_V_MAX]
-    gain = mp[MP_ACCEL] * sp[motion.SP_DT]
-    v = state[E_V]
+    """Drive at the speed limit as soon as possible, never collide, never pay for an action.
+
+    Args:
+        state: (state_dim(N),) float64 row (read only).
+        depth: the state's depth from the root (unused).
+        discount: the search's per-step discount, in (0, 1].
+        data: :class:`Data`.
+
+    Returns:
+        The bound on the discounted return from ``state`` on [reward units].
+    """
+    inp = data.inputs
+    v_max = inp.params.v_max
+    gain = reward_mod.ACCEL * inp.sp[motion.SP_DT]
+    v = state[layout.EGO_SPEED]
     total = 0.0
     g = 1.0
     while v < v_max - 1e-9:
@@ -227,76 +352,43 @@ def upper_bound(state, depth, discount, data):
 
 
 # ---------------------------------------------------------------- data
-# The reward's collision charge, COLLISION * (v^2 + COLLISION_BASE) (paper, appendix C).
-COLLISION = 20.0
-COLLISION_BASE = 0.5
-
-
-def model_params(route_n: int, ds: float, v_max: float, *, accel: float = 3.0, collision: float = COLLISION,
-                 collision_base: float = COLLISION_BASE, action_cost: float = 0.1, noise: bool = True, obs_res: float = 1.0,
-                 headway: float = 3.0, standoff: float = 3.0, corridor: float = 2.0, num_slots: int = 20,
-                 yield_cone_deg: float | None = 30.0, discount: float = 0.95) -> np.ndarray:
-    """The model's parameters.
+def model_params(route_n: int, ds: float, v_max: float, *, noise: bool = True, obs_res: float = 1.0,
+                 headway: float = 3.0, standoff: float = 3.0, corridor: float = 2.0,
+                 yield_cone_deg: float | None = 30.0, discount: float = 0.95) -> Params:
+    """The model's scalars for one decision.
 
     Args:
         route_n: vertices of the reference path.
         ds: vertex spacing of all paths [m].
         v_max: the ego's speed limit [m/s].
-        accel: size of ACC and DEC [m/s^2].
-        collision, collision_base: the collision penalty is ``collision * (v^2 + collision_base)``.
-        action_cost: the cost of ACC or DEC.
         noise: draw the transition noise.
         obs_res: grid of the discretised observation [m].
         headway, standoff, corridor: the default policy's look-ahead [s], gap [m]
             and half width of the ego's corridor [m].
-        num_slots: exo slots N.
         yield_cone_deg: agents yield to the ego only when it lies within this
             angle of their heading [deg]; None: always (as in sim2d).
         discount: the planner's discount (sets the terminal value of a collision).
     """
-    mp = np.zeros(NUM_MP)
+    if not 0.0 <= discount < 1.0:
+        raise ValueError(f"model_params: discount must lie in [0, 1) for a finite terminal value, not {discount!r}")
     cone = -2.0 if yield_cone_deg is None else math.cos(math.radians(yield_cone_deg))
-    mp[[MP_ROUTE_N, MP_DS, MP_V_MAX, MP_ACCEL, MP_COLLISION, MP_COLLISION_BASE, MP_ACTION_COST, MP_NOISE, MP_OBS_RES,
-        MP_HEADWAY, MP_STANDOFF, MP_CORRIDOR, MP_NUM_SLOTS, MP_YIELD_COS]] = (
-        route_n, ds, v_max, accel, collision, collision_base, action_cost, 1.0 if noise else 0.0, obs_res,
-        headway, standoff, corridor, num_slots, cone)
-    mp[MP_TERMINAL] = 1.0 / (1.0 - discount)
-    return mp
+    return Params(route_n=int(route_n), ds=float(ds), v_max=float(v_max), noise=bool(noise), obs_res=float(obs_res),
+                  headway=float(headway), standoff=float(standoff), corridor=float(corridor), yield_cos=float(cone),
+                  terminal=1.0 / (1.0 - float(discount)))
 
 
-def empty_data(num_slots: int, num_intentions: int, path_points: int, route_points: int) -> list:
-    """A data list of the right dtypes and dimensions, zero-filled."""
+def empty_data(num_slots: int, num_intentions: int, path_points: int, route_points: int) -> Data:
+    """Data of the right dtypes and dimensions, zero-filled (every agent sees the ego, with full share)."""
     n, m, p = num_slots, num_intentions, path_points
-    return [
-        np.zeros((route_points, 2)),                   # D_ROUTE
-        np.zeros((n, m, p, 2)),                        # D_CAND
-        np.zeros((n, m), np.int64),                    # D_CAND_N
-        np.zeros(n, np.int64),                         # D_KIND
-        np.zeros(n, np.bool_),                         # D_VALID
-        np.ones(n, np.bool_),                          # D_SEES_EGO
-        np.ones(n),                                    # D_EGO_RESP
-        np.ones(n),                                    # D_LENGTH
-        np.ones(n),                                    # D_WIDTH
-        np.zeros(n),                                   # D_PREF
-        np.zeros((3, crowd_mod.NUM_TT)),               # D_TYPES
-        np.zeros((3, gamma.NUM_PARAMS)),               # D_GP
-        np.zeros((3, 3)),                              # D_RESP
-        np.zeros(motion.NUM_SP),                       # D_SP
-        np.zeros(2),                                   # D_EGO_SIZE
-        np.zeros(NUM_MP),                              # D_MP
-        np.zeros((n, 2)),                              # D_XY (scratch)
-        np.zeros((n, 2)),                              # D_VEL
-        np.zeros(n),                                   # D_HEAD
-        np.zeros((n, 2)),                              # D_PREFV
-        np.zeros((n, 2)),                              # D_OUT
-        np.zeros((n, 2)),                              # D_CTRL
-        np.zeros(n, np.bool_),                         # D_HIT
-        np.zeros(0, np.int64),                         # D_EMPTY
-        np.zeros(n, np.bool_),                         # D_SEES_NOW (scratch)
-        np.zeros(n),                                   # D_SPEED
-        np.zeros(n),                                   # D_PROGRESS
-        np.zeros(n, np.int64),                         # D_INTENT
-        np.zeros((n, 2)),                              # D_NOISE
-        np.zeros((n, 2)),                              # D_PATH_DIR
-        np.zeros(n),                                   # D_PATH_OFF
-    ]
+    inputs = Inputs(
+        route=np.zeros((route_points, 2)), cand_points=np.zeros((n, m, p, 2)), cand_n=np.zeros((n, m), np.int64),
+        kind=np.zeros(n, np.int64), valid=np.zeros(n, np.bool_), sees_ego=np.ones(n, np.bool_),
+        ego_resp=np.ones(n), length=np.ones(n), width=np.ones(n), pref_speed=np.zeros(n),
+        types=np.zeros((3, crowd_mod.NUM_TT)), gp=np.zeros((3, gamma.NUM_PARAMS)), resp=np.zeros((3, 3)),
+        sp=np.zeros(motion.NUM_SP), ego_length=0.0, ego_width=0.0, params=model_params(2, 1.0, 1.0))
+    scratch = Scratch(
+        xy=np.zeros((n, 2)), vel=np.zeros((n, 2)), heading=np.zeros(n), pref_vel=np.zeros((n, 2)),
+        vstar=np.zeros((n, 2)), ctrl=np.zeros((n, 2)), collided=np.zeros(n, np.bool_),
+        no_grid=np.zeros(0, np.int64), sees_now=np.zeros(n, np.bool_), speed=np.zeros(n), progress=np.zeros(n),
+        intent=np.zeros(n, np.int64), noise=np.zeros((n, 2)), path_dir=np.zeros((n, 2)), path_off=np.zeros(n))
+    return Data(inputs, scratch)

@@ -14,7 +14,9 @@ from leader.despot.config import PlannerConfig
 from leader.despot.model import Model
 from leader.despot.search import Planner, SearchResult
 from leader.driving import model as dm
+from leader.driving import reward
 from leader.observation import DrivingObs
+from sim2d import layout
 
 # The reference LEADER planner: 5 scenarios, depth 12, discount 0.95, 20-step
 # rollouts, 0.3 s per decision at 3 Hz.
@@ -29,9 +31,9 @@ Q_FLOOR = 1e-3
 
 def make_model(num_slots: int, num_intentions: int, path_points: int) -> Model:
     """The driving model with zero-filled data of the given sizes."""
-    return Model(name="driving", num_actions=dm.NUM_ACTIONS, state_dim=dm.state_dim(num_slots), step=dm.step,
+    return Model(name="driving", num_actions=reward.NUM_ACTIONS, state_dim=dm.state_dim(num_slots), step=dm.step,
                  default_action=dm.default_action, upper_bound=dm.upper_bound,
-                 data=tuple(dm.empty_data(num_slots, num_intentions, path_points, 8)))
+                 data=dm.empty_data(num_slots, num_intentions, path_points, 8))
 
 
 class DrivingPlanner:
@@ -68,35 +70,34 @@ class DrivingPlanner:
         A simulator with other sizes (candidates, path points) needs its own planner.
         """
         c = sim.config
-        if (c.max_candidates, c.path_points) != self._data[dm.D_CAND].shape[1:3]:
+        if (c.max_candidates, c.path_points) != self._data.inputs.cand_points.shape[1:3]:
             raise ValueError("the simulator's candidate paths do not fit this planner")
         self.sim = sim
-        self._data[dm.D_TYPES] = np.array(sim.types)
-        self._data[dm.D_GP] = np.array(sim.gp)
-        self._data[dm.D_RESP] = np.array(sim.resp)
-        self._data[dm.D_SP] = np.array(sim.sp)
-        self._data[dm.D_EGO_SIZE] = np.array([c.ego_length, c.ego_width])
+        inputs = self._data.inputs._replace(types=np.array(sim.types), gp=np.array(sim.gp), resp=np.array(sim.resp),
+                                            sp=np.array(sim.sp), ego_length=float(c.ego_length),
+                                            ego_width=float(c.ego_width))
+        self._data = self._data._replace(inputs=inputs)
 
-    def model_data(self, obs: DrivingObs) -> tuple:
-        """The model's data for one decision."""
+    def model_data(self, obs: DrivingObs) -> dm.Data:
+        """The model's data for one decision (the planner's scratch buffers with the observation's inputs)."""
         c = self.sim.config
-        d = self._data
         n = self.num_slots
         if obs.num_slots != n:
             raise ValueError(f"observation has {obs.num_slots} slots, the planner {n}")
-        d[dm.D_ROUTE] = np.ascontiguousarray(obs.ego_path, dtype=np.float64)
-        d[dm.D_CAND] = np.ascontiguousarray(obs.paths, dtype=np.float64)
-        d[dm.D_CAND_N] = np.where(obs.path_valid, obs.path_num_points, 0).astype(np.int64)
-        d[dm.D_KIND] = obs.exo_type.astype(np.int64)
-        d[dm.D_VALID] = (obs.exo_valid & obs.path_valid.any(axis=1)).astype(np.bool_)
-        d[dm.D_LENGTH] = obs.exo_length.astype(np.float64)
-        d[dm.D_WIDTH] = obs.exo_width.astype(np.float64)
-        # The agents' preferred speeds are hidden: the model assumes each keeps
-        # the speed it has (so a stopped car stays stopped).
-        d[dm.D_PREF] = np.maximum(obs.exo_speed, 0.0).astype(np.float64)
-        d[dm.D_MP] = dm.model_params(len(obs.ego_path), c.ds, c.ego_v_max, noise=self.noise, num_slots=n,
-                                         yield_cone_deg=self.yield_cone_deg, discount=self.config.discount)
-        return tuple(d)
+        inputs = self._data.inputs._replace(
+            route=np.ascontiguousarray(obs.ego_path, dtype=np.float64),
+            cand_points=np.ascontiguousarray(obs.paths, dtype=np.float64),
+            cand_n=np.where(obs.path_valid, obs.path_num_points, 0).astype(np.int64),
+            kind=obs.exo_type.astype(np.int64),
+            valid=(obs.exo_valid & obs.path_valid.any(axis=1)).astype(np.bool_),
+            length=obs.exo_length.astype(np.float64),
+            width=obs.exo_width.astype(np.float64),
+            # The agents' preferred speeds are hidden: the model assumes each
+            # keeps the speed it has (so a stopped car stays stopped).
+            pref_speed=np.maximum(obs.exo_speed, 0.0).astype(np.float64),
+            params=dm.model_params(len(obs.ego_path), c.ds, c.ego_v_max, noise=self.noise,
+                                   yield_cone_deg=self.yield_cone_deg, discount=self.config.discount))
+        return self._data._replace(inputs=inputs)
 
     def start_states(self, obs: DrivingObs, belief: np.ndarray, q: np.ndarray,
                      rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
@@ -105,10 +106,9 @@ class DrivingPlanner:
         n, m = obs.path_valid.shape
         valid = obs.exo_valid & obs.path_valid.any(axis=1)
         rows = np.zeros((k, dm.state_dim(n)))
-        rows[:, dm.E_X], rows[:, dm.E_Y] = obs.ego_xy
-        rows[:, dm.E_H], rows[:, dm.E_V], rows[:, dm.E_S] = obs.ego_heading, obs.ego_speed, obs.ego_s
+        _set_ego(rows, obs)
         for i in range(n):
-            b = dm.EGO_DIM + i * dm.EXO_DIM
+            b = dm.EXO_START + i * dm.EXO_DIM
             rows[:, b + dm.A_X], rows[:, b + dm.A_Y] = obs.exo_xy[i]
             rows[:, b + dm.A_H], rows[:, b + dm.A_V] = obs.exo_heading[i], obs.exo_speed[i]
         idx = np.flatnonzero(valid)
@@ -120,7 +120,7 @@ class DrivingPlanner:
         qq = _rows((1.0 - Q_FLOOR) * _rows(q[idx], mask) + Q_FLOOR * _rows(np.ones_like(p), mask), mask)
         values, weights = importance.sample_independent(p, k, rng, qq)
         for j, i in enumerate(idx):
-            b = dm.EGO_DIM + i * dm.EXO_DIM
+            b = dm.EXO_START + i * dm.EXO_DIM
             rows[:, b + dm.A_INTENT] = values[:, j]
             rows[:, b + dm.A_S] = obs.path_s[i, values[:, j]]
         return rows, weights
@@ -142,17 +142,13 @@ class DrivingPlanner:
             current pose.
         """
         n, m = obs.path_valid.shape
-        data = list(self.model_data(obs))
-        mp = data[dm.D_MP].copy()
-        mp[dm.MP_NOISE] = 0.0
-        data[dm.D_MP] = mp
-        data = tuple(data)
+        data = self.model_data(obs)
+        data = data._replace(inputs=data.inputs._replace(params=data.inputs.params._replace(noise=False)))
         base = np.zeros(dm.state_dim(n))
-        base[dm.E_X], base[dm.E_Y] = obs.ego_xy
-        base[dm.E_H], base[dm.E_V], base[dm.E_S] = obs.ego_heading, obs.ego_speed, obs.ego_s
+        _set_ego(base, obs)
         first = np.argmax(obs.path_valid, axis=1)
         out = np.repeat(obs.exo_pose()[:, None, :], m, axis=1)
-        cols = dm.EGO_DIM + np.arange(n) * dm.EXO_DIM
+        cols = dm.EXO_START + np.arange(n) * dm.EXO_DIM
         for k in range(m):
             row = base.copy()
             theta = np.where(obs.path_valid[:, k], k, first)
@@ -166,6 +162,13 @@ class DrivingPlanner:
             out[ok, k, 1] = row[cols + dm.A_Y][ok]
             out[ok, k, 2] = row[cols + dm.A_H][ok]
         return out
+
+
+def _set_ego(rows: np.ndarray, obs: DrivingObs) -> None:
+    """The observed ego into the ego slots of state rows (..., state_dim); steering stays 0."""
+    rows[..., layout.EGO_X], rows[..., layout.EGO_Y] = obs.ego_xy
+    rows[..., layout.EGO_HEADING], rows[..., layout.EGO_SPEED] = obs.ego_heading, obs.ego_speed
+    rows[..., layout.EGO_PROGRESS] = obs.ego_s
 
 
 def _rows(x: np.ndarray, mask: np.ndarray) -> np.ndarray:

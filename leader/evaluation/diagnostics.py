@@ -101,7 +101,7 @@ class PlannerDiagnostics:
             self.log_ess.append(stats["log_ess"])
 
     def summary(self) -> dict:
-        from leader.driving.loop import collision_penalty
+        from leader.driving.reward import collision_penalty
 
         speeds = np.asarray(self.collision_speeds, dtype=float)
         n = max(self.contested, 1)

@@ -3,16 +3,19 @@
 from __future__ import annotations
 
 import dataclasses
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
 
 from leader.attention import BeliefAttention, TTCAttention, UniformAttention
 from leader.driving import model as dm
+from leader.driving import reward
 from leader.driving.loop import DriveConfig, Episode
 from leader.driving.observe import observe
 from leader.driving.planner import LEADER_PLANNER, DrivingPlanner
 from obs_factory import line
+from sim2d import layout
 from sim2d import world as world_mod
 from sim2d.scene import project_scene
 
@@ -76,7 +79,7 @@ def test_attention_on_the_unlikely_cut_in_makes_the_planner_brake(planner):
     brakes = {}
     for name, att in (("belief", BeliefAttention()), ("ttc", TTCAttention())):
         q = att(b, obs)
-        brakes[name] = sum(planner.plan(obs, b, q, np.random.default_rng(seed)).action == dm.DEC
+        brakes[name] = sum(planner.plan(obs, b, q, np.random.default_rng(seed)).action == reward.DEC
                            for seed in range(6))
     assert brakes["ttc"] >= 4
     assert brakes["belief"] <= 2
@@ -99,7 +102,7 @@ def test_importance_weights_are_p_over_q(planner):
     q = np.zeros((N, M))
     q[0, :2] = (0.2, 0.8)
     states, w = planner.start_states(obs, b, q, np.random.default_rng(0))
-    theta = states[:, dm.EGO_DIM + dm.A_INTENT].astype(int)
+    theta = states[:, dm.EXO_START + dm.A_INTENT].astype(int)
     qq = (1 - 1e-3) * q[0, :2] + 1e-3 * 0.5
     ratio = b[0, theta] / qq[theta]
     np.testing.assert_allclose(w, ratio / ratio.sum())
@@ -114,57 +117,67 @@ def test_empty_road_reaches_and_holds_the_speed_limit():
     actions = [r.action for r in ep.records]
     speeds = np.array([r.speed for r in ep.records])
     v_max = cfg.sim.ego_v_max
-    assert dm.DEC not in actions
+    assert reward.DEC not in actions
     assert m.collisions == 0
     reached = int(np.argmax(speeds >= v_max - 1e-6))
     assert speeds[reached] >= v_max - 1e-6 and reached <= 10
     assert np.all(speeds[reached:] >= v_max - 1e-6)
 
 
+def _true_model_step(planner, state, obs):
+    """The model's row and data for a world state: its agents' true intentions, speeds and attention."""
+    row = np.zeros(dm.state_dim(N))
+    row[layout.EGO_X], row[layout.EGO_Y] = obs.ego_xy
+    row[layout.EGO_HEADING], row[layout.EGO_SPEED], row[layout.EGO_PROGRESS] = obs.ego_heading, obs.ego_speed, obs.ego_s
+    row[layout.EGO_STEER] = state.ego[world_mod.EGO_STEER]
+    index = {int(a): i for i, a in enumerate(state.exo.agent_id) if state.exo.valid[i]}
+    for i in np.flatnonzero(obs.exo_valid):
+        j = index[int(obs.exo_id[i])]
+        b = dm.EXO_START + i * dm.EXO_DIM
+        row[b + dm.A_X], row[b + dm.A_Y] = obs.exo_xy[i]
+        row[b + dm.A_H], row[b + dm.A_V] = obs.exo_heading[i], obs.exo_speed[i]
+        row[b + dm.A_INTENT] = state.exo.intent[j]
+        row[b + dm.A_S] = state.exo.progress[j]
+    data = planner.model_data(obs)
+    true = data.inputs._replace(
+        pref_speed=np.array([state.exo.pref_speed[index[int(obs.exo_id[i])]] if obs.exo_valid[i] else 0.0
+                             for i in range(N)]),
+        sees_ego=np.array([bool(state.exo.sees_ego[index[int(obs.exo_id[i])]]) if obs.exo_valid[i] else True
+                           for i in range(N)]),
+        ego_resp=np.array([state.exo.ego_resp[index[int(obs.exo_id[i])]] if obs.exo_valid[i] else 1.0
+                           for i in range(N)]))
+    return row, data._replace(inputs=true)
+
+
+QUIET = dataclasses.replace(world_mod.SimConfig(), sigma_accel=(0.0, 0.0, 0.0), sigma_steer=(0.0, 0.0, 0.0))
+
+
 def test_model_and_simulator_agree_step_for_step():
     """With the true intentions and no noise, one model step is one world step."""
     scene = project_scene("magic")
     route = scene.route(0, "train")
-    quiet = dataclasses.replace(world_mod.SimConfig(), sigma_accel=(0.0, 0.0, 0.0), sigma_steer=(0.0, 0.0, 0.0))
-    sim = world_mod.Simulator(scene.lane_graph(), quiet, {"num_cars": 12, "num_bikes": 4, "num_pedestrians": 2})
+    sim = world_mod.Simulator(scene.lane_graph(), QUIET, {"num_cars": 12, "num_bikes": 4, "num_pedestrians": 2})
     streams = world_mod.make_streams(5)
     state = sim.reset(scene.route_path(route), streams)
     planner = DrivingPlanner(sim, dataclasses.replace(LEADER_PLANNER, time_per_move=None, max_trials=10),
                              num_slots=N, noise=False, yield_cone_deg=None)
     compared = 0
     for t in range(12):
-        obs = observe(state, quiet.ds, N)
+        obs = observe(state, QUIET.ds, N)
         slots = np.flatnonzero(obs.exo_valid)
         assert len(slots) == state.exo.valid.sum()  # everyone is observed
-        row = np.zeros(dm.state_dim(N))
-        row[dm.E_X], row[dm.E_Y] = obs.ego_xy
-        row[dm.E_H], row[dm.E_V], row[dm.E_S] = obs.ego_heading, obs.ego_speed, obs.ego_s
-        row[dm.E_STEER] = state.ego[world_mod.EGO_STEER]
-        index = {int(a): i for i, a in enumerate(state.exo.agent_id) if state.exo.valid[i]}
-        for i in slots:
-            j = index[int(obs.exo_id[i])]
-            b = dm.EGO_DIM + i * dm.EXO_DIM
-            row[b + dm.A_X], row[b + dm.A_Y] = obs.exo_xy[i]
-            row[b + dm.A_H], row[b + dm.A_V] = obs.exo_heading[i], obs.exo_speed[i]
-            row[b + dm.A_INTENT] = state.exo.intent[j]
-            row[b + dm.A_S] = state.exo.progress[j]
-        data = list(planner.model_data(obs))
-        data[dm.D_PREF] = np.array([state.exo.pref_speed[index[int(obs.exo_id[i])]] if obs.exo_valid[i] else 0.0
-                                    for i in range(N)])
-        data[dm.D_SEES_EGO] = np.array([bool(state.exo.sees_ego[index[int(obs.exo_id[i])]]) if obs.exo_valid[i]
-                                        else True for i in range(N)])
-        data[dm.D_EGO_RESP] = np.array([state.exo.ego_resp[index[int(obs.exo_id[i])]] if obs.exo_valid[i] else 1.0
-                                        for i in range(N)])
-        action = (dm.ACC, dm.CUR, dm.DEC)[t % 3]
-        dm.step(row, action, 0.25, tuple(data))
-        sim.step_inplace(state, {dm.ACC: 3.0, dm.CUR: 0.0, dm.DEC: -3.0}[action], streams)
-        np.testing.assert_allclose(row[[dm.E_X, dm.E_Y, dm.E_H, dm.E_V]], state.ego[:4], atol=1e-9)
+        row, data = _true_model_step(planner, state, obs)
+        action = (reward.ACC, reward.CUR, reward.DEC)[t % 3]
+        dm.step(row, action, 0.25, data)
+        sim.step_inplace(state, reward.acceleration(action), streams)
+        np.testing.assert_allclose(row[[layout.EGO_X, layout.EGO_Y, layout.EGO_HEADING, layout.EGO_SPEED]],
+                                   state.ego[:4], atol=1e-9)
         for i in slots:
             aid = int(obs.exo_id[i])
             j = np.flatnonzero((state.exo.agent_id == aid) & state.exo.valid)
             if len(j) == 0:
                 continue  # removed by the crowd manager after moving
-            b = dm.EGO_DIM + i * dm.EXO_DIM
+            b = dm.EXO_START + i * dm.EXO_DIM
             np.testing.assert_allclose(row[b + dm.A_X: b + dm.A_V + 1],
                                        [*state.exo.xy[j[0]], state.exo.heading[j[0]], state.exo.speed[j[0]]],
                                        atol=1e-9)
@@ -172,15 +185,24 @@ def test_model_and_simulator_agree_step_for_step():
     assert compared > 50
 
 
-def test_stops_behind_a_stopped_car():
-    scene = project_scene("straight")
-    route = scene.route(0)
-    crowd = {"num_cars": 1, "num_bikes": 0, "num_pedestrians": 0, "stuck_time": 1e6}
-    ep = Episode(scene, route, UniformAttention(), DriveConfig(max_steps=60).with_trials(100), seed=0, crowd=crowd)
+class _Forced:
+    """A stand-in planner that takes the actions it is given (and predicts as the real one does)."""
+
+    def __init__(self, planner, actions):
+        self.planner, self.actions = planner, list(actions)
+
+    def plan(self, obs, belief, q, rng):
+        return SimpleNamespace(action=self.actions.pop(0), value=0.0, trials=0)
+
+    def predict(self, obs, action):
+        return self.planner.predict(obs, action)
+
+
+def _stopped_car_ahead(ep, s_car):
+    """Put the episode's one car, stopped for good, on the ego's route ``s_car`` metres ahead."""
     st = ep.state
     exo = st.exo
     i = int(np.flatnonzero(exo.valid)[0])
-    s_car = 40.0
     k = int(s_car / ep.config.sim.ds)
     p = exo.cand_points.shape[2]
     exo.cand_points[i] = np.nan
@@ -197,6 +219,48 @@ def test_stops_behind_a_stopped_car():
     exo.heading[i] = np.arctan2(d[1], d[0])
     exo.speed[i] = 0.0
     exo.pref_speed[i] = 0.0
+    return i
+
+
+@pytest.mark.parametrize("case", ["crowd", "collision"])
+def test_the_world_and_the_model_pay_the_same_reward(case):
+    """The closed loop's reward of a world step is the model's on the same transition (true intentions, no
+    noise); on a collision the model adds only its terminal charge."""
+    if case == "crowd":
+        scene = project_scene("magic")
+        route = scene.route(0, "train")
+        crowd = {"num_cars": 12, "num_bikes": 4, "num_pedestrians": 2}
+        actions = [(reward.ACC, reward.CUR, reward.DEC)[t % 3] for t in range(12)]
+    else:
+        scene = project_scene("straight")
+        route = scene.route(0)
+        crowd = {"num_cars": 1, "num_bikes": 0, "num_pedestrians": 0, "stuck_time": 1e6}
+        actions = [reward.ACC] * 20
+    cfg = DriveConfig(max_steps=len(actions), sim=QUIET).with_trials(10)
+    ep = Episode(scene, route, UniformAttention(), cfg, seed=5, crowd=crowd)
+    if case == "collision":
+        _stopped_car_ahead(ep, 12.0)
+    model_planner = DrivingPlanner(ep.sim, cfg.planner, num_slots=N, noise=False, yield_cone_deg=None)
+    ep.planner = _Forced(ep.planner, actions)
+    terminal = 1.0 / (1.0 - cfg.planner.discount)
+    collided = False
+    while not ep.done and not collided:
+        row, data = _true_model_step(model_planner, ep.state, ep.observe())
+        rec = ep.step()
+        r, _, collided = dm.step(row, rec.action, 0.25, data)
+        assert collided == (rec.collisions > 0)
+        assert r + (terminal if collided else 0.0) == pytest.approx(rec.reward, abs=1e-9)
+    assert collided == (case == "collision")
+
+
+def test_stops_behind_a_stopped_car():
+    scene = project_scene("straight")
+    route = scene.route(0)
+    crowd = {"num_cars": 1, "num_bikes": 0, "num_pedestrians": 0, "stuck_time": 1e6}
+    ep = Episode(scene, route, UniformAttention(), DriveConfig(max_steps=60).with_trials(100), seed=0, crowd=crowd)
+    st = ep.state
+    exo = st.exo
+    i = _stopped_car_ahead(ep, 40.0)
     m = ep.run()
     assert m.collisions == 0
     assert ep.records[-1].speed < 0.3
@@ -207,7 +271,7 @@ def test_stops_behind_a_stopped_car():
                                    e[world_mod.EGO_LENGTH], e[world_mod.EGO_WIDTH], exo.xy[i, 0], exo.xy[i, 1],
                                    exo.heading[i], exo.length[i], exo.width[i])
     assert 0.0 < gap < 12.0  # behind it, not in it
-    assert any(r.action == dm.DEC for r in ep.records)
+    assert any(r.action == reward.DEC for r in ep.records)
 
 
 def test_belief_converges_once_an_agent_commits_to_a_branch():
