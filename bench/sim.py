@@ -142,7 +142,7 @@ def bench_world(steps: int):
     state = sim.reset(route, rng)
 
     def accel(s):
-        if s.ego_remaining < 2.0 + s.ego[world.EGO_SPEED] ** 2 / 4.0:
+        if sim.ego_remaining(s) < 2.0 + s.ego[world.EGO_SPEED] ** 2 / 4.0:
             return -3.0
         return 1.0 if s.ego[world.EGO_SPEED] < 4.0 else 0.0
 

@@ -30,6 +30,8 @@ import numpy as np
 
 @numba.njit(cache=True, nogil=True)
 def box_separation(x1, y1, h1, l1, w1, x2, y2, h2, l2, w2):
+    """The largest gap [m] between the projections of two boxes (centre x, y [m], heading [rad], length,
+    width [m]) over their four edge normals: > 0 disjoint, <= 0 touching or overlapping."""
     dx, dy = x2 - x1, y2 - y1
     c1, s1 = math.cos(h1), math.sin(h1)
     c2, s2 = math.cos(h2), math.sin(h2)
@@ -49,11 +51,18 @@ def box_separation(x1, y1, h1, l1, w1, x2, y2, h2, l2, w2):
 
 @numba.njit(cache=True, nogil=True)
 def boxes_overlap(x1, y1, h1, l1, w1, x2, y2, h2, l2, w2):
+    """Whether two boxes (as in :func:`box_separation`) strictly overlap."""
     return box_separation(x1, y1, h1, l1, w1, x2, y2, h2, l2, w2) < 0.0
 
 
 @numba.njit(cache=True, nogil=True)
 def ego_hits(ego_x, ego_y, ego_h, ego_l, ego_w, xy, heading, length, width, valid, out):
+    """Mark in ``out`` (n,) bool every valid box that overlaps the ego's; return how many.
+
+    The ego: centre ego_x, ego_y [m], heading ego_h [rad], ego_l x ego_w [m].
+    The agents: ``xy`` (n, 2) [m], ``heading`` (n,) [rad], ``length``,
+    ``width`` (n,) [m], ``valid`` (n,) bool. ``out`` is only ever set, never cleared.
+    """
     r_ego = 0.5 * math.hypot(ego_l, ego_w)
     count = 0
     for i in range(xy.shape[0]):

@@ -135,10 +135,12 @@ class CrowdConfig:
 
     @property
     def targets(self) -> tuple[int, int, int]:
+        """Target numbers of cars, bikes, pedestrians."""
         return self.num_cars, self.num_bikes, self.num_pedestrians
 
     @property
     def num_agents(self) -> int:
+        """Agent slots the crowd needs (the sum of the targets)."""
         return sum(self.targets)
 
 
@@ -169,6 +171,7 @@ class SpawnGrid(NamedTuple):
 
 
 def spawn_grid(points, where, s, heading, cell: float = 20.0) -> SpawnGrid:
+    """Spawn spots (m, 2) [m] with their lane (or sidewalk), arc length [m] and heading [rad], in a point grid of ``cell`` [m]."""
     points = np.asarray(points, dtype=np.float64).reshape(-1, 2)
     origin, cell, shape, start, items = spatial.build_point_grid(points, cell)
     return SpawnGrid(origin, float(cell), shape, start, items, points,

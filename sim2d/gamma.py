@@ -149,6 +149,7 @@ class GammaConfig:
         return t
 
     def resp(self) -> np.ndarray:
+        """The (3, 3) responsibility table the kernel reads (rows: the agent's type, columns: the neighbour's)."""
         return np.asarray(self.responsibility, dtype=np.float64)
 
     @property
@@ -338,6 +339,8 @@ def _consider(j, gap, nb_idx, nb_gap, count, cap):
 def gamma_velocities(xy, vel, heading, kind, length, width, pref_vel, valid, sees_ego, ego_resp,
                      ego_x, ego_y, ego_vx, ego_vy, ego_heading, ego_length, ego_width, type_params, resp,
                      margin, ego_margin, dt, bucket_start, items, cell, out):
+    """GAMMA velocities ``out`` (n, 2) [m/s] of every valid agent (the module's docstring gives the
+    arguments' shapes and units); no band around the agents' paths."""
     _gamma(xy, vel, heading, kind, length, width, pref_vel, valid, sees_ego, ego_resp, ego_x, ego_y, ego_vx,
            ego_vy, ego_heading, ego_length, ego_width, type_params, resp, margin, ego_margin, dt, bucket_start,
            items, cell, _NO_PATHS, _NO_OFFSETS, out)
@@ -347,6 +350,8 @@ def gamma_velocities(xy, vel, heading, kind, length, width, pref_vel, valid, see
 def gamma_velocities_on_paths(xy, vel, heading, kind, length, width, pref_vel, valid, sees_ego, ego_resp,
                               ego_x, ego_y, ego_vx, ego_vy, ego_heading, ego_length, ego_width, type_params, resp,
                               margin, ego_margin, dt, bucket_start, items, cell, path_dir, path_offset, out):
+    """GAMMA velocities ``out`` (n, 2) [m/s], each agent held to a band around its path
+    (``path_dir`` (n, 2) unit tangents, ``path_offset`` (n,) [m]; no rows: no band)."""
     _gamma(xy, vel, heading, kind, length, width, pref_vel, valid, sees_ego, ego_resp, ego_x, ego_y, ego_vx,
            ego_vy, ego_heading, ego_length, ego_width, type_params, resp, margin, ego_margin, dt, bucket_start,
            items, cell, path_dir, path_offset, out)

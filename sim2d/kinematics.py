@@ -45,11 +45,20 @@ from sim2d import paths
 
 @numba.njit(cache=True, nogil=True)
 def wrap_angle(a):
+    """The angle ``a`` [rad] wrapped into [-pi, pi)."""
     return (a + math.pi) % (2.0 * math.pi) - math.pi
 
 
 @numba.njit(cache=True, nogil=True)
 def bicycle_step(x, y, heading, speed, steer, accel, wheelbase, v_max, dt):
+    """One step of the kinematic bicycle under constant steering and acceleration.
+
+    Args: pose x, y [m], heading [rad], speed [m/s]; ``steer`` [rad]; ``accel``
+    [m/s^2]; ``wheelbase`` [m]; ``v_max`` [m/s]; ``dt`` [s].
+
+    Returns:
+        (x, y, heading, speed) after ``dt``; speed clamped to [0, v_max].
+    """
     # Distance travelled: exact integral of the speed ramp clamped to [0, v_max].
     v_end = speed + accel * dt
     if accel > 0.0 and v_end > v_max:
@@ -82,6 +91,9 @@ def bicycle_step(x, y, heading, speed, steer, accel, wheelbase, v_max, dt):
 @numba.njit(cache=True, nogil=True)
 def pure_pursuit_steer(x, y, heading, speed, points, n, ds, s, lookahead_min, lookahead_gain,
                        wheelbase, max_steer):
+    """Pure-pursuit steering [rad] towards the point ``max(lookahead_min, lookahead_gain * speed)`` [m]
+    ahead of arc length ``s`` [m] on the path ``points`` (P, 2) with ``n`` vertices ``ds`` [m] apart; clamped to
+    ``+-max_steer`` [rad]. Pose x, y [m], heading [rad], speed [m/s]; ``wheelbase`` [m]; ``lookahead_gain`` [s]."""
     look = max(lookahead_min, lookahead_gain * speed)
     tx, ty, th = paths.path_point(points, n, ds, s + look)
     dx, dy = tx - x, ty - y
@@ -97,6 +109,13 @@ def pure_pursuit_steer(x, y, heading, speed, points, n, ds, s, lookahead_min, lo
 @numba.njit(cache=True, nogil=True)
 def ego_step(x, y, heading, speed, progress, accel, points, n, ds, wheelbase, v_max, max_steer,
              lookahead_min, lookahead_gain, dt):
+    """One (sub)step of ``dt`` [s] of the ego on its reference path ``points`` (P, 2), ``n`` vertices ``ds`` [m]
+    apart, at acceleration ``accel`` [m/s^2]: pure pursuit, then the bicycle.
+
+    Returns:
+        (x, y [m], heading [rad], speed [m/s], progress [m], steer [rad]): the new
+        pose, the arc length re-projected onto the path, the steering used.
+    """
     steer = pure_pursuit_steer(x, y, heading, speed, points, n, ds, progress, lookahead_min,
                                lookahead_gain, wheelbase, max_steer)
     x, y, heading, speed = bicycle_step(x, y, heading, speed, steer, accel, wheelbase, v_max, dt)
@@ -107,6 +126,15 @@ def ego_step(x, y, heading, speed, progress, accel, points, n, ds, wheelbase, v_
 @numba.njit(cache=True, nogil=True)
 def agent_controls(heading, speed, vx, vy, holonomic, wheelbase, max_steer, max_accel, max_decel,
                    pursuit_time, noise0, noise1, sigma0, sigma1, dt):
+    """The controls (c0, c1) that track the chosen velocity (vx, vy) [m/s] over a step of ``dt`` [s].
+
+    Vehicles: (acceleration [m/s^2], steering [rad]) by pure pursuit on the point
+    ``pursuit_time`` [s] ahead along (vx, vy), limited by ``max_accel``,
+    ``max_decel`` [m/s^2] and ``max_steer`` [rad], with noise ``sigma0 * noise0``
+    and ``sigma1 * noise1``. Pedestrians (``holonomic``): the velocity
+    (vx, vy) [m/s] reached under ``max_accel``, with noise ``sigma0 * (noise0,
+    noise1)``. ``noise0``, ``noise1``: standard normals from the caller.
+    """
     if holonomic:
         cvx, cvy = speed * math.cos(heading), speed * math.sin(heading)
         ex, ey = vx - cvx, vy - cvy
@@ -129,6 +157,11 @@ def agent_controls(heading, speed, vx, vy, holonomic, wheelbase, max_steer, max_
 
 @numba.njit(cache=True, nogil=True)
 def agent_advance(x, y, heading, speed, c0, c1, holonomic, wheelbase, v_max, dt):
+    """One substep of ``dt`` [s] of an agent under its controls (c0, c1) (see :func:`agent_controls`).
+
+    Returns:
+        (x, y [m], heading [rad], speed [m/s]); speed at most ``v_max`` [m/s].
+    """
     if holonomic:
         v = math.hypot(c0, c1)
         if v > v_max:

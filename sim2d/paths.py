@@ -47,6 +47,8 @@ P_MAX = 64
 
 @numba.njit(cache=True, nogil=True)
 def path_point(points, n, ds, s):
+    """Pose (x, y [m], heading [rad]) at arc length ``s`` [m] (clamped to the ends) of the path
+    ``points`` (P, 2) with ``n`` vertices ``ds`` [m] apart."""
     k_f = s / ds
     if k_f <= 0.0:
         k, t = 0, 0.0
@@ -64,6 +66,12 @@ def path_point(points, n, ds, s):
 
 @numba.njit(cache=True, nogil=True)
 def path_project(points, n, ds, x, y, s_guess, back, ahead):
+    """Foot point of (x, y) [m] on the segments of the path ``points`` (P, 2), ``n`` vertices ``ds`` [m]
+    apart, within [s_guess - back, s_guess + ahead] [m].
+
+    Returns:
+        (s [m], d [m]): its arc length and signed offset (positive to the left).
+    """
     k0 = int(math.floor((s_guess - back) / ds))
     k1 = int(math.floor((s_guess + ahead) / ds))
     if k0 < 0:
@@ -98,6 +106,8 @@ def path_project(points, n, ds, x, y, s_guess, back, ahead):
 
 @numba.njit(cache=True, nogil=True)
 def pursuit_velocity(points, n, ds, s, x, y, lookahead, speed):
+    """Velocity (vx, vy) [m/s] of size ``speed`` from (x, y) [m] towards the path point ``lookahead`` [m]
+    ahead of arc length ``s`` [m] (along the path's heading when already there)."""
     tx, ty, h = path_point(points, n, ds, s + lookahead)
     dx, dy = tx - x, ty - y
     d = math.hypot(dx, dy)
@@ -108,6 +118,8 @@ def pursuit_velocity(points, n, ds, s, x, y, lookahead, speed):
 
 @numba.njit(cache=True, nogil=True)
 def resample_into(src, num_src, s0, ds, max_length, out):
+    """Vertices every ``ds`` [m] of the polyline ``src[:num_src]`` (m, 2) from its arc length ``s0`` [m], at
+    most ``max_length`` [m], into ``out`` (P, 2); returns the count (0 if under two)."""
     cap = out.shape[0]
     # Walk the source once; emit a vertex at every multiple of ds past s0.
     target = s0
@@ -133,6 +145,11 @@ def resample_into(src, num_src, s0, ds, max_length, out):
             break
         seg_start = seg_end
     return n if n >= 2 else 0
+
+
+def path_length(n: int, ds: float) -> float:
+    """Length [m] of a path of ``n`` vertices ``ds`` [m] apart, measured along it as its arc lengths are."""
+    return (n - 1) * ds
 
 
 def resample(points, ds: float = DS, num_points: int = P_MAX, s0: float = 0.0,

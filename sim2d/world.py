@@ -117,7 +117,8 @@ class SimConfig:
             if not getattr(self, name) > 0:
                 raise ValueError(f"SimConfig.{name} must be positive, not {getattr(self, name)!r}")
         if self.num_substeps < 1 or self.max_candidates < 1 or self.max_spawn_per_step < 0:
-            raise ValueError("SimConfig: num_substeps and max_candidates must be >= 1")
+            raise ValueError("SimConfig: num_substeps and max_candidates must be >= 1, max_spawn_per_step >= 0, not "
+                             f"{self.num_substeps!r}, {self.max_candidates!r}, {self.max_spawn_per_step!r}")
         if self.path_points < 8:
             raise ValueError("SimConfig.path_points must be >= 8")
         if self.replan_distance >= self.path_length:
@@ -131,7 +132,7 @@ class SimConfig:
     @property
     def path_length(self) -> float:
         """Length of a full candidate path [m]."""
-        return (self.path_points - 1) * self.ds
+        return paths.path_length(self.path_points, self.ds)
 
 
 class ExoState(NamedTuple):
@@ -211,6 +212,7 @@ class WorldState(NamedTuple):
 
     @property
     def step_count(self) -> int:
+        """Steps done since the reset."""
         return int(self.counters[C_STEP])
 
     @property
@@ -222,16 +224,6 @@ class WorldState(NamedTuple):
     def collision_ids(self) -> np.ndarray:
         """Ids of the agents that overlapped the ego during the last step."""
         return self.exo.agent_id[self.exo.valid & self.exo.collided]
-
-    @property
-    def route_length(self) -> float:
-        """Length of the ego's route [m] (its vertices are ``ds`` apart along the source)."""
-        return float(np.hypot(*np.diff(self.route[:self.route_n], axis=0).T).sum())
-
-    @property
-    def ego_remaining(self) -> float:
-        """Route left ahead of the ego [m]; past the end the ego drives straight on, off its route."""
-        return self.route_length - float(self.ego[EGO_PROGRESS])
 
 
 class MapArrays(NamedTuple):
@@ -416,6 +408,14 @@ class Simulator:
             raise ValueError(f"the route is too short ({length:.1f} m)")
         return buf[:n].copy(), n
 
+    def route_length(self, state: WorldState) -> float:
+        """Length of the ego's route [m], in the units of its progress (:func:`sim2d.paths.path_length`)."""
+        return paths.path_length(state.route_n, self.config.ds)
+
+    def ego_remaining(self, state: WorldState) -> float:
+        """Route left ahead of the ego [m]; past the end the ego drives straight on, off its route."""
+        return self.route_length(state) - float(state.ego[EGO_PROGRESS])
+
     def reset(self, route, rng: Streams, *, ego_speed: float = 0.0) -> WorldState:
         """A new episode: the ego at the start of ``route``, the crowd placed around it.
 
@@ -496,5 +496,6 @@ class World:
         self.state = self.sim.reset(route, self.rng, ego_speed=ego_speed)
 
     def step(self, ego_accel: float) -> WorldState:
+        """One step at the ego's acceleration ``ego_accel`` [m/s^2]; the state, updated in place."""
         self.sim.step_inplace(self.state, ego_accel, self.rng)
         return self.state

@@ -7,7 +7,8 @@ functions over state rows.
 Modules:
 
 - :mod:`~leader.despot.config`: :class:`PlannerConfig` and its presets
-  (``DESPOT_BENCHMARK``, ``LEADER``).
+  (``DESPOT_BENCHMARK``; the driving planner's is
+  ``leader.driving.planner.LEADER_PLANNER``).
 - :mod:`~leader.despot.model`: :class:`Model`, the interface a problem
   implements (``step``, ``default_action``, ``upper_bound``, its data).
 - :mod:`~leader.despot.search`: :class:`Planner` and :class:`SearchResult`;

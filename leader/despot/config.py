@@ -83,15 +83,5 @@ class PlannerConfig:
 
 DESPOT_BENCHMARK = PlannerConfig()
 """The C++ DESPOT defaults for its benchmark problems: K = 500, depth 90,
-discount 0.95, xi 0.95, lambda 0, 1 s per move."""
-
-LEADER = PlannerConfig(
-    num_scenarios=5,
-    depth=12,
-    rollout_depth=20,
-    discount=0.95,
-    xi=0.95,
-    time_per_move=0.3,
-    belief_capacity=1 << 12,
-)
-"""The reference LEADER planner: K = 5, depth 12, 20-step rollouts, 0.3 s per step."""
+discount 0.95, xi 0.95, lambda 0, 1 s per move. (The driving planner's
+preset is ``leader.driving.planner.LEADER_PLANNER``.)"""

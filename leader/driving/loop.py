@@ -140,7 +140,8 @@ class Episode:
 
     @property
     def route_length(self) -> float:
-        return (self.state.route_n - 1) * self.config.sim.ds
+        """Length of the ego's route [m] (as its progress measures it)."""
+        return self.sim.route_length(self.state)
 
     def observe(self) -> DrivingObs:
         return observe(self.state, self.config.sim.ds, self.config.num_slots)

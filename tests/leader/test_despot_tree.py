@@ -7,7 +7,8 @@ import pytest
 
 from leader.despot import importance
 from leader.despot import tree as T
-from leader.despot.config import LEADER, PlannerConfig
+from leader.despot.config import PlannerConfig
+from leader.driving.planner import LEADER_PLANNER as LEADER
 
 
 def small_tree(rng, num_actions=3, children=(2, 0, 3)):

@@ -23,8 +23,8 @@ STEPS = 10_000
 SAMPLE = 30          # check the road every 30 steps (10 s)
 
 
-def _drive(state, cruise=4.0):
-    if state.ego_remaining < 2.0 + state.ego[world.EGO_SPEED] ** 2 / 4.0:
+def _drive(sim, state, cruise=4.0):
+    if sim.ego_remaining(state) < 2.0 + state.ego[world.EGO_SPEED] ** 2 / 4.0:
         return -3.0
     return 1.0 if state.ego[world.EGO_SPEED] < cruise else 0.0
 
@@ -57,7 +57,7 @@ def _soak(graph, route, crowd_cfg, seed):
         prev_valid = state.exo.valid.copy()
         prev_ids = state.exo.agent_id.copy()
         prev_stuck = state.exo.stuck_time.copy()
-        sim.step_inplace(state, _drive(state), rng)
+        sim.step_inplace(state, _drive(sim, state), rng)
         e = state.exo
         sizes[k] = np.bincount(e.kind[e.valid], minlength=3)
         gone = prev_valid & ~(e.valid & (e.agent_id == prev_ids))

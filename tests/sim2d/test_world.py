@@ -37,9 +37,9 @@ def digest(state) -> str:
     return h.hexdigest()
 
 
-def drive(state, cruise=4.0):
+def drive(sim, state, cruise=4.0):
     """A simple ego controller: cruise, and stop before the end of the route."""
-    if state.ego_remaining < 2.0 + state.ego[world.EGO_SPEED] ** 2 / 4.0:
+    if sim.ego_remaining(state) < 2.0 + state.ego[world.EGO_SPEED] ** 2 / 4.0:
         return -3.0
     return 1.0 if state.ego[world.EGO_SPEED] < cruise else 0.0
 
@@ -97,7 +97,7 @@ def test_crowd_targets_ids_and_versions():
     sizes = []
     versions: dict[int, tuple[int, bytes]] = {}
     for k in range(400):
-        state = sim.step(state, drive(state), rng)
+        state = sim.step(state, drive(sim, state), rng)
         e = state.exo
         ids = e.agent_id[e.valid]
         assert len(set(ids.tolist())) == len(ids)
