@@ -8,6 +8,7 @@
     leader eval --diagnose attention --runs 30 --steps 80 --out results/NAME           # OUT/diagnostics.json
     leader eval --diagnose critic --runs 15 --every 6 --steps 80 --out results/NAME    # OUT/critic_check.json
     leader eval --diagnose replay --run-dir runs/RUN --out results/NAME                # OUT/replay_fit.json
+    leader eval --diagnose belief --split train --runs 15 --steps 80 --out results/NAME  # OUT/belief_check.json
 
 Running the same command again resumes: finished runs are skipped.
 """
@@ -30,8 +31,9 @@ def add_arguments(p) -> None:
     from leader.evaluation import protocol
 
     p.add_argument("--out", required=True, help="output folder (runs.jsonl, config.json, table.md, table.csv)")
-    p.add_argument("--planners", default="uniform,ttc,leader",
-                   help="comma-separated: uniform (DESPOT-Uniform), ttc (DESPOT-TTC), belief (q = b), leader")
+    p.add_argument("--planners", default=None,
+                   help="comma-separated: uniform (DESPOT-Uniform), ttc (DESPOT-TTC), belief (q = b), leader "
+                        f"(default {DEFAULT_PLANNERS}; --diagnose belief: uniform)")
     p.add_argument("--runs", type=int, default=400, help="episodes per planner, spread evenly over the routes")
     p.add_argument("--steps", type=int, default=120, help="decisions per episode at most (3 per second)")
     p.add_argument("--trials", type=int, default=50, help="IS-DESPOT trials per decision, the same for every planner")
@@ -39,6 +41,9 @@ def add_arguments(p) -> None:
     p.add_argument("--ray-address", default=None,
                    help="run on Ray: 'local' starts a local Ray with --workers CPUs, else a cluster address")
     p.add_argument("--maps", default=",".join(protocol.PROJECT_MAPS), help="project scenes of the main set")
+    p.add_argument("--split", choices=("test", "train"), default="test",
+                   help="which routes of each scene: test (held out, the default) or train (where "
+                        "settings are chosen)")
     sets = p.add_mutually_exclusive_group()
     sets.add_argument("--stress", action="store_true",
                       help="the rare-event set: same routes, more inattentive / cutting-in / non-yielding / "
@@ -63,18 +68,21 @@ def add_arguments(p) -> None:
                    help="instead of the protocol: 'attention' replays the main set's first --runs runs per planner "
                         "and measures their attention and collisions; 'critic' re-plans LEADER's decisions with "
                         "three attentions and compares the critic's values; 'replay' fits the critic to the "
-                        "replay buffer of --run-dir (leader/evaluation/diagnostics.py)")
+                        "replay buffer of --run-dir (leader/evaluation/diagnostics.py); 'belief' scores the "
+                        "intention belief against the true intentions (leader/evaluation/belief_check.py)")
     p.add_argument("--every", type=int, default=6, help="with --diagnose critic: every EVERY-th decision")
     p.add_argument("--run-dir", default=None, help="with --diagnose replay: a training run folder (its last.pt)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
 
 
-DIAGNOSES = ("attention", "critic", "replay")
-DIAGNOSIS_FILES = {"attention": "diagnostics.json", "critic": "critic_check.json", "replay": "replay_fit.json"}
+DEFAULT_PLANNERS = "uniform,ttc,leader"
+DIAGNOSES = ("attention", "critic", "replay", "belief")
+DIAGNOSIS_FILES = {"attention": "diagnostics.json", "critic": "critic_check.json", "replay": "replay_fit.json",
+                   "belief": "belief_check.json"}
 
 
 def _diagnose(args) -> int:
-    from leader.evaluation import diagnostics, protocol
+    from leader.evaluation import belief_check, diagnostics, protocol
     from leader.learning.checkpoint import CheckpointError
 
     out = Path(args.out) / DIAGNOSIS_FILES[args.diagnose]
@@ -88,10 +96,11 @@ def _diagnose(args) -> int:
             return 0
         if args.every < 1:
             raise ValueError("--every must be at least 1")
+        default = "uniform" if args.diagnose == "belief" else DEFAULT_PLANNERS
         planners = ("leader",) if args.diagnose == "critic" else tuple(
-            p.strip() for p in args.planners.split(",") if p.strip())
+            p.strip() for p in (args.planners or default).split(",") if p.strip())
         config = protocol.ProtocolConfig(planners=planners, runs=args.runs, steps=args.steps, trials=args.trials,
-                                         seed_base=args.seed_base, checkpoint=args.checkpoint)
+                                         seed_base=args.seed_base, checkpoint=args.checkpoint, split=args.split)
         jobs = protocol.make_jobs(config, protocol.project_scenes([m.strip() for m in args.maps.split(",")]))
         bar = None
         if not args.no_progress:
@@ -101,6 +110,8 @@ def _diagnose(args) -> int:
         tick = (lambda job: bar.update(1)) if bar is not None else None
         if args.diagnose == "critic":
             result = [diagnostics.critic_check(jobs, args.checkpoint, every=args.every, progress=tick)["summary"]]
+        elif args.diagnose == "belief":
+            result = [t.summary() for t in belief_check.belief_check(jobs, tick).values()]
         else:
             result = [d.summary() for d in diagnostics.diagnose(jobs, tick).values()]
         if bar is not None:
@@ -109,10 +120,12 @@ def _diagnose(args) -> int:
         print(f"leader eval: {exc}", file=sys.stderr)
         return 2
     for row in result:
-        print(json.dumps(row))
+        print(json.dumps(belief_check.short_summary(row) if args.diagnose == "belief" else row))
     settings = dict(diagnose=args.diagnose, planners=list(planners), runs=args.runs, steps=args.steps,
                     trials=args.trials, maps=args.maps, seed_base=args.seed_base, checkpoint=args.checkpoint,
-                    every=args.every)
+                    every=args.every, split=args.split)
+    if args.diagnose == "belief":
+        print(belief_check.plot_reliability(result, out.with_suffix(".png")))
     print(diagnostics.write_json(out, dict(settings=settings, planners=result)))
     return 0
 
@@ -179,9 +192,9 @@ def run(args) -> int:
             print(tables.write_tables(rows, folder, title))
             return 0
         config = protocol.ProtocolConfig(
-            planners=tuple(p.strip() for p in args.planners.split(",") if p.strip()), runs=args.runs,
-            steps=args.steps, trials=args.trials, crowd=protocol.crowd_pairs(crowd), seed_base=args.seed_base,
-            checkpoint=args.checkpoint, name=name)
+            planners=tuple(p.strip() for p in (args.planners or DEFAULT_PLANNERS).split(",") if p.strip()),
+            runs=args.runs, steps=args.steps, trials=args.trials, crowd=protocol.crowd_pairs(crowd),
+            seed_base=args.seed_base, checkpoint=args.checkpoint, split=args.split, name=name)
         if args.summit:
             from leader.evaluation import summit
 
