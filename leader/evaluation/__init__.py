@@ -8,5 +8,9 @@
 - :mod:`leader.evaluation.curves`: the learning curves of a training run
   (figure 3) from its CSV / JSONL log or TensorBoard events;
 - :mod:`leader.evaluation.summit`: scenes on the real OpenStreetMap extracts
-  (the generalisation set).
+  (the generalisation set);
+- :mod:`leader.evaluation.truth`: the agents' true intentions, the one
+  evaluation-only way to them (no planner may read them);
+- :mod:`leader.evaluation.belief_check`: the intention belief scored against
+  the truth (log-loss, Brier, reliability).
 """

@@ -9,7 +9,9 @@ against its true intention, read through the evaluation-only
 - log-loss ``-ln max(b_true, 1e-12)``;
 - Brier score ``sum over the valid intentions of (b - onehot)^2``;
 - the share of agent-decisions where the truth gets under 0.01;
-- the favourite's error rate (``argmax b`` is not the truth);
+- the favourite's error rate (``argmax b`` is not the truth; a tie goes to
+  the first intention, so an agent whose belief has just restarted counts as
+  right when its truth is its first candidate);
 - a reliability table: agent-decisions binned by ``max b`` (below 0.5, then
   0.5-0.6, ..., 0.9-1.0), each bin's mean ``max b`` and its accuracy.
 
@@ -229,7 +231,7 @@ def plot_reliability(summaries: list[dict], path: Path) -> Path:
         ax.set(xlim=(0, 1.02), ylim=(0, 1.02), xlabel="max b (bin mean)", ylabel="favourite right",
                title=f"{s['planner']}: log-loss {s['log_loss'] or 0:.3f}, Brier {s['brier'] or 0:.3f}")
         ax.grid(alpha=0.3)
-        ax.legend(fontsize=8, loc="upper left")
+        ax.legend(fontsize=8, loc="lower right")
     fig.tight_layout()
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=110)
