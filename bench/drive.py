@@ -85,7 +85,8 @@ def bench_model(repeat: int) -> dict:
 def bench_realtime(steps: int, budget: float) -> dict:
     import dataclasses
 
-    from leader.driving.loop import DriveConfig, Episode, make_attention
+    from leader.attention import make_attention
+    from leader.driving.loop import DriveConfig, Episode
     from sim2d.scene import project_scene
 
     scene = project_scene("magic")
@@ -107,7 +108,8 @@ def bench_realtime(steps: int, budget: float) -> dict:
 def _episode(job) -> dict:
     import dataclasses
 
-    from leader.driving.loop import DriveConfig, Episode, make_attention
+    from leader.attention import make_attention
+    from leader.driving.loop import DriveConfig, Episode
     from sim2d.scene import project_scene
 
     planner, map_name, route_name, seed, trials, steps = job

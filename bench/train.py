@@ -99,7 +99,8 @@ def bench_generator(checkpoint, calls):
     import numpy as np
     import torch
 
-    from leader.driving.loop import DriveConfig, Episode, make_attention
+    from leader.attention import make_attention
+    from leader.driving.loop import DriveConfig, Episode
     from leader.learning.networks import Generator, NetConfig
     from leader.learning.learned_attention import LearnedAttention
     from sim2d.scene import project_scene
@@ -131,7 +132,8 @@ def bench_generator(checkpoint, calls):
 def _episode(job):
     import torch
 
-    from leader.driving.loop import DriveConfig, Episode, make_attention
+    from leader.attention import make_attention
+    from leader.driving.loop import DriveConfig, Episode
     from sim2d.scene import project_scene
 
     torch.set_num_threads(1)

@@ -12,12 +12,17 @@ ones. The IS-DESPOT planner samples start states from ``q`` and corrects with
   ego keeps its own on its reference path; floored so no intention gets zero.
 - :class:`BeliefAttention`: q = b, plain DESPOT sampling from the belief.
 - The learned generator (``leader.learning``) implements the same interface.
+
+The planners by name: :data:`PLANNERS` is the one registry of the attentions
+that the command line, the evaluation, the tables and the browser view offer
+(their names, labels and constructors); :func:`make_attention` makes one.
 """
 
 from __future__ import annotations
 
+import importlib
 from dataclasses import dataclass
-from typing import Protocol
+from typing import Callable, Protocol
 
 import numpy as np
 
@@ -179,3 +184,106 @@ class TTCAttention:
     def __call__(self, belief: np.ndarray, obs) -> np.ndarray:
         valid = obs.path_valid & obs.exo_valid[:, None]
         return normalise(self.scores(obs), valid)
+
+
+# ---------------------------------------------------------------------- the planners by name
+def _uniform(seed: int = 0, checkpoint=None) -> UniformAttention:
+    return UniformAttention()
+
+
+def _ttc(seed: int = 0, checkpoint=None) -> TTCAttention:
+    return TTCAttention()
+
+
+def _belief(seed: int = 0, checkpoint=None) -> BeliefAttention:
+    return BeliefAttention()
+
+
+@dataclass(frozen=True)
+class PlannerSpec:
+    """One planner (an attention for IS-DESPOT) that the commands, the evaluation and the view offer.
+
+    The constructor is named by an entry point string, ``"module:attribute"``,
+    imported only when a planner is made. The learned attention lives in
+    :mod:`leader.learning`, a layer above this module (learning drives the
+    closed loop, which plans with attentions): importing it here would run a
+    dependency upward, close an import cycle, and make every user of the
+    hand-written attentions import torch. Resolving the string at
+    :func:`make_attention` time keeps the registry in one place all the same.
+
+    Attributes:
+        name: the planner's key on the command line, in run logs and tables (``ttc``).
+        label: its name for people, in tables and the browser view (``DESPOT-TTC``).
+        entry_point: ``"module:attribute"`` of a callable ``(seed=, checkpoint=) -> Attention``;
+            ``seed`` seeds any randomness of the attention, ``checkpoint`` is a file or run
+            folder of learned weights (None: the shipped ones); attentions without either ignore them.
+        evaluation_only: an attention that may be evaluated but never trained with or against
+            (say, one that reads the true intentions).
+        in_view: offered by the browser view.
+    """
+
+    name: str
+    label: str
+    entry_point: str
+    evaluation_only: bool = False
+    in_view: bool = True
+
+    def __post_init__(self):
+        module, sep, attribute = self.entry_point.partition(":")
+        if not (module and sep and attribute):
+            raise ValueError(f"planner {self.name!r}: entry_point must be 'module:attribute', "
+                             f"not {self.entry_point!r}")
+
+    def constructor(self) -> Callable:
+        """The callable behind :attr:`entry_point` (imports its module)."""
+        module, _, attribute = self.entry_point.partition(":")
+        target = importlib.import_module(module)
+        for part in attribute.split("."):
+            target = getattr(target, part)
+        return target
+
+
+PLANNERS: tuple[PlannerSpec, ...] = (
+    PlannerSpec("uniform", "DESPOT-Uniform", "leader.attention:_uniform"),
+    PlannerSpec("ttc", "DESPOT-TTC", "leader.attention:_ttc"),
+    PlannerSpec("belief", "DESPOT-Belief (q = b)", "leader.attention:_belief", in_view=False),
+    PlannerSpec("leader", "LEADER", "leader.learning.shipped:load_learned_attention"),
+)
+"""Every planner, in the order that choices and tables list them."""
+
+
+def planner_names() -> tuple[str, ...]:
+    """The names of :data:`PLANNERS`, in order."""
+    return tuple(p.name for p in PLANNERS)
+
+
+def planner(name: str) -> PlannerSpec:
+    """The entry of :data:`PLANNERS` called ``name``.
+
+    Raises:
+        ValueError: no planner has that name.
+    """
+    for p in PLANNERS:
+        if p.name == name:
+            return p
+    raise ValueError(f"unknown planner {name!r}: choose from {', '.join(planner_names())}")
+
+
+def planner_help() -> str:
+    """``name (label), ...`` for help texts."""
+    return ", ".join(f"{p.name} ({p.label})" for p in PLANNERS)
+
+
+def make_attention(name: str, seed: int = 0, checkpoint=None) -> Attention:
+    """The attention of the planner called ``name`` (see :data:`PLANNERS`).
+
+    Args:
+        name: a planner name (``uniform``, ``ttc``, ``belief``, ``leader``).
+        seed: seed of the attention's own randomness (the learned generator's noise).
+        checkpoint: learned weights, a file or a run folder (None: the shipped ones).
+
+    Raises:
+        ValueError: no planner has that name.
+        leader.learning.checkpoint.CheckpointError: a learned attention's weights do not load.
+    """
+    return planner(name).constructor()(seed=seed, checkpoint=checkpoint)

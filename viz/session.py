@@ -22,12 +22,17 @@ from typing import Callable
 
 import numpy as np
 
+from leader import attention as attention_mod
+from leader.driving.planner import LEADER_PLANNER
 from viz import frame as frame_mod
 from viz.frame import Frame
 
-# GUI names of the planners and the attention each uses.
-PLANNERS = {"LEADER": "leader", "DESPOT-Uniform": "uniform", "DESPOT-TTC": "ttc"}
-FALLBACK_PLANNER = "DESPOT-TTC"
+DEFAULT_PLANNER = attention_mod.planner("leader").label
+FALLBACK_PLANNER = attention_mod.planner("ttc").label
+# The view's planners by label (the choices in the page and of ``leader viz``) and the attention
+# each uses: those of the registry offered in the view, the default first.
+PLANNERS = {p.label: p.name for p in sorted((p for p in attention_mod.PLANNERS if p.in_view),
+                                            key=lambda p: p.label != DEFAULT_PLANNER)}
 CONTROL_DT = 1.0 / 3.0
 
 
@@ -48,9 +53,9 @@ class SessionConfig:
 
     map: str = "magic"
     route: str = "train-0"
-    planner: str = "LEADER"
+    planner: str = DEFAULT_PLANNER
     seed: int = 1
-    time_per_move: float | None = 0.3
+    time_per_move: float | None = LEADER_PLANNER.time_per_move
     trials: int | None = None
     max_steps: int = 240
     checkpoint: str | None = None
@@ -90,16 +95,14 @@ def build_attention(planner: str, seed: int, checkpoint=None):
     Returns:
         (attention, the planner actually used, a notice: empty, or why it fell back).
     """
-    from leader.driving.loop import make_attention
-
     try:
-        return make_attention(PLANNERS[planner], seed=seed, checkpoint=checkpoint), planner, ""
+        return attention_mod.make_attention(PLANNERS[planner], seed=seed, checkpoint=checkpoint), planner, ""
     except Exception as exc:  # noqa: BLE001 - any failure of the learned attention means: fall back
-        if planner != "LEADER":
+        if planner != DEFAULT_PLANNER:
             raise
         why = f"{type(exc).__name__}: {exc}"
-        notice = f"LEADER is not available ({why}); showing {FALLBACK_PLANNER} instead."
-        return make_attention(PLANNERS[FALLBACK_PLANNER], seed=seed), FALLBACK_PLANNER, notice
+        notice = f"{DEFAULT_PLANNER} is not available ({why}); showing {FALLBACK_PLANNER} instead."
+        return attention_mod.make_attention(PLANNERS[FALLBACK_PLANNER], seed=seed), FALLBACK_PLANNER, notice
 
 
 def make_episode(config: SessionConfig):

@@ -9,12 +9,14 @@ from sim2d.errors import MapError
 
 
 def register(subparsers) -> None:
+    from leader import attention
+
     p = subparsers.add_parser("drive", help="drive one episode headless and print its metrics")
     p.add_argument("--map", default="magic", help="project scene name (maps/NAME.toml) or a scene file path")
     p.add_argument("--route", default="0", help="route index or name (index counts within --split)")
     p.add_argument("--split", choices=("train", "test"), default="train", help="which routes --route counts in")
-    p.add_argument("--planner", default="uniform", choices=("uniform", "ttc", "belief", "leader"),
-                   help="attention: DESPOT-Uniform, DESPOT-TTC, q = b, or the learned LEADER")
+    p.add_argument("--planner", default="uniform", choices=attention.planner_names(),
+                   help=f"attention: {attention.planner_help()}")
     p.add_argument("--seed", type=int, default=1, help="episode seed")
     budget = p.add_mutually_exclusive_group()
     budget.add_argument("--time", type=float, default=None, help="planning time per decision [s] (default 0.3)")
@@ -38,7 +40,8 @@ def run(args) -> int:
 
     from tqdm import tqdm
 
-    from leader.driving.loop import DriveConfig, Episode, make_attention
+    from leader.attention import make_attention
+    from leader.driving.loop import DriveConfig, Episode
 
     try:
         scene = load_scene_arg(args.map)

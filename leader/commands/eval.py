@@ -27,11 +27,12 @@ def register(subparsers) -> None:
 
 
 def add_arguments(p) -> None:
+    from leader import attention
     from leader.evaluation import protocol
 
     p.add_argument("--out", required=True, help="output folder (runs.jsonl, config.json, table.md, table.csv)")
     p.add_argument("--planners", default="uniform,ttc,leader",
-                   help="comma-separated: uniform (DESPOT-Uniform), ttc (DESPOT-TTC), belief (q = b), leader")
+                   help=f"comma-separated: {attention.planner_help()}")
     p.add_argument("--runs", type=int, default=400, help="episodes per planner, spread evenly over the routes")
     p.add_argument("--steps", type=int, default=120, help="decisions per episode at most (3 per second)")
     p.add_argument("--trials", type=int, default=50, help="IS-DESPOT trials per decision, the same for every planner")

@@ -6,6 +6,8 @@ import sys
 
 
 def register(subparsers) -> None:
+    from viz import session
+
     p = subparsers.add_parser(
         "viz", help="live browser view of the planner and its attention (viser)",
         description="Serve a viser page that drives one episode live (or replays a recording) and shows the "
@@ -13,8 +15,9 @@ def register(subparsers) -> None:
                     "the attention.")
     p.add_argument("--map", default="magic", help="project scene name (maps/NAME.toml) or a scene file path")
     p.add_argument("--route", default="train-0", help="route name in the scene (default train-0)")
-    p.add_argument("--planner", default="LEADER", choices=("LEADER", "DESPOT-Uniform", "DESPOT-TTC"),
-                   help="attention; LEADER falls back to DESPOT-TTC while no trained checkpoint loads")
+    p.add_argument("--planner", default=session.DEFAULT_PLANNER, choices=tuple(session.PLANNERS),
+                   help=f"attention; {session.DEFAULT_PLANNER} falls back to {session.FALLBACK_PLANNER} "
+                        "while no trained checkpoint loads")
     p.add_argument("--seed", type=int, default=1, help="episode seed (default 1)")
     budget = p.add_mutually_exclusive_group()
     budget.add_argument("--time", type=float, default=None, help="planning time per decision [s] (default 0.3)")

@@ -5,7 +5,7 @@ per step, exactly what the learner consumes: the belief b, the observation z,
 the attention q, the action and the planner's value V-hat (plus the reward,
 collisions, speed and decision latency that the metrics need).
 
-    ep = Episode(scene, route, make_attention("ttc"), DriveConfig(), seed=1)
+    ep = Episode(scene, route, leader.attention.make_attention("ttc"), DriveConfig(), seed=1)
     while not ep.done:
         record = ep.step()
     metrics = ep.metrics()
@@ -198,19 +198,3 @@ class Episode:
             positions=[self.start_xy] + [x.ego_xy for x in r], collisions=[x.collisions for x in r],
             latencies=[x.latency_s for x in r])
 
-
-def make_attention(name: str, seed: int = 0, checkpoint=None):
-    """An attention by name: ``uniform``, ``ttc``, ``belief`` or ``leader`` (the learned one)."""
-    from leader import attention as att
-
-    if name == "uniform":
-        return att.UniformAttention()
-    if name == "ttc":
-        return att.TTCAttention()
-    if name == "belief":
-        return att.BeliefAttention()
-    if name == "leader":
-        from leader.learning.shipped import load_learned_attention
-
-        return load_learned_attention(checkpoint, seed=seed)
-    raise ValueError(f"unknown planner {name!r}: choose uniform, ttc, belief or leader")

@@ -32,7 +32,6 @@ from pathlib import Path
 from typing import Callable, Iterable
 
 PROJECT_MAPS = ("magic", "meskel", "highway")
-PLANNERS = ("uniform", "ttc", "belief", "leader")
 # Held-out seeds start far from the small seeds that training and the benches use.
 SEED_BASE = 10_000
 # The rare-event stress set: the held-out routes with the crowd's rare behaviours
@@ -76,7 +75,7 @@ class ProtocolConfig:
     """One evaluation protocol.
 
     Attributes:
-        planners: attention names (``uniform``, ``ttc``, ``belief``, ``leader``).
+        planners: planner names of :data:`leader.attention.PLANNERS`.
         runs: episodes per planner, spread evenly over the routes.
         steps: decisions per episode at most (3 per second); an episode also
             ends at its route's goal.
@@ -104,9 +103,10 @@ class ProtocolConfig:
     def __post_init__(self):
         if not self.planners:
             raise ValueError("at least one planner")
+        from leader import attention
+
         for p in self.planners:
-            if p not in PLANNERS:
-                raise ValueError(f"unknown planner {p!r}: choose from {', '.join(PLANNERS)}")
+            attention.planner(p)  # an unknown name fails here
         if len(set(self.planners)) != len(self.planners):
             raise ValueError("a planner is listed twice")
         if self.runs < 1 or self.steps < 1 or self.trials < 1:
@@ -177,7 +177,8 @@ _WARM: set = set()
 
 def job_episode(job: Job, steps: int):
     """The episode a job drives, capped at ``steps`` decisions (the same seed, route and crowd every time)."""
-    from leader.driving.loop import DriveConfig, Episode, make_attention
+    from leader.attention import make_attention
+    from leader.driving.loop import DriveConfig, Episode
 
     scene = job.scene.load()
     route = scene.route(job.route)

@@ -21,11 +21,11 @@ from pathlib import Path
 
 import numpy as np
 
+from leader import attention
 from leader.metrics import summarise
 
-PLANNER_LABELS = {"uniform": "DESPOT-Uniform", "ttc": "DESPOT-TTC", "belief": "DESPOT-Belief (q = b)",
-                  "leader": "LEADER"}
-PLANNER_ORDER = ("uniform", "ttc", "belief", "leader")
+PLANNER_LABELS = {p.name: p.label for p in attention.PLANNERS}
+PLANNER_ORDER = attention.planner_names()
 # (metric, column title, scale, higher is better); the paper's four first.
 COLUMNS = (
     ("reward", "Cumulative reward", 1.0, True),

@@ -48,3 +48,19 @@ def test_uniform_and_belief():
     b = np.array([[0.9, 0.1, 0.0], [1.0, 0.0, 0.0], [0, 0, 0], [0, 0, 0]])
     np.testing.assert_allclose(UniformAttention()(b, obs)[0], [0.5, 0.5, 0.0])
     np.testing.assert_allclose(BeliefAttention()(b, obs), b)
+
+
+def test_registry_names_labels_and_constructors():
+    from leader import attention
+
+    assert attention.planner_names() == ("uniform", "ttc", "belief", "leader")
+    assert [attention.planner(n).label for n in ("uniform", "ttc", "leader")] == [
+        "DESPOT-Uniform", "DESPOT-TTC", "LEADER"]
+    assert not any(p.evaluation_only for p in attention.PLANNERS)
+    for name, kind in (("uniform", UniformAttention), ("ttc", TTCAttention), ("belief", BeliefAttention)):
+        att = attention.make_attention(name, seed=4, checkpoint=None)
+        assert isinstance(att, kind) and att.name == name
+    with pytest.raises(ValueError, match="unknown planner 'oracle': choose from uniform, ttc, belief, leader"):
+        attention.make_attention("oracle")
+    with pytest.raises(ValueError, match="entry_point must be 'module:attribute'"):
+        attention.PlannerSpec("x", "X", "leader.attention")

@@ -77,7 +77,8 @@ def test_smoke_run_end_to_end(tmp_path):
     assert fit["all"]["r2"] <= 1.0 and fit["all"]["rmse"] >= 0.0 and fit["updates"] == meta["updates"]
     with pytest.raises(CheckpointError, match="no replay buffer"):
         replay_fit(small)
-    from leader.driving.loop import DriveConfig, Episode, make_attention
+    from leader.attention import make_attention
+    from leader.driving.loop import DriveConfig, Episode
     from sim2d.scene import project_scene
 
     att = make_attention("leader", seed=3, checkpoint=small)

@@ -175,7 +175,7 @@ def test_live_app_plays_pauses_steps_resets_and_survives_bad_values(monkeypatch,
 
         return {"uniform": attention.UniformAttention, "ttc": attention.TTCAttention}[name]()
 
-    monkeypatch.setattr("leader.driving.loop.make_attention", no_leader)
+    monkeypatch.setattr("leader.attention.make_attention", no_leader)
     app = app_mod.VizApp.live(SessionConfig(map="straight", route="train-0", planner="LEADER", **FAST),
                               port=free_port(), record_path=str(tmp_path / "rec.npz"))
     try:
