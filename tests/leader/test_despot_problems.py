@@ -8,7 +8,7 @@ import json
 import numpy as np
 import pytest
 
-from leader import cli
+from leader_cli import main as cli
 from leader.despot.belief import ParticleBelief
 from leader.despot.config import PlannerConfig
 from leader.despot.episode import episode_generators, run_episode

@@ -71,7 +71,7 @@ def test_critic_summary_of_a_perfect_and_of_a_blind_critic():
 
 
 def test_diagnose_command_writes_its_file_and_names_bad_input(tmp_path, capsys):
-    from leader.commands import eval as eval_cmd
+    from leader_cli.commands import eval as eval_cmd
 
     rc = eval_cmd.main(["--diagnose", "attention", "--planners", "ttc", "--runs", "1", "--steps", "3",
                         "--trials", "5", "--maps", "magic", "--no-progress", "--out", str(tmp_path)])

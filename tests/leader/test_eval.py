@@ -243,7 +243,7 @@ def test_smooth_is_a_trailing_mean():
 
 # ---------------------------------------------------------------------- the command
 def eval_cmd(out: Path, *extra: str) -> list[str]:
-    return [sys.executable, "-m", "leader.commands.eval", "--planners", "uniform,ttc", "--runs", "6",
+    return [sys.executable, "-m", "leader_cli.commands.eval", "--planners", "uniform,ttc", "--runs", "6",
             "--steps", str(TINY["steps"]), "--trials", str(TINY["trials"]), "--maps", "magic,highway",
             "--out", str(out), *extra]
 
@@ -312,7 +312,7 @@ def test_killed_evaluation_resumes_and_counts_each_run_once(tmp_path):
 def test_command_parses_and_plots_curves(tmp_path):
     import argparse
 
-    from leader.commands import eval as eval_cmd_mod
+    from leader_cli.commands import eval as eval_cmd_mod
 
     parser = argparse.ArgumentParser()
     sub = parser.add_subparsers(dest="command")
@@ -325,7 +325,7 @@ def test_command_parses_and_plots_curves(tmp_path):
 
 
 def test_summit_missing_is_a_clear_skip(tmp_path, monkeypatch, capsys):
-    from leader.commands import eval as eval_cmd_mod
+    from leader_cli.commands import eval as eval_cmd_mod
 
     monkeypatch.setenv("LEADER_SUMMIT_DIR", str(tmp_path / "absent"))
     assert eval_cmd_mod.main(["--out", str(tmp_path / "o"), "--summit", "--no-progress"]) == 0

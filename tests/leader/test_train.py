@@ -38,11 +38,11 @@ def tiny_args(**over) -> list[str]:
 
 def train_command() -> list[str]:
     """``leader train`` through the project's CLI where it offers it, else the command module itself."""
-    from leader import cli
+    from leader_cli import main
 
-    if "train" in cli.COMMANDS:
-        return [sys.executable, "-m", "leader.cli", "train"]
-    return [sys.executable, "-m", "leader.commands.train"]
+    if "train" in main.COMMANDS:
+        return [sys.executable, "-m", "leader_cli.main", "train"]
+    return [sys.executable, "-m", "leader_cli.commands.train"]
 
 
 def test_smoke_run_end_to_end(tmp_path):

@@ -97,7 +97,7 @@ def test_failed_import_keeps_the_previous_output(tmp_path):
 
 
 def test_cli_import_and_info(tmp_path, capsys):
-    from leader.cli import main
+    from leader_cli.main import main
 
     osm = straight_road(tmp_path)
     out = tmp_path / "road.net.xml"

@@ -256,7 +256,7 @@ def test_replay_app_seeks_and_plays(roundabout, tmp_path):
 def test_viz_command_parses_its_options():
     import argparse
 
-    from leader.commands import viz
+    from leader_cli.commands import viz
 
     parser = argparse.ArgumentParser()
     viz.register(parser.add_subparsers(dest="command"))

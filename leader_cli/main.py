@@ -4,9 +4,10 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import importlib.util
 import sys
 
-# Subcommand modules in leader/commands/, in the order ``leader --help`` lists them.
+# Subcommand modules in leader_cli/commands/, in the order ``leader --help`` lists them.
 COMMANDS = ("maps", "drive", "train", "eval", "viz", "bench")
 
 
@@ -19,8 +20,8 @@ def build_parser() -> argparse.ArgumentParser:
     for name in COMMANDS:
         # A subcommand whose module is not part of this checkout is not offered;
         # one that is present but broken fails loudly here.
-        if importlib.util.find_spec(f"leader.commands.{name}") is not None:
-            importlib.import_module(f"leader.commands.{name}").register(sub)
+        if importlib.util.find_spec(f"leader_cli.commands.{name}") is not None:
+            importlib.import_module(f"leader_cli.commands.{name}").register(sub)
     return parser
 
 

@@ -211,7 +211,7 @@ def run(args) -> int:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """``python -m leader.commands.eval ...``: the same command without the ``leader`` front end."""
+    """``python -m leader_cli.commands.eval ...``: the same command without the ``leader`` front end."""
     import argparse
 
     p = argparse.ArgumentParser(prog="leader eval", description=__doc__.split("\n\n")[0])

@@ -2,7 +2,7 @@
 
 The options are the fields of :class:`leader.learning.train.TrainConfig`; the
 logic lives in :mod:`leader.learning.train`. Also runnable as
-``python -m leader.commands.train``.
+``python -m leader_cli.commands.train``.
 """
 
 from __future__ import annotations
