@@ -10,7 +10,10 @@ from sim2d.errors import MapError
 
 def register(subparsers) -> None:
     from leader import attention
+    from leader.driving.loop import DriveConfig
+    from leader_cli import flags
 
+    drive = DriveConfig()
     p = subparsers.add_parser("drive", help="drive one episode headless and print its metrics")
     p.add_argument("--map", default="magic", help="project scene name (maps/NAME.toml) or a scene file path")
     p.add_argument("--route", default="0", help="route index or name (index counts within --split)")
@@ -19,9 +22,12 @@ def register(subparsers) -> None:
                    help=f"attention: {attention.planner_help()}")
     p.add_argument("--seed", type=int, default=1, help="episode seed")
     budget = p.add_mutually_exclusive_group()
-    budget.add_argument("--time", type=float, default=None, help="planning time per decision [s] (default 0.3)")
+    # No defaults: what is not given stays as DriveConfig has it.
+    flags.add_field(budget, drive.planner, "time_per_move", "planning time per decision [s] (default {default})",
+                    flag="--time", default=None)
     budget.add_argument("--trials", type=int, default=None, help="fixed trial budget per decision instead")
-    p.add_argument("--steps", type=int, default=None, help="episode length cap in decisions (default 240)")
+    flags.add_field(p, drive, "max_steps", "episode length cap in decisions (default {default})", flag="--steps",
+                    default=None)
     p.add_argument("--checkpoint", default=None, help="LEADER checkpoint (default: the shipped one)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=run)

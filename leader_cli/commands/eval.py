@@ -29,13 +29,14 @@ def register(subparsers) -> None:
 def add_arguments(p) -> None:
     from leader import attention
     from leader.evaluation import protocol
+    from leader_cli import flags
 
+    config = protocol.ProtocolConfig
     p.add_argument("--out", required=True, help="output folder (runs.jsonl, config.json, table.md, table.csv)")
-    p.add_argument("--planners", default="uniform,ttc,leader",
-                   help=f"comma-separated: {attention.planner_help()}")
-    p.add_argument("--runs", type=int, default=400, help="episodes per planner, spread evenly over the routes")
-    p.add_argument("--steps", type=int, default=120, help="decisions per episode at most (3 per second)")
-    p.add_argument("--trials", type=int, default=50, help="IS-DESPOT trials per decision, the same for every planner")
+    flags.add_field(p, config, "planners", f"comma-separated: {attention.planner_help()}")
+    flags.add_field(p, config, "runs", "episodes per planner, spread evenly over the routes")
+    flags.add_field(p, config, "steps", "decisions per episode at most (3 per second)")
+    flags.add_field(p, config, "trials", "IS-DESPOT trials per decision, the same for every planner")
     p.add_argument("--workers", type=int, default=2, help="worker processes (spawn); 0 runs in this process")
     p.add_argument("--ray-address", default=None,
                    help="run on Ray: 'local' starts a local Ray with --workers CPUs, else a cluster address")
@@ -52,8 +53,8 @@ def add_arguments(p) -> None:
                         + ",".join(f"{k}={v}" for k, v in protocol.STRESS_CROWD.items()) + ")")
     p.add_argument("--summit-cache", default=None, help="where the imported real maps go "
                                                          "(default ~/.cache/leader-py/summit)")
-    p.add_argument("--seed-base", type=int, default=protocol.SEED_BASE, help="run k has seed SEED_BASE + k")
-    p.add_argument("--checkpoint", default=None, help="LEADER checkpoint (default: the shipped one)")
+    flags.add_field(p, config, "seed_base", "run k has seed SEED_BASE + k")
+    flags.add_field(p, config, "checkpoint", "LEADER checkpoint (default: the shipped one)")
     p.add_argument("--table-only", action="store_true", help="only rewrite the tables from OUT's runs.jsonl")
     p.add_argument("--plot-curves", metavar="RUN_DIR", default=None,
                    help="plot the learning curves of a training run folder into OUT/curves.png instead")

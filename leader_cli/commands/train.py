@@ -12,11 +12,13 @@ import sys
 
 def register(subparsers) -> None:
     from leader.learning.train import __doc__ as doc
-    from leader.learning.train import config_to_args
+    from leader.learning.train import TrainConfig
+    from leader_cli import flags
 
     p = subparsers.add_parser("train", help="train the attention generator and critic (paper section 5)",
                               description=doc.splitlines()[0])
-    config_to_args(p)
+    # Defaults suppressed: only what was typed overrides a resumed run's settings.
+    flags.add_fields(p, TrainConfig, suppress=True)
     p.set_defaults(func=run)
 
 

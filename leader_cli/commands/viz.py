@@ -6,24 +6,27 @@ import sys
 
 
 def register(subparsers) -> None:
+    from leader_cli import flags
     from viz import session
 
+    config = session.SessionConfig
     p = subparsers.add_parser(
         "viz", help="live browser view of the planner and its attention (viser)",
         description="Serve a viser page that drives one episode live (or replays a recording) and shows the "
                     "lanes, the agents, their intentions coloured by attention rank, and the belief beside "
                     "the attention.")
-    p.add_argument("--map", default="magic", help="project scene name (maps/NAME.toml) or a scene file path")
-    p.add_argument("--route", default="train-0", help="route name in the scene (default train-0)")
-    p.add_argument("--planner", default=session.DEFAULT_PLANNER, choices=tuple(session.PLANNERS),
-                   help=f"attention; {session.DEFAULT_PLANNER} falls back to {session.FALLBACK_PLANNER} "
-                        "while no trained checkpoint loads")
-    p.add_argument("--seed", type=int, default=1, help="episode seed (default 1)")
+    flags.add_field(p, config, "map", "project scene name (maps/NAME.toml) or a scene file path")
+    flags.add_field(p, config, "route", "route name in the scene (default {default})")
+    flags.add_field(p, config, "planner", f"attention; {{default}} falls back to {session.FALLBACK_PLANNER} "
+                                          "while no trained checkpoint loads", choices=tuple(session.PLANNERS))
+    flags.add_field(p, config, "seed", "episode seed (default {default})")
     budget = p.add_mutually_exclusive_group()
-    budget.add_argument("--time", type=float, default=None, help="planning time per decision [s] (default 0.3)")
-    budget.add_argument("--trials", type=int, default=None, help="fixed trial budget per decision instead")
-    p.add_argument("--steps", type=int, default=240, help="episode length cap in decisions (default 240)")
-    p.add_argument("--checkpoint", default=None, help="LEADER checkpoint (default: the shipped one)")
+    # No default: a budget given neither way is the session's default time.
+    flags.add_field(budget, config, "time_per_move", "planning time per decision [s] (default {default})",
+                    flag="--time", default=None)
+    flags.add_field(budget, config, "trials", "fixed trial budget per decision instead")
+    flags.add_field(p, config, "max_steps", "episode length cap in decisions (default {default})", flag="--steps")
+    flags.add_field(p, config, "checkpoint", "LEADER checkpoint (default: the shipped one)")
     p.add_argument("--host", default="127.0.0.1", help="address to bind (default 127.0.0.1, this machine only)")
     p.add_argument("--port", type=int, default=8080, help="port (default 8080)")
     p.add_argument("--record", default=None, metavar="FILE",
@@ -44,7 +47,8 @@ def run(args) -> int:
         else:
             scene = load_scene(args.map)
             route = scene.route(int(args.route) if args.route.isdigit() else args.route)
-            time_per_move = args.time if args.time is not None else (None if args.trials else 0.3)
+            time_per_move = args.time if args.time is not None else (
+                None if args.trials else SessionConfig.time_per_move)
             config = SessionConfig(map=args.map, route=route.name, planner=args.planner, seed=args.seed,
                                    time_per_move=time_per_move, trials=args.trials, max_steps=args.steps,
                                    checkpoint=args.checkpoint)
