@@ -123,30 +123,30 @@ def _write(root: Path, files: dict[str, str]) -> None:
         path.write_text(text)
 
 
-def test_the_checker_finds_upward_edges_in_functions_and_relative_imports(tmp_path):
+# pkg/low/other.py in a tree whose other modules import only downward, and what the checker says of it.
+OTHER_CASES = (
+    ("import os\n\n\ndef f():\n    from ..high import top\n", 5, "pkg.high.top"),
+    ("from .core.util import x\n", 1, "pkg.low.core.util"),
+    ("from . import core\n", 1, "pkg.low.core"),
+    ("import numpy\nfrom .. import high\n", 2, "pkg.high"),
+    ("import numpy\nfrom pkg.low import other\n", None, None),
+)
+
+
+@pytest.mark.parametrize("source, line, target", OTHER_CASES)
+def test_the_checker_finds_upward_edges_in_functions_and_relative_imports(tmp_path, source, line, target):
     layers = (("pkg.low",), ("pkg.low.core",), ("pkg.high",))
     _write(tmp_path, {
         "pkg/__init__.py": "",
         "pkg/low/__init__.py": "from . import other\n",
-        "pkg/low/other.py": "import os\n\n\ndef f():\n    from ..high import top\n",
+        "pkg/low/other.py": source,
         "pkg/low/core/__init__.py": "",
         "pkg/low/core/util.py": "from pkg.low import other\n",
         "pkg/high/__init__.py": "",
         "pkg/high/top.py": "from pkg.low.core import util\nimport pkg.low.other\n",
     })
-    assert upward_imports(tmp_path, layers) == [
-        "pkg/low/other.py:5: pkg.low.other imports pkg.high.top, a higher layer"]
-    _write(tmp_path, {"pkg/low/other.py": "from .core.util import x\n"})
-    assert upward_imports(tmp_path, layers) == [
-        "pkg/low/other.py:1: pkg.low.other imports pkg.low.core.util, a higher layer"]
-    _write(tmp_path, {"pkg/low/other.py": "from . import core\n"})
-    assert upward_imports(tmp_path, layers) == [
-        "pkg/low/other.py:1: pkg.low.other imports pkg.low.core, a higher layer"]
-    _write(tmp_path, {"pkg/low/other.py": "import numpy\nfrom .. import high\n"})
-    assert upward_imports(tmp_path, layers) == [
-        "pkg/low/other.py:2: pkg.low.other imports pkg.high, a higher layer"]
-    _write(tmp_path, {"pkg/low/other.py": "import numpy\n"})
-    assert upward_imports(tmp_path, layers) == []
+    expected = [] if target is None else [f"pkg/low/other.py:{line}: pkg.low.other imports {target}, a higher layer"]
+    assert upward_imports(tmp_path, layers) == expected
 
 
 def test_the_checker_rejects_a_relative_import_out_of_the_tree(tmp_path):
