@@ -175,7 +175,7 @@ def test_live_app_plays_pauses_steps_resets_and_survives_bad_values(monkeypatch,
 
         return {"uniform": attention.UniformAttention, "ttc": attention.TTCAttention}[name]()
 
-    monkeypatch.setattr("leader.driving.loop.make_attention", no_leader)
+    monkeypatch.setattr("leader.attention.make_attention", no_leader)
     app = app_mod.VizApp.live(SessionConfig(map="straight", route="train-0", planner="LEADER", **FAST),
                               port=free_port(), record_path=str(tmp_path / "rec.npz"))
     try:
@@ -256,7 +256,7 @@ def test_replay_app_seeks_and_plays(roundabout, tmp_path):
 def test_viz_command_parses_its_options():
     import argparse
 
-    from leader.commands import viz
+    from leader_cli.commands import viz
 
     parser = argparse.ArgumentParser()
     viz.register(parser.add_subparsers(dest="command"))

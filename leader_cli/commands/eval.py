@@ -28,15 +28,17 @@ def register(subparsers) -> None:
 
 
 def add_arguments(p) -> None:
+    from leader import attention
     from leader.evaluation import protocol
+    from leader_cli import flags
 
+    config = protocol.ProtocolConfig
     p.add_argument("--out", required=True, help="output folder (runs.jsonl, config.json, table.md, table.csv)")
-    p.add_argument("--planners", default=None,
-                   help="comma-separated: uniform (DESPOT-Uniform), ttc (DESPOT-TTC), belief (q = b), leader "
-                        f"(default {DEFAULT_PLANNERS}; --diagnose belief: uniform)")
-    p.add_argument("--runs", type=int, default=400, help="episodes per planner, spread evenly over the routes")
-    p.add_argument("--steps", type=int, default=120, help="decisions per episode at most (3 per second)")
-    p.add_argument("--trials", type=int, default=50, help="IS-DESPOT trials per decision, the same for every planner")
+    flags.add_field(p, config, "planners", f"comma-separated: {attention.planner_help()} "
+                    "(default {default}; --diagnose belief: uniform)", default=None)
+    flags.add_field(p, config, "runs", "episodes per planner, spread evenly over the routes")
+    flags.add_field(p, config, "steps", "decisions per episode at most (3 per second)")
+    flags.add_field(p, config, "trials", "IS-DESPOT trials per decision, the same for every planner")
     p.add_argument("--workers", type=int, default=2, help="worker processes (spawn); 0 runs in this process")
     p.add_argument("--ray-address", default=None,
                    help="run on Ray: 'local' starts a local Ray with --workers CPUs, else a cluster address")
@@ -56,8 +58,8 @@ def add_arguments(p) -> None:
                         + ",".join(f"{k}={v}" for k, v in protocol.STRESS_CROWD.items()) + ")")
     p.add_argument("--summit-cache", default=None, help="where the imported real maps go "
                                                          "(default ~/.cache/leader-py/summit)")
-    p.add_argument("--seed-base", type=int, default=protocol.SEED_BASE, help="run k has seed SEED_BASE + k")
-    p.add_argument("--checkpoint", default=None, help="LEADER checkpoint (default: the shipped one)")
+    flags.add_field(p, config, "seed_base", "run k has seed SEED_BASE + k")
+    flags.add_field(p, config, "checkpoint", "LEADER checkpoint (default: the shipped one)")
     p.add_argument("--table-only", action="store_true", help="only rewrite the tables from OUT's runs.jsonl")
     p.add_argument("--plot-curves", metavar="RUN_DIR", default=None,
                    help="plot the learning curves of a training run folder into OUT/curves.png instead")
@@ -75,7 +77,14 @@ def add_arguments(p) -> None:
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
 
 
-DEFAULT_PLANNERS = "uniform,ttc,leader"
+def _default_planners() -> str:
+    """``ProtocolConfig``'s planners, as the option writes them."""
+    from leader.evaluation import protocol
+    from leader_cli import flags
+
+    return flags.field_default(protocol.ProtocolConfig, "planners")
+
+
 DIAGNOSES = ("attention", "critic", "replay", "belief")
 DIAGNOSIS_FILES = {"attention": "diagnostics.json", "critic": "critic_check.json", "replay": "replay_fit.json",
                    "belief": "belief_check.json"}
@@ -96,7 +105,7 @@ def _diagnose(args) -> int:
             return 0
         if args.every < 1:
             raise ValueError("--every must be at least 1")
-        default = "uniform" if args.diagnose == "belief" else DEFAULT_PLANNERS
+        default = "uniform" if args.diagnose == "belief" else _default_planners()
         planners = ("leader",) if args.diagnose == "critic" else tuple(
             p.strip() for p in (args.planners or default).split(",") if p.strip())
         config = protocol.ProtocolConfig(planners=planners, runs=args.runs, steps=args.steps, trials=args.trials,
@@ -192,7 +201,7 @@ def run(args) -> int:
             print(tables.write_tables(rows, folder, title))
             return 0
         config = protocol.ProtocolConfig(
-            planners=tuple(p.strip() for p in (args.planners or DEFAULT_PLANNERS).split(",") if p.strip()),
+            planners=tuple(p.strip() for p in (args.planners or _default_planners()).split(",") if p.strip()),
             runs=args.runs, steps=args.steps, trials=args.trials, crowd=protocol.crowd_pairs(crowd),
             seed_base=args.seed_base, checkpoint=args.checkpoint, split=args.split, name=name)
         if args.summit:
@@ -223,7 +232,7 @@ def run(args) -> int:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """``python -m leader.commands.eval ...``: the same command without the ``leader`` front end."""
+    """``python -m leader_cli.commands.eval ...``: the same command without the ``leader`` front end."""
     import argparse
 
     p = argparse.ArgumentParser(prog="leader eval", description=__doc__.split("\n\n")[0])
