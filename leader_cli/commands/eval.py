@@ -77,12 +77,16 @@ def add_arguments(p) -> None:
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
 
 
-def _default_planners() -> str:
-    """``ProtocolConfig``'s planners, as the option writes them."""
+def planners_of(args) -> tuple[str, ...]:
+    """The planners ``--planners`` names; not given: ``ProtocolConfig``'s, or DESPOT-Uniform alone for
+    ``--diagnose belief`` (the belief is the same under every attention) and LEADER for ``--diagnose critic``."""
     from leader.evaluation import protocol
-    from leader_cli import flags
 
-    return flags.field_default(protocol.ProtocolConfig, "planners")
+    if args.diagnose == "critic":
+        return ("leader",)
+    if args.planners is None:
+        return ("uniform",) if args.diagnose == "belief" else protocol.ProtocolConfig.planners
+    return tuple(p.strip() for p in args.planners.split(",") if p.strip())
 
 
 DIAGNOSES = ("attention", "critic", "replay", "belief")
@@ -105,9 +109,7 @@ def _diagnose(args) -> int:
             return 0
         if args.every < 1:
             raise ValueError("--every must be at least 1")
-        default = "uniform" if args.diagnose == "belief" else _default_planners()
-        planners = ("leader",) if args.diagnose == "critic" else tuple(
-            p.strip() for p in (args.planners or default).split(",") if p.strip())
+        planners = planners_of(args)
         config = protocol.ProtocolConfig(planners=planners, runs=args.runs, steps=args.steps, trials=args.trials,
                                          seed_base=args.seed_base, checkpoint=args.checkpoint, split=args.split)
         jobs = protocol.make_jobs(config, protocol.project_scenes([m.strip() for m in args.maps.split(",")]))
@@ -201,7 +203,7 @@ def run(args) -> int:
             print(tables.write_tables(rows, folder, title))
             return 0
         config = protocol.ProtocolConfig(
-            planners=tuple(p.strip() for p in (args.planners or _default_planners()).split(",") if p.strip()),
+            planners=planners_of(args),
             runs=args.runs, steps=args.steps, trials=args.trials, crowd=protocol.crowd_pairs(crowd),
             seed_base=args.seed_base, checkpoint=args.checkpoint, split=args.split, name=name)
         if args.summit:

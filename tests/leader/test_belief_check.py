@@ -147,7 +147,7 @@ def test_the_scan_catches_a_reader():
 
 
 def test_belief_diagnosis_writes_its_files(tmp_path, capsys):
-    from leader.commands import eval as eval_cmd
+    from leader_cli.commands import eval as eval_cmd
 
     rc = eval_cmd.main(["--diagnose", "belief", "--split", "train", "--runs", "2", "--steps", "4", "--trials", "5",
                         "--maps", "magic", "--no-progress", "--out", str(tmp_path)])

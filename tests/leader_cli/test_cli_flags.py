@@ -56,6 +56,7 @@ def test_bad_fields_are_clear_errors():
 
 
 def test_command_defaults_are_the_config_defaults(capsys):
+    from leader_cli.commands import eval as eval_cmd
     from leader.driving.loop import DriveConfig
     from leader.evaluation.protocol import ProtocolConfig
     from viz.session import SessionConfig
@@ -63,7 +64,7 @@ def test_command_defaults_are_the_config_defaults(capsys):
     parser = build_parser()
     e = parser.parse_args(["eval", "--out", "x"])
     c = ProtocolConfig()
-    assert (tuple(e.planners.split(",")), e.runs, e.steps, e.trials, e.seed_base, e.checkpoint) == (
+    assert (eval_cmd.planners_of(e), e.runs, e.steps, e.trials, e.seed_base, e.checkpoint) == (
         c.planners, c.runs, c.steps, c.trials, c.seed_base, c.checkpoint)
     v = parser.parse_args(["viz"])
     s = SessionConfig()
