@@ -4,9 +4,15 @@ Modules: ``lane_graph``, ``polyline``, ``scene`` (maps); ``paths``, ``kinematics
 ``collision``, ``spatial``, ``gamma``, ``intentions``, ``motion`` (numba kernels);
 ``crowd``, ``world``, ``observe`` (the simulation). The names below are the common
 entry points; they load on first use, so map code does not pay for numba.
+``kernel_cache`` makes numba's cache of every project kernel follow the files it
+reaches (installed here, before any kernel is compiled).
 """
 
 import importlib
+
+from sim2d import kernel_cache as _kernel_cache
+
+_kernel_cache.install()
 
 _EXPORTS = {
     "PAPER_CROWD": "sim2d.crowd", "CrowdConfig": "sim2d.crowd", "Observation": "sim2d.observe",

@@ -26,9 +26,14 @@ the dispatcher), so compile time is what tells them apart.
 
 The generated file sits in a cache folder (``LEADER_DESPOT_CACHE``, else the
 package's ``__pycache__``, else the system's temporary folder) under a name
-that holds a hash of the template, :mod:`leader.despot.tree` and the model's
-module source: numba only checks the generated file's own date, so a changed
-model must change the file.
+that holds a digest of its sources: the template, the model's modules and
+every project module they import, transitively
+(:func:`sim2d.kernel_cache.sources_digest`: :mod:`leader.despot.tree`, and for
+the driving model the simulator's kernels). numba checks a cached function
+against its own file only, so an edit to any kernel the search reaches must
+change the file; the model's own kernels are kept fresh the same way by
+:mod:`sim2d.kernel_cache`. The digest costs about 35 ms the first time in a
+process (parsing eleven files for the driving model) and 0.1 ms after.
 """
 
 from __future__ import annotations
@@ -50,6 +55,7 @@ import numpy as np
 from leader.despot import tree as tree_mod
 from leader.despot.config import PlannerConfig
 from leader.despot.model import Model
+from sim2d import kernel_cache
 
 _TEMPLATE = Path(__file__).with_name("_kernels.py")
 _MARK = "_model_step = _model_default_action = _model_upper_bound = None  # MODEL"
@@ -278,12 +284,18 @@ def compile_model(model: Model) -> types.ModuleType:
     return module
 
 
-def _generated_source(model: Model) -> tuple[str, str]:
+def _generated_source(model: Model, root: Path | None = None) -> tuple[str, str]:
+    """The generated module's source and name for ``model``.
+
+    Args:
+        root: the project folder whose sources are hashed, holding the same
+            files as this checkout (a copy, in tests); default this checkout.
+    """
     template = _TEMPLATE.read_text()
     if template.count(_MARK) != 1:
         raise RuntimeError(f"{_TEMPLATE} lost its model marker line")
     imports = []
-    hashed = [template, Path(tree_mod.__file__).read_text()]
+    files = [_TEMPLATE]
     for alias, field in _MODEL_FUNCTIONS:
         fn = getattr(model, field)
         module_name = fn.py_func.__module__
@@ -294,8 +306,13 @@ def _generated_source(model: Model) -> tuple[str, str]:
                 f"model {model.name!r}: {field} must be reachable as {module_name}.{fn_name}"
             )
         imports.append(f"from {module_name} import {fn_name} as {alias}")
-        hashed.append(Path(module.__file__).read_text())
-    digest = hashlib.sha256("\0".join(hashed + imports).encode()).hexdigest()[:16]
+        files.append(Path(module.__file__))
+    if root is None:
+        sources = kernel_cache.sources_digest(files)
+    else:
+        sources = kernel_cache.sources_digest(
+            [Path(root) / Path(f).resolve().relative_to(kernel_cache.ROOT) for f in files], root)
+    digest = hashlib.sha256("\0".join([sources, *imports]).encode()).hexdigest()[:16]
     # Named after the model's module, not the model: models that share
     # functions (RockSample of every size) share the compiled search.
     stem = model.step.py_func.__module__.rsplit(".", 1)[-1]
