@@ -24,12 +24,12 @@ import os
 import sys
 import time
 import warnings
-from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from dataclasses import dataclass, field
 from functools import lru_cache
-from multiprocessing import get_context
 from pathlib import Path
 from typing import Callable, Iterable
+
+from leader import workers as workers_mod
 
 PROJECT_MAPS = ("magic", "meskel", "highway")
 PLANNERS = ("uniform", "ttc", "belief", "leader")
@@ -367,9 +367,7 @@ def run_protocol(jobs: list[Job], config: ProtocolConfig, out: str | os.PathLike
 
     t0 = time.perf_counter()
     try:
-        if not todo:
-            pass
-        elif ray_address:
+        if ray_address:
             _run_ray(todo, ray_address, workers, finished)
         elif workers == 0:
             for job in todo:
@@ -387,52 +385,38 @@ def run_protocol(jobs: list[Job], config: ProtocolConfig, out: str | os.PathLike
     return outcome
 
 
-def _single_threaded_children() -> None:
-    # Spawned workers inherit the environment: one BLAS / OpenMP thread each,
-    # or two workers on two cores oversubscribe them.
-    for var in ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS"):
-        os.environ.setdefault(var, "1")
-
-
-def _exit_with_parent(parent: int) -> None:
-    # A worker whose parent was killed (SIGKILL gives it no chance to shut the
-    # pool down) would wait on its queue for ever: it leaves when it is orphaned.
-    import threading
-
-    def watch():
-        while os.getppid() == parent:
-            time.sleep(1.0)
-        os._exit(1)
-
-    threading.Thread(target=watch, daemon=True, name="exit-with-parent").start()
+def _episode_runner():
+    return run_job
 
 
 def _run_pool(jobs: list[Job], workers: int, finished) -> None:
-    _single_threaded_children()
-    pool = ProcessPoolExecutor(max_workers=workers, mp_context=get_context("spawn"),
-                               initializer=_exit_with_parent, initargs=(os.getpid(),))
+    if not jobs:
+        return
+    pool = workers_mod.WorkerPool(workers, _episode_runner, name="leader-eval")
     try:
         # A few jobs in flight per worker, not all of them: a kill loses little
         # queued work, and results land in the log in roughly run order.
-        queue = list(reversed(jobs))
-        pending = {}
-        while queue or pending:
-            while queue and len(pending) < 2 * workers:
-                job = queue.pop()
-                pending[pool.submit(run_job, job)] = job
-            ready, _ = wait(pending, return_when=FIRST_COMPLETED)
-            for fut in ready:
-                job = pending.pop(fut)
-                exc = fut.exception()
-                finished(job, None if exc else fut.result(), exc)
+        queue = list(reversed(range(len(jobs))))
+        while queue or any(pool.pending):
+            for i in range(pool.num_workers):
+                while queue and pool.pending[i] < 2:
+                    k = queue.pop()
+                    pool.submit(i, jobs[k], tag=k)
+            for answer in pool.answers():
+                if isinstance(answer.result, workers_mod.Failed):
+                    finished(jobs[answer.tag], None, answer.result.error)
+                else:
+                    finished(jobs[answer.tag], answer.result, None)
     finally:
-        pool.shutdown(wait=True, cancel_futures=True)
+        pool.close()
 
 
 def _run_ray(jobs: list[Job], address: str, workers: int, finished) -> None:
+    if not jobs:
+        return
     import ray
 
-    _single_threaded_children()
+    workers_mod.single_threaded_children()
     if address == "local":
         ray.init(address="local", num_cpus=max(workers, 1), include_dashboard=False, log_to_driver=False,
                  ignore_reinit_error=True)

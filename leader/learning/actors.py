@@ -18,9 +18,10 @@ an idle actor, ``poll`` for finished requests, ``close``):
 
 - :class:`InProcessActors`: the actors run in this process, one after another,
   when polled; deterministic (tests, debugging, exact resume).
-- :class:`ProcessActors`: one local process per actor (multiprocessing,
-  ``spawn`` context; each process loads the numba kernels from their on-disk
-  cache once and keeps its compiled planner across episodes).
+- :class:`ProcessActors`: one local process per actor (a
+  :class:`leader.workers.WorkerPool`; each process loads the numba kernels
+  from their on-disk cache once and keeps its compiled planner across
+  episodes).
 - :class:`RayActors`: the same actor class as Ray actors on a Ray cluster
   (``ray.init(address=...)``) or on a local one already started.
 
@@ -32,13 +33,12 @@ checkpoints only there, which makes a resumed run repeat an uninterrupted one.
 from __future__ import annotations
 
 import dataclasses
-import queue
-import traceback
 from dataclasses import dataclass, field
 
 import numpy as np
 import torch
 
+from leader import workers as workers_mod
 from leader.learning.encoding import encode_belief, encode_obs, intention_mask
 from leader.learning.networks import Critic, Generator, NetConfig
 from leader.learning.replay import FIELDS
@@ -155,6 +155,10 @@ class PlannerActor:
                                   version=self.version)
         self.episodes_started += 1
 
+    def __call__(self, request: dict) -> ActorResult:
+        """One request as a worker process serves it: ``run(**request)``."""
+        return self.run(**request)
+
     @torch.no_grad()
     def run(self, num_steps: int, warmup: bool, weights: dict | None = None, version: int | None = None
             ) -> ActorResult:
@@ -222,66 +226,28 @@ class InProcessActors:
         self._pending = []
 
 
-def _process_main(spec: ActorSpec, actor_id: int, episodes_done: int, inbox, outbox) -> None:
-    try:
-        actor = PlannerActor(spec, actor_id, episodes_done)
-        while True:
-            request = inbox.get()
-            if request is None:
-                break
-            outbox.put(actor.run(**request))
-    except KeyboardInterrupt:
-        pass
-    except Exception:
-        outbox.put(("error", actor_id, traceback.format_exc()))
-
-
 class ProcessActors:
-    """One local process per actor (multiprocessing context ``spawn`` by default)."""
+    """One local process per actor (a :class:`leader.workers.WorkerPool` of :class:`PlannerActor`)."""
 
-    def __init__(self, spec: ActorSpec, num_actors: int, episodes_done: list[int], context: str = "spawn"):
-        import multiprocessing as mp
-
-        ctx = mp.get_context(context)
-        self.outbox = ctx.Queue()
-        self.inboxes = [ctx.Queue() for _ in range(num_actors)]
-        self.procs = [ctx.Process(target=_process_main, args=(spec, i, episodes_done[i], self.inboxes[i],
-                                                                self.outbox),
-                                  name=f"leader-actor-{i}", daemon=True) for i in range(num_actors)]
-        for p in self.procs:
-            p.start()
+    def __init__(self, spec: ActorSpec, num_actors: int, episodes_done: list[int]):
+        self.pool = workers_mod.WorkerPool(num_actors, PlannerActor,
+                                           lambda i: (spec, i, episodes_done[i]), name="leader-actor")
 
     def submit(self, actor: int, **request) -> None:
-        self.inboxes[actor].put(request)
-
-    def _check(self, item):
-        if isinstance(item, tuple) and item and item[0] == "error":
-            raise ActorError(f"actor {item[1]} failed:\n{item[2]}")
-        return item
+        self.pool.submit(actor, request)
 
     def poll(self, timeout: float | None = None) -> list[ActorResult]:
-        out = []
         try:
-            out.append(self._check(self.outbox.get(timeout=timeout)))
-        except queue.Empty:
-            dead = [p.name for p in self.procs if not p.is_alive()]
-            if dead:
-                raise ActorError(f"actor processes died: {', '.join(dead)}") from None
-            return out
-        while True:
-            try:
-                out.append(self._check(self.outbox.get_nowait()))
-            except queue.Empty:
-                return out
+            answers = self.pool.answers(timeout)
+        except workers_mod.WorkerError as exc:
+            raise ActorError(str(exc).replace("worker processes", "actor processes")) from None
+        for a in answers:
+            if isinstance(a.result, workers_mod.Failed):
+                raise ActorError(f"actor {a.worker} failed:\n{a.result.traceback}")
+        return [a.result for a in answers]
 
     def close(self) -> None:
-        for q in self.inboxes:
-            q.put(None)
-        for p in self.procs:
-            p.join(timeout=10)
-            if p.is_alive():
-                p.kill()
-                p.join()
+        self.pool.close()
 
 
 class RayActors:
