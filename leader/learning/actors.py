@@ -75,7 +75,8 @@ class ActorResult:
         steps: decisions taken.
         episodes: metrics of the episodes finished in this request (dicts).
         at_boundary: True if the request ended at an episode's end.
-        version: the weight version the request planned with.
+        version: the weight version the request planned with (the trainer logs how many
+            versions it was behind the learner's: ``actor_lag``).
         plan_seconds: wall time spent stepping [s].
     """
 

@@ -21,7 +21,7 @@ Run folder (``--out``)::
 
     last.pt            full checkpoint: networks, optimisers, replay, counters, RNG states
     curves.csv         one row per finished episode: the paper's learning curves
-    log.jsonl          one line per log interval: counters, losses, steps per second
+    log.jsonl          one line per log interval: counters, losses, steps per second, actor lag
     config.json        the TrainConfig of the run
     tb/                TensorBoard: charts/* (curves, SPS) and losses/*
 
@@ -33,7 +33,6 @@ from __future__ import annotations
 import csv
 import json
 import math
-import sys
 import time
 from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
@@ -220,7 +219,8 @@ class TrainLog:
         for k in ("critic_loss", "generator_loss"):
             if row.get(k) is not None:
                 self.writer.add_scalar(f"losses/{k}", row[k], step)
-        for k in ("sps", "updates_per_second", "recent_reward", "recent_collision_rate", "recent_mean_speed"):
+        for k in ("sps", "updates_per_second", "recent_reward", "recent_collision_rate", "recent_mean_speed",
+                  "actor_lag"):
             if row.get(k) is not None:
                 self.writer.add_scalar(f"charts/{k}", row[k], step)
 
@@ -254,169 +254,220 @@ def train(config: TrainConfig, print_fn=print) -> dict:
         path = export_checkpoint(config.out, config.export)
         print_fn(f"exported {Path(config.out) / CHECKPOINT} -> {path} ({path.stat().st_size / 1e6:.2f} MB)")
         return {}
-    out = Path(config.out)
-    out.mkdir(parents=True, exist_ok=True)
-    torch.set_num_threads(1)
+    return Trainer(config, print_fn).run()
 
-    # Seeding: one root for the networks (Learner), the replay sampling, and the episodes (actors).
-    net = config.net()
-    learner = Learner(net, config.learner(), seed=config.seed)
-    replay = ReplayBuffer(config.buffer_size, net.b_dim, net.z_dim, net.num_slots, net.num_intentions, net.hidden)
-    replay_rng = np.random.default_rng(np.random.SeedSequence([config.seed, 7]))
-    counters = dict(env_steps=0, episodes=0, updates=0, version=0, train_seconds=0.0,
-                    actor_episodes=[0] * config.actors)
 
-    if config.resume:
-        path = out / CHECKPOINT
+class Trainer:
+    """One training run: actors collect, the learner updates, the run folder records.
+
+    :meth:`run` repeats four steps until the budget is spent: :meth:`submit`
+    requests to idle actors, :meth:`poll` their results into the replay
+    buffer, :meth:`learn` from it, then :meth:`log` and :meth:`checkpoint`
+    when they are due. The in-process backend is deterministic: it checkpoints
+    only at episode boundaries and finishes its episodes before it stops, so
+    that a resumed run repeats an uninterrupted one.
+    """
+
+    def __init__(self, config: TrainConfig, print_fn=print):
+        self.config = config
+        self.print_fn = print_fn
+        self.out = Path(config.out)
+        self.out.mkdir(parents=True, exist_ok=True)
+        torch.set_num_threads(1)
+
+        # Seeding: one root for the networks (Learner), the replay sampling, and the episodes (actors).
+        net = config.net()
+        self.learner = Learner(net, config.learner(), seed=config.seed)
+        self.replay = ReplayBuffer(config.buffer_size, net.b_dim, net.z_dim, net.num_slots, net.num_intentions,
+                                   net.hidden)
+        self.replay_rng = np.random.default_rng(np.random.SeedSequence([config.seed, 7]))
+        self.counters = dict(env_steps=0, episodes=0, updates=0, version=0, train_seconds=0.0,
+                             actor_episodes=[0] * config.actors)
+        saved_actor_weights = self._restore() if config.resume else None
+        (self.out / "config.json").write_text(json.dumps(asdict(config), indent=1, sort_keys=True))
+
+        self.log_files = TrainLog(self.out, self.counters["episodes"], self.counters["env_steps"], config.resume)
+        spec = actors_mod.ActorSpec(maps=config.map_names, split=config.split, trials=config.trials,
+                                    max_episode_steps=config.max_episode_steps, net=net, seed=config.seed)
+        self.deterministic = config.actor_backend == "inprocess"
+        self.backend = actors_mod.make_actors(config.actor_backend, spec, config.actors,
+                                              self.counters["actor_episodes"], config.ray_address)
+
+        self.start = time.perf_counter()
+        self.train_seconds0 = self.counters["train_seconds"]
+        self.deadline = self.start + config.hours * 3600.0
+        self.last_checkpoint = self.last_log = self.start
+        self.last_checkpoint_steps = self.counters["env_steps"]
+        self.log_steps, self.log_updates = self.counters["env_steps"], self.counters["updates"]
+        self.recent: list[dict] = []
+        self.losses: dict[str, list[float]] = {"critic_loss": [], "generator_loss": []}
+        self.lags: list[int] = []
+        """Per result since the last log line: weight versions the actor was behind the learner."""
+        # The weights the actors plan with (up to weights_every updates behind the learner's).
+        self.current = saved_actor_weights or self._weights()
+        self.sent_version = [-1] * config.actors
+        self.in_flight = [0] * config.actors
+        self.at_boundary = [True] * config.actors
+        self.max_in_flight = 1 if self.deterministic else 2
+
+    def _restore(self) -> dict[str, np.ndarray] | None:
+        """Load the run's checkpoint; the actors' weights saved with it, if any."""
+        path = self.out / CHECKPOINT
         tensors, meta = load_checkpoint(path)
-        learner.load(tensors, meta, str(path))
+        self.learner.load(tensors, meta, str(path))
         try:
-            replay.load_state_dict({k: v.numpy() if hasattr(v, "numpy") else v for k, v in tensors.items()
-                                    if k.startswith("replay.")} | {k: meta["replay"][k] for k in meta["replay"]})
+            self.replay.load_state_dict({k: v.numpy() if hasattr(v, "numpy") else v for k, v in tensors.items()
+                                         if k.startswith("replay.")} | {k: meta["replay"][k] for k in meta["replay"]})
         except (KeyError, ValueError) as exc:
             raise CheckpointError(path, f"replay buffer does not fit: {exc}") from None
-        replay_rng.bit_generator.state = meta["replay_rng"]
+        self.replay_rng.bit_generator.state = meta["replay_rng"]
+        counters = self.counters
         counters.update(meta["counters"])
         done = list(counters["actor_episodes"])
         # A resumed run may have more or fewer actors; new ones start at episode 0 of their own stream.
-        counters["actor_episodes"] = (done + [0] * config.actors)[: max(config.actors, len(done))]
-    (out / "config.json").write_text(json.dumps(asdict(config), indent=1, sort_keys=True))
+        counters["actor_episodes"] = (done + [0] * self.config.actors)[: max(self.config.actors, len(done))]
+        prefix = "actor_weights."
+        return {k[len(prefix):]: v.numpy() for k, v in tensors.items() if k.startswith(prefix)} or None
 
-    log = TrainLog(out, counters["episodes"], counters["env_steps"], config.resume)
-    spec = actors_mod.ActorSpec(maps=config.map_names, split=config.split, trials=config.trials,
-                                max_episode_steps=config.max_episode_steps, net=net, seed=config.seed)
-    backend_name = config.actor_backend
-    deterministic = backend_name == "inprocess"
-    backend = actors_mod.make_actors(backend_name, spec, config.actors, counters["actor_episodes"],
-                                     config.ray_address)
+    def run(self) -> dict:
+        """Train until the time or step budget is spent; the final counters."""
+        try:
+            while True:
+                self.submit()
+                if not any(self.in_flight):
+                    break
+                self.poll()
+                self.learn()
+                now = time.perf_counter()
+                if now - self.last_log >= self.config.log_seconds:
+                    self.log()
+                if self._checkpoint_due(now) and self._at_boundary():
+                    self.checkpoint()
+                    self.last_checkpoint, self.last_checkpoint_steps = now, self.counters["env_steps"]
+            self.log()
+            if self._at_boundary():
+                self.checkpoint()
+        finally:
+            self.backend.close()
+            self.log_files.close()
+        return dict(self.counters)
 
-    def weights() -> dict[str, np.ndarray]:
+    def _stopping(self) -> bool:
+        total = self.config.total_steps
+        return time.perf_counter() >= self.deadline or (0 < total <= self.counters["env_steps"])
+
+    def _at_boundary(self) -> bool:
+        """Whether a checkpoint may be taken now (the in-process backend: every actor between episodes)."""
+        return not self.deterministic or all(self.at_boundary)
+
+    def _checkpoint_due(self, now: float) -> bool:
+        config = self.config
+        steps = self.counters["env_steps"] - self.last_checkpoint_steps
+        return (now - self.last_checkpoint >= config.checkpoint_minutes * 60.0
+                or bool(config.checkpoint_steps and steps >= config.checkpoint_steps))
+
+    def submit(self) -> None:
+        """Keep every actor's requests in flight; once stopping, only finish the in-process episodes."""
+        stopping = self._stopping()
+        for i in range(self.config.actors):
+            if not stopping or (self.deterministic and not self.at_boundary[i] and not self.in_flight[i]):
+                while self.in_flight[i] < self.max_in_flight:
+                    self._submit_one(i)
+
+    def _submit_one(self, i: int) -> None:
+        version = self.counters["version"]
+        fresh = self.sent_version[i] != version
+        self.backend.submit(i, num_steps=self.config.chunk_steps,
+                            warmup=self.counters["env_steps"] < self.config.warmup_steps,
+                            weights=self.current if fresh else None, version=version if fresh else None)
+        self.sent_version[i] = version
+        self.in_flight[i] += 1
+
+    def poll(self) -> None:
+        """Finished requests: their samples into the replay buffer, their episodes into the curves."""
+        counters = self.counters
+        for res in self.backend.poll(timeout=1.0):
+            self.in_flight[res.actor] -= 1
+            self.at_boundary[res.actor] = res.at_boundary
+            self.lags.append(counters["version"] - res.version)
+            if res.steps:
+                self.replay.add_batch(res.samples)
+            counters["env_steps"] += res.steps
+            for ep in res.episodes:
+                counters["episodes"] += 1
+                counters["actor_episodes"][res.actor] = ep["actor_episode"] + 1
+                row = dict(ep, episode=counters["episodes"], env_steps=counters["env_steps"],
+                           updates=counters["updates"],
+                           wall_s=self.train_seconds0 + time.perf_counter() - self.start)
+                self.log_files.episode(row)
+                self.recent.append(row)
+        del self.recent[:-100]
+
+    def learn(self) -> None:
+        """Learner updates up to updates_per_step per decision collected; in parallel runs at most half a
+        second at a time, so that the actors are kept busy."""
+        config, counters = self.config, self.counters
+        t_budget = time.perf_counter() + (math.inf if self.deterministic else 0.5)
+        target = int(config.updates_per_step * counters["env_steps"])
+        while (counters["updates"] < target and len(self.replay) >= min(config.batch, config.buffer_size)
+               and time.perf_counter() < t_budget):
+            result = self.learner.update(self.replay.sample(config.batch, self.replay_rng),
+                                         train_generator=counters["env_steps"] >= config.warmup_steps)
+            counters["updates"] = self.learner.updates
+            for k, v in result.items():
+                self.losses[k].append(v)
+            if counters["updates"] % config.weights_every == 0:
+                counters["version"] += 1
+                self.current = self._weights()
+        counters["train_seconds"] = self.train_seconds0 + time.perf_counter() - self.start
+
+    def _weights(self) -> dict[str, np.ndarray]:
+        learner = self.learner
         return {f"{name}.{k}": v.detach().cpu().numpy().copy()
                 for name, module in (("generator", learner.generator), ("critic", learner.critic))
                 for k, v in module.state_dict().items()}
 
-    def checkpoint() -> None:
-        tensors = learner.tensors()
-        rs = replay.state_dict()
-        tensors.update({k: v for k, v in rs.items() if isinstance(v, np.ndarray)})
-        # The weights the actors plan with now (up to weights_every updates behind the learner's).
-        tensors.update({f"actor_weights.{k}": v for k, v in current.items()})
-        meta = learner.meta()
-        meta.update(counters=counters, config=asdict(config), replay_rng=replay_rng.bit_generator.state,
-                    replay={k: v for k, v in rs.items() if not isinstance(v, np.ndarray)})
-        save_checkpoint(out / CHECKPOINT, tensors, meta)
-
-    start = time.perf_counter()
-    train_seconds0 = counters["train_seconds"]
-    deadline = start + config.hours * 3600.0
-    last_ckpt = last_log = start
-    last_ckpt_steps = counters["env_steps"]
-    log_steps, log_updates = counters["env_steps"], counters["updates"]
-    recent: list[dict] = []
-    losses = {"critic_loss": [], "generator_loss": []}
-    current = weights()
-    if config.resume and any(k.startswith("actor_weights.") for k in tensors):
-        current = {k[len("actor_weights."):]: v.numpy() for k, v in tensors.items() if k.startswith("actor_weights.")}
-    sent_version = [-1] * config.actors
-    idle = list(range(config.actors))
-    in_flight = [0] * config.actors
-    at_boundary = [True] * config.actors
-    max_in_flight = 1 if deterministic else 2
-
-    def stop() -> bool:
-        return time.perf_counter() >= deadline or (0 < config.total_steps <= counters["env_steps"])
-
-    def submit(i: int) -> None:
-        fresh = sent_version[i] != counters["version"]
-        backend.submit(i, num_steps=config.chunk_steps, warmup=counters["env_steps"] < config.warmup_steps,
-                       weights=current if fresh else None, version=counters["version"] if fresh else None)
-        sent_version[i] = counters["version"]
-        in_flight[i] += 1
-
-    def progress_line() -> None:
-        nonlocal last_log, log_steps, log_updates
+    def log(self) -> None:
+        """A log.jsonl row and TensorBoard scalars since the last one, and a progress line unless quiet."""
+        counters, config = self.counters, self.config
         now = time.perf_counter()
-        dt = max(now - last_log, 1e-9)
+        dt = max(now - self.last_log, 1e-9)
+        recent = self.recent[-20:]
         row = dict(env_steps=counters["env_steps"], episodes=counters["episodes"], updates=counters["updates"],
-                   wall_s=round(counters["train_seconds"], 1), buffer=len(replay),
+                   wall_s=round(counters["train_seconds"], 1), buffer=len(self.replay),
                    phase="warmup" if counters["env_steps"] < config.warmup_steps else "learned",
-                   sps=(counters["env_steps"] - log_steps) / dt,
-                   updates_per_second=(counters["updates"] - log_updates) / dt,
-                   critic_loss=_mean(losses["critic_loss"]), generator_loss=_mean(losses["generator_loss"]),
-                   recent_reward=_mean([r["reward"] for r in recent[-20:]]),
-                   recent_collision_rate=_mean([r["collisions_per_1000_steps"] for r in recent[-20:]]),
-                   recent_mean_speed=_mean([r["mean_speed"] for r in recent[-20:]]))
-        log.interval(row)
+                   sps=(counters["env_steps"] - self.log_steps) / dt,
+                   updates_per_second=(counters["updates"] - self.log_updates) / dt,
+                   critic_loss=_mean(self.losses["critic_loss"]), generator_loss=_mean(self.losses["generator_loss"]),
+                   recent_reward=_mean([r["reward"] for r in recent]),
+                   recent_collision_rate=_mean([r["collisions_per_1000_steps"] for r in recent]),
+                   recent_mean_speed=_mean([r["mean_speed"] for r in recent]),
+                   actor_lag=_mean(self.lags))
+        self.log_files.interval(row)
         if not config.quiet:
             def fmt(v, p=".3g"):
                 return "-" if v is None else format(v, p)
-            print_fn(f"[{row['wall_s'] / 60:6.1f} min] steps {row['env_steps']:>7} eps {row['episodes']:>5} "
-                     f"upd {row['updates']:>7} buf {row['buffer']:>6} {row['phase']:<7} "
-                     f"Lc {fmt(row['critic_loss'])} Lg {fmt(row['generator_loss'])} "
-                     f"R {fmt(row['recent_reward'])} col/1k {fmt(row['recent_collision_rate'])} "
-                     f"v {fmt(row['recent_mean_speed'])} sps {row['sps']:.1f} ups {row['updates_per_second']:.1f}")
-        losses["critic_loss"].clear()
-        losses["generator_loss"].clear()
-        last_log, log_steps, log_updates = now, counters["env_steps"], counters["updates"]
+            self.print_fn(f"[{row['wall_s'] / 60:6.1f} min] steps {row['env_steps']:>7} eps {row['episodes']:>5} "
+                          f"upd {row['updates']:>7} buf {row['buffer']:>6} {row['phase']:<7} "
+                          f"Lc {fmt(row['critic_loss'])} Lg {fmt(row['generator_loss'])} "
+                          f"R {fmt(row['recent_reward'])} col/1k {fmt(row['recent_collision_rate'])} "
+                          f"v {fmt(row['recent_mean_speed'])} sps {row['sps']:.1f} "
+                          f"ups {row['updates_per_second']:.1f}")
+        for values in (*self.losses.values(), self.lags):
+            values.clear()
+        self.last_log, self.log_steps, self.log_updates = now, counters["env_steps"], counters["updates"]
 
-    try:
-        while True:
-            stopping = stop()
-            for i in range(config.actors):
-                # The in-process backend finishes its episodes before it stops, so that its last
-                # checkpoint is at an episode boundary (where a resumed run repeats an uninterrupted one).
-                if not stopping or (deterministic and not at_boundary[i] and not in_flight[i]):
-                    while in_flight[i] < max_in_flight:
-                        submit(i)
-            if not any(in_flight):
-                break
-            for res in backend.poll(timeout=1.0):
-                in_flight[res.actor] -= 1
-                at_boundary[res.actor] = res.at_boundary
-                if res.steps:
-                    replay.add_batch(res.samples)
-                counters["env_steps"] += res.steps
-                for ep in res.episodes:
-                    counters["episodes"] += 1
-                    counters["actor_episodes"][res.actor] = ep["actor_episode"] + 1
-                    row = dict(ep, episode=counters["episodes"], env_steps=counters["env_steps"],
-                               updates=counters["updates"],
-                               wall_s=train_seconds0 + time.perf_counter() - start)
-                    log.episode(row)
-                    recent.append(row)
-            del recent[:-100]
-
-            # Learner: updates up to updates_per_step per decision collected; in parallel runs at most
-            # half a second at a time so that the actors are kept busy.
-            t_budget = time.perf_counter() + (math.inf if deterministic else 0.5)
-            target = int(config.updates_per_step * counters["env_steps"])
-            while (counters["updates"] < target and len(replay) >= min(config.batch, config.buffer_size)
-                   and time.perf_counter() < t_budget):
-                result = learner.update(replay.sample(config.batch, replay_rng),
-                                        train_generator=counters["env_steps"] >= config.warmup_steps)
-                counters["updates"] = learner.updates
-                for k, v in result.items():
-                    losses[k].append(v)
-                if counters["updates"] % config.weights_every == 0:
-                    counters["version"] += 1
-                    current = weights()
-            counters["train_seconds"] = train_seconds0 + time.perf_counter() - start
-
-            now = time.perf_counter()
-            if now - last_log >= config.log_seconds:
-                progress_line()
-            due = (now - last_ckpt >= config.checkpoint_minutes * 60.0
-                   or (config.checkpoint_steps and counters["env_steps"] - last_ckpt_steps >= config.checkpoint_steps))
-            if due and (not deterministic or all(at_boundary)):
-                checkpoint()
-                last_ckpt, last_ckpt_steps = now, counters["env_steps"]
-        progress_line()
-        if not deterministic or all(at_boundary):
-            checkpoint()
-    finally:
-        backend.close()
-        log.close()
-    return dict(counters)
+    def checkpoint(self) -> None:
+        """Write last.pt: networks, optimisers, replay, counters, RNG states and the actors' weights."""
+        tensors = self.learner.tensors()
+        rs = self.replay.state_dict()
+        tensors.update({k: v for k, v in rs.items() if isinstance(v, np.ndarray)})
+        tensors.update({f"actor_weights.{k}": v for k, v in self.current.items()})
+        meta = self.learner.meta()
+        meta.update(counters=self.counters, config=asdict(self.config),
+                    replay_rng=self.replay_rng.bit_generator.state,
+                    replay={k: v for k, v in rs.items() if not isinstance(v, np.ndarray)})
+        save_checkpoint(self.out / CHECKPOINT, tensors, meta)
 
 
 def config_to_args(parser, defaults: type = TrainConfig) -> None:
@@ -433,15 +484,3 @@ def config_to_args(parser, defaults: type = TrainConfig) -> None:
         kind = {"int": int, "float": float}.get(str(f.type), str)
         parser.add_argument(flag, type=kind, default=argparse.SUPPRESS, help=help_text,
                             metavar=f.name.upper())
-
-
-def main(argv: list[str] | None = None) -> int:
-    import argparse
-
-    parser = argparse.ArgumentParser(prog="leader train", description=__doc__.splitlines()[0])
-    config_to_args(parser)
-    given = vars(parser.parse_args(argv))
-    config = resolve_config(given)
-    train(config, print_fn=lambda s: print(s, file=sys.stderr, flush=True))
-    return 0
-
