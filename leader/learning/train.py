@@ -468,19 +468,3 @@ class Trainer:
                     replay_rng=self.replay_rng.bit_generator.state,
                     replay={k: v for k, v in rs.items() if not isinstance(v, np.ndarray)})
         save_checkpoint(self.out / CHECKPOINT, tensors, meta)
-
-
-def config_to_args(parser, defaults: type = TrainConfig) -> None:
-    """Add one option per TrainConfig field to an argparse parser (defaults suppressed, so that
-    only what was typed overrides a resumed run's settings)."""
-    import argparse
-
-    for f in fields(defaults):
-        flag = "--" + f.name.replace("_", "-")
-        help_text = f"{f.metadata['help']} (default: {f.default})"
-        if f.type in (bool, "bool"):
-            parser.add_argument(flag, action="store_true", default=argparse.SUPPRESS, help=help_text)
-            continue
-        kind = {"int": int, "float": float}.get(str(f.type), str)
-        parser.add_argument(flag, type=kind, default=argparse.SUPPRESS, help=help_text,
-                            metavar=f.name.upper())

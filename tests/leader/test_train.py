@@ -95,8 +95,10 @@ def test_smoke_run_end_to_end(tmp_path):
 def test_config_options_and_resume_rules(tmp_path):
     import argparse
 
+    from leader_cli import flags
+
     parser = argparse.ArgumentParser()
-    train_mod.config_to_args(parser)
+    flags.add_fields(parser, train_mod.TrainConfig, suppress=True)
     given = vars(parser.parse_args(["--hours", "0.25", "--trials", "7", "--maps", "straight", "--quiet"]))
     assert given == {"hours": 0.25, "trials": 7, "maps": "straight", "quiet": True}
     config = train_mod.resolve_config(given)
