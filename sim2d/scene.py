@@ -185,16 +185,43 @@ def load_scene(path: str | os.PathLike) -> Scene:
                  routes=tuple(routes), crowd=MappingProxyType(dict(crowd)))
 
 
+# Where the project's scenes live: a wheel carries ``maps/`` as the data folder
+# ``sim2d/maps`` (pyproject.toml says why); a checkout has it at the top, beside
+# the packages. The installed folder is looked for first, so that an installed
+# copy never reads some other distribution's top-level ``maps``.
+_INSTALLED_MAPS = Path(__file__).resolve().parent / "maps"
+_CHECKOUT_MAPS = Path(__file__).resolve().parent.parent / "maps"
+
+
 def scene_dir() -> Path:
-    """The project's own ``maps/`` folder (beside the packages in a checkout)."""
-    return Path(__file__).resolve().parent.parent / "maps"
+    """The project's own ``maps/`` folder: inside the installed package, or at the top of a checkout."""
+    return _INSTALLED_MAPS if _INSTALLED_MAPS.is_dir() else _CHECKOUT_MAPS
+
+
+def project_scene_names() -> list[str]:
+    """Names of the project's own scenes (``maps/NAME.toml``), sorted."""
+    return sorted(p.stem for p in scene_dir().glob("*.toml"))
 
 
 def project_scene(name: str) -> Scene:
     """One of the project's own scenes by name (``magic``, ``meskel``, ``highway``, ...)."""
     path = scene_dir() / f"{name}.toml"
     if not path.is_file():
-        known = sorted(p.stem for p in scene_dir().glob("*.toml"))
-        raise MapError(path, f"no scene named {name!r}; known: {', '.join(known) or 'none'}")
+        raise MapError(path, f"no scene named {name!r}; known: {', '.join(project_scene_names()) or 'none'}")
     return load_scene(path)
 
+
+def resolve_scene(name_or_path: str | os.PathLike) -> Scene:
+    """A scene from a command line or a config: a scene file path, or a project scene's name.
+
+    A value ending in ``.toml``, or naming an existing file, is read as a scene
+    file; anything else is the name of one of the project's scenes.
+
+    Raises:
+        MapError: a file that is missing or malformed, or an unknown name (the
+            error lists the known names).
+    """
+    text = os.fspath(name_or_path)
+    if text.endswith(".toml") or Path(text).is_file():
+        return load_scene(text)
+    return project_scene(text)

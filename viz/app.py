@@ -25,10 +25,11 @@ import numpy as np
 import viser
 import viser.uplot
 
+from sim2d.scene import project_scene_names, resolve_scene
 from viz import palette, panel
 from viz.frame import Frame, load_replay
 from viz.scene import SceneView
-from viz.session import PLANNERS, LiveSession, ReplaySession, SessionConfig, load_scene, project_maps
+from viz.session import PLANNERS, LiveSession, ReplaySession, SessionConfig
 
 AUTO = "auto (nearest)"
 NEAREST_CHOICES = 8
@@ -100,7 +101,7 @@ class VizApp:
         self._setting = False
         self._last_ego = None
         self.notice_text = ""
-        self.view = SceneView(server, load_scene(map_name).lane_graph(), on_agent_click=self._agent_clicked)
+        self.view = SceneView(server, resolve_scene(map_name).lane_graph(), on_agent_click=self._agent_clicked)
         self._build_gui()
         server.on_client_connect(self._client_connected)
         session.on_frame = self._on_frame
@@ -167,7 +168,7 @@ class VizApp:
         else:
             c = self.session.config
             with gui.add_folder("Episode"):
-                maps = project_maps()
+                maps = project_scene_names()
                 if c.map not in maps:
                     maps = [c.map] + maps
                 self.map_menu = gui.add_dropdown("map", maps, initial_value=c.map)
@@ -204,7 +205,7 @@ class VizApp:
                                              scales=x_scale, aspect=2.2)
 
     def _route_names(self, map_name: str) -> tuple[str, ...]:
-        return tuple(r.name for r in load_scene(map_name).routes)
+        return tuple(r.name for r in resolve_scene(map_name).routes)
 
     # ------------------------------------------------------------------ drawing
     def show_notice(self, text: str) -> None:

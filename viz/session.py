@@ -68,22 +68,6 @@ class SessionConfig:
             raise ValueError("max_steps must be at least 1")
 
 
-def load_scene(name: str):
-    """A project scene by name, or a scene file by path."""
-    from pathlib import Path
-
-    from sim2d.scene import load_scene as load_file, project_scene
-
-    return load_file(name) if name.endswith(".toml") or Path(name).is_file() else project_scene(name)
-
-
-def project_maps() -> list[str]:
-    """Names of the project's own scenes."""
-    from sim2d.scene import scene_dir
-
-    return sorted(p.stem for p in scene_dir().glob("*.toml"))
-
-
 def build_attention(planner: str, seed: int, checkpoint=None):
     """The attention of a GUI planner name, falling back to DESPOT-TTC where LEADER cannot load.
 
@@ -109,8 +93,9 @@ def make_episode(config: SessionConfig):
         (episode, the planner actually used, notice).
     """
     from leader.driving.loop import DriveConfig, Episode
+    from sim2d.scene import resolve_scene
 
-    scene = load_scene(config.map)
+    scene = resolve_scene(config.map)
     route = scene.route(config.route)
     drive = dataclasses.replace(DriveConfig(), max_steps=config.max_steps)
     drive = drive.with_time(config.time_per_move) if config.time_per_move is not None else drive.with_trials(

@@ -25,23 +25,16 @@ def register(subparsers) -> None:
     p.set_defaults(func=run)
 
 
-def load_scene_arg(name: str):
-    from pathlib import Path
-
-    from sim2d.scene import load_scene, project_scene
-
-    return load_scene(name) if name.endswith(".toml") or Path(name).is_file() else project_scene(name)
-
-
 def run(args) -> int:
     import dataclasses
 
     from tqdm import tqdm
 
     from leader.driving.loop import DriveConfig, Episode, make_attention
+    from sim2d.scene import resolve_scene
 
     try:
-        scene = load_scene_arg(args.map)
+        scene = resolve_scene(args.map)
         key = int(args.route) if args.route.isdigit() else args.route
         route = scene.route(key, args.split if isinstance(key, int) else None)
     except MapError as exc:

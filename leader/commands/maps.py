@@ -22,7 +22,7 @@ def register(subparsers) -> None:
     imp.set_defaults(func=_import)
 
     info = sub.add_parser("info", help="load a network or scene and print a summary")
-    info.add_argument("path", type=Path, help="a .net.xml file, or a scene .toml")
+    info.add_argument("path", type=Path, help="a .net.xml file, a scene .toml, or a project scene's name (magic)")
     info.add_argument("--json", action="store_true", help="print one JSON object only")
     info.set_defaults(func=_info)
 
@@ -47,10 +47,10 @@ def _info(args) -> int:
     from sim2d.lane_graph import load_lane_graph
 
     try:
-        if args.path.suffix == ".toml":
-            from sim2d.scene import load_scene
+        if args.path.suffix == ".toml" or not args.path.is_file():
+            from sim2d.scene import resolve_scene
 
-            scene = load_scene(args.path)
+            scene = resolve_scene(args.path)
             graph = scene.lane_graph()
             summary = dict(scene=scene.name, **graph.summary(),
                            routes=len(scene.routes),

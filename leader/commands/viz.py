@@ -32,14 +32,15 @@ def register(subparsers) -> None:
 
 def run(args) -> int:
     from sim2d.errors import MapError
+    from sim2d.scene import resolve_scene
     from viz.app import VizApp, serve_forever
-    from viz.session import SessionConfig, load_scene
+    from viz.session import SessionConfig
 
     try:
         if args.replay:
             app = VizApp.replay(args.replay, host=args.host, port=args.port)
         else:
-            scene = load_scene(args.map)
+            scene = resolve_scene(args.map)
             route = scene.route(int(args.route) if args.route.isdigit() else args.route)
             time_per_move = args.time if args.time is not None else (None if args.trials else 0.3)
             config = SessionConfig(map=args.map, route=route.name, planner=args.planner, seed=args.seed,

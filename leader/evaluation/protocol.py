@@ -62,9 +62,9 @@ class SceneRef:
 @lru_cache(maxsize=None)
 def _load_scene(source: str):
     # One Scene per process and source, so its lane graph is read once.
-    from sim2d.scene import load_scene, project_scene
+    from sim2d.scene import resolve_scene
 
-    return load_scene(source) if source.endswith(".toml") else project_scene(source)
+    return resolve_scene(source)
 
 
 def project_scenes(names: Iterable[str] = PROJECT_MAPS) -> list[SceneRef]:

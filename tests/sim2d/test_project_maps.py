@@ -216,3 +216,26 @@ def test_make_maps_regenerates_the_same_bytes(tmp_path):
         for suffix in (".osm", ".net.xml", ".toml"):
             name = spec.name + suffix
             assert (tmp_path / name).read_bytes() == (scene_dir() / name).read_bytes(), name
+
+
+def test_resolve_scene_takes_a_name_or_a_path(tmp_path):
+    from sim2d.scene import project_scene_names, resolve_scene
+
+    assert project_scene_names() == sorted(MAIN_MAPS + SMALL_MAPS)
+    by_name = resolve_scene("straight")
+    assert by_name.name == "straight" and by_name.path == scene_dir() / "straight.toml"
+    by_path = resolve_scene(str(scene_dir() / "straight.toml"))
+    assert by_path.routes == by_name.routes
+    with pytest.raises(MapError, match=r"no scene named 'nowhere'; known: crossroads, highway, magic"):
+        resolve_scene("nowhere")
+    with pytest.raises(MapError, match="no such file"):
+        resolve_scene(tmp_path / "missing.toml")
+
+
+def test_maps_info_takes_a_project_scene_name(capsys):
+    from leader.cli import main
+
+    assert main(["maps", "info", "straight", "--json"]) == 0
+    assert '"scene": "straight"' in capsys.readouterr().out
+    assert main(["maps", "info", "nowhere"]) == 2
+    assert "known: crossroads" in capsys.readouterr().err
