@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import argparse
-import importlib
+import importlib.util
 import sys
 
 # Subcommand modules in leader/commands/, in the order ``leader --help`` lists them.
