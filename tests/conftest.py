@@ -14,6 +14,32 @@ SUMMIT_DIR = Path(os.environ.get("LEADER_SUMMIT_DIR", ROOT.parent / "shared" / "
 SUMMIT_MAPS = (("magic", True), ("meskel_square", False), ("highway", True))
 
 
+# The browser test skips where Debian's chromium is missing; the summary then says so
+# loudly (the short skip line alone reads like a pass). With LEADER_REQUIRE_BROWSER=1
+# (CI) it fails instead.
+BROWSER_TEST = "tests/viz/test_browser.py"
+REQUIRE_BROWSER = os.environ.get("LEADER_REQUIRE_BROWSER") == "1"
+
+
+def pytest_unconfigure(config):
+    # After pytest's own last line, so that the banner is what the terminal ends with.
+    reporter = config.pluginmanager.get_plugin("terminalreporter")
+    if reporter is None:
+        return
+    skipped = [r for r in reporter.stats.get("skipped", []) if r.nodeid.startswith(BROWSER_TEST)]
+    if not skipped:
+        return
+    longrepr = skipped[0].longrepr
+    reason = longrepr[2] if isinstance(longrepr, tuple) else str(longrepr)
+    reporter.write_sep("!", "THE BROWSER TEST DID NOT RUN", red=True, bold=True)
+    reporter.write_line(f"{len(skipped)} test(s) in {BROWSER_TEST} skipped: {reason.removeprefix('Skipped: ')}",
+                        red=True, bold=True)
+    reporter.write_line("The page was not tested. Install Debian's chromium and run the tests again:",
+                        red=True, bold=True)
+    reporter.write_line("    sudo apt-get install chromium        (as root: apt-get install chromium)", bold=True)
+    reporter.write_sep("!", red=True, bold=True)
+
+
 @pytest.fixture(scope="session")
 def summit_dir() -> Path:
     """The SUMMIT OpenStreetMap extracts, or a skip where they are absent."""

@@ -2,7 +2,9 @@
 
 Drives Debian's Chromium (``/usr/bin/chromium``, or ``chromium`` on the PATH)
 through Playwright's Python API; it never downloads a browser, and skips where
-Chromium is absent. WebGL runs on SwiftShader (software), so this is slow.
+Chromium is absent (the test summary then says so in a banner; with
+``LEADER_REQUIRE_BROWSER=1``, as in CI, it fails instead). WebGL runs on
+SwiftShader (software), so this is slow.
 
 Set ``LEADER_VIZ_SCREENSHOT=docs/screenshot.png`` to keep the screenshot of the
 live scene.
@@ -21,6 +23,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from conftest import REQUIRE_BROWSER
 from viz import palette
 from viz.app import VizApp
 from viz.session import SessionConfig
@@ -117,8 +120,14 @@ def wait_for_scene(page, timeout: float = 120.0) -> np.ndarray:
 @pytest.fixture(scope="module")
 def browser():
     if CHROMIUM is None:
-        pytest.skip("chromium not found (/usr/bin/chromium; Debian package chromium): no browser test")
-    sync_api = pytest.importorskip("playwright.sync_api", reason="playwright is not installed")
+        why = "chromium not found (/usr/bin/chromium; Debian package chromium): no browser test"
+        if REQUIRE_BROWSER:
+            pytest.fail(why)
+        pytest.skip(why)
+    if REQUIRE_BROWSER:
+        import playwright.sync_api as sync_api
+    else:
+        sync_api = pytest.importorskip("playwright.sync_api", reason="playwright is not installed")
     with sync_api.sync_playwright() as p:
         b = p.chromium.launch(executable_path=CHROMIUM, args=ARGS)
         yield b
