@@ -11,12 +11,20 @@ scene and the GUI are only touched under ``render_lock``; the session's state
 only under the session's own lock. Every callback catches its errors and shows
 them as a notice, so a bad GUI value never stops the simulation; viser keeps
 serving when a tab closes, and every tab sees the same simulation.
+
+The page has no login: whoever reaches the port may use it. ``view_only``
+builds it without the controls (no map, route, planner or seed choice, no
+play / pause / step / reset, no speed, no recording), for a shared network;
+the attention panel's highlight and "follow ego" stay, as they change only
+what is drawn.
 """
 
 from __future__ import annotations
 
 import functools
+import ipaddress
 import signal
+import socket
 import threading
 import time
 import traceback
@@ -33,6 +41,7 @@ from viz.session import PLANNERS, LiveSession, ReplaySession, SessionConfig
 
 AUTO = "auto (nearest)"
 NEAREST_CHOICES = 8
+VIEW_ONLY_REFUSED = "view only: this page's controls are off"
 
 
 def _guarded(method):
@@ -48,6 +57,62 @@ def _guarded(method):
         return None
 
     return wrapper
+
+
+def _control(method):
+    """A GUI callback that acts on the simulation or writes files: refused in a view-only app."""
+
+    @functools.wraps(method)
+    def wrapper(self, *args, **kwargs):
+        if self.view_only:
+            self.show_notice(VIEW_ONLY_REFUSED)
+            return None
+        return method(self, *args, **kwargs)
+
+    return wrapper
+
+
+def is_loopback(host: str) -> bool:
+    """Whether a server bound to ``host`` is reachable from this machine only.
+
+    ``localhost`` (and ``*.localhost``) and loopback addresses (127.0.0.0/8,
+    ::1) are; the wildcard (``0.0.0.0``, ``::``, empty) and any other address
+    are not. Another host name counts as loopback only where every address it
+    resolves to is one.
+    """
+    name = host.strip().strip("[]").rstrip(".").lower()
+    if name == "localhost" or name.endswith(".localhost"):
+        return True
+    if not name:
+        return False
+    try:
+        return _is_loopback_address(name)
+    except ValueError:
+        pass
+    try:
+        infos = socket.getaddrinfo(name, None)
+    except OSError:
+        return False
+    return bool(infos) and all(_is_loopback_address(info[4][0]) for info in infos)
+
+
+def _is_loopback_address(text: str) -> bool:
+    address = ipaddress.ip_address(text.split("%")[0])  # drop an IPv6 zone (fe80::1%eth0)
+    mapped = getattr(address, "ipv4_mapped", None)
+    return (mapped or address).is_loopback
+
+
+def network_warning(host: str, port: int, view_only: bool = False) -> str:
+    """The warning to print before serving on ``host``, or ``""`` for a loopback address."""
+    if is_loopback(host):
+        return ""
+    who = f"anyone who can reach port {port} of this machine"
+    if view_only:
+        return (f"WARNING: --host {host!r} is not a loopback address: {who} can watch this page "
+                "(view only: no controls). The page has no login.")
+    return (f"WARNING: --host {host!r} is not a loopback address: {who} can open this page, drive the "
+            "simulation and make this server write recordings. The page has no login. Use --view-only to "
+            "show the scene without the controls, or --host 127.0.0.1 for this machine only.")
 
 
 def auto_highlight(frame: Frame, previous: int | None = None, k: int = NEAREST_CHOICES) -> int | None:
@@ -87,10 +152,12 @@ class VizApp:
     Use :meth:`live` or :meth:`replay` to make one.
     """
 
-    def __init__(self, server: viser.ViserServer, session, map_name: str, *, is_replay: bool):
+    def __init__(self, server: viser.ViserServer, session, map_name: str, *, is_replay: bool,
+                 view_only: bool = False):
         self.server = server
         self.session = session
         self.is_replay = is_replay
+        self.view_only = view_only
         self.render_lock = threading.RLock()
         self.map_name = map_name
         self.highlight_choice: int | None = None  # None: automatic
@@ -109,25 +176,28 @@ class VizApp:
     # ------------------------------------------------------------------ construction
     @classmethod
     def live(cls, config: SessionConfig, host: str = "127.0.0.1", port: int = 8080, record_path: str | None = None,
-             autoplay: bool = True) -> "VizApp":
+             autoplay: bool = True, view_only: bool = False) -> "VizApp":
+        """A live episode; ``view_only``: the page has no controls (the episode plays from the start)."""
         server = viser.ViserServer(host=host, port=port, label="LEADER", verbose=False)
         try:
             session = LiveSession(config, record_path=record_path)
-            app = cls(server, session, config.map, is_replay=False)
+            app = cls(server, session, config.map, is_replay=False, view_only=view_only)
             session.on_notice = app.show_notice
-            session.playing = autoplay
+            session.playing = autoplay or view_only
         except BaseException:
             server.stop()
             raise
         return app
 
     @classmethod
-    def replay(cls, path: str, host: str = "127.0.0.1", port: int = 8080) -> "VizApp":
+    def replay(cls, path: str, host: str = "127.0.0.1", port: int = 8080, view_only: bool = False) -> "VizApp":
+        """A recorded episode; ``view_only``: the page has no controls (the replay plays once from the start)."""
         replay = load_replay(path)
         server = viser.ViserServer(host=host, port=port, label="LEADER replay", verbose=False)
         try:
             session = ReplaySession(replay)
-            app = cls(server, session, replay.meta["map"], is_replay=True)
+            session.playing = view_only
+            app = cls(server, session, replay.meta["map"], is_replay=True, view_only=view_only)
             app.view.set_route(replay.route)
             app.show_notice(f"replay of {path}: {replay.meta.get('planner')} on {replay.meta['map']} / "
                             f"{replay.meta.get('route')}, seed {replay.meta.get('seed')}, "
@@ -156,7 +226,12 @@ class VizApp:
         self.title = gui.add_markdown("**LEADER**: learned attention over exo-agents' intentions")
         self.notice = gui.add_markdown("", visible=False)
         self.status = gui.add_markdown("Starting ...")
-        if self.is_replay:
+        # The controls' handles; None where the page has no such control.
+        self.time_slider = self.run_buttons = self.speed = None
+        self.map_menu = self.route_menu = self.planner_menu = self.seed = self.record = None
+        if self.view_only:
+            gui.add_markdown("_View only: this page has no controls._")
+        elif self.is_replay:
             with gui.add_folder("Replay"):
                 n = len(self.session.frames)
                 self.time_slider = gui.add_slider("decision", min=0, max=max(n - 1, 1), step=1, initial_value=0)
@@ -260,7 +335,7 @@ class VizApp:
                 if tuple(self.highlight_menu.options) != options:
                     self.highlight_menu.options = options
                 self.highlight_menu.value = AUTO if choice is None else str(choice)
-                if self.is_replay:
+                if self.time_slider is not None:
                     self.time_slider.value = index
             finally:
                 self._setting = False
@@ -316,6 +391,7 @@ class VizApp:
         self.redraw()
 
     @_guarded
+    @_control
     def _run_clicked(self, _event) -> None:
         what = self.run_buttons.value
         if what == "Play":
@@ -327,6 +403,7 @@ class VizApp:
         elif what == "Reset":
             self._reset()
 
+    @_control
     def _reset(self) -> None:
         seed = self.seed.value
         if seed is None or not float(seed).is_integer() or seed < 0:
@@ -335,10 +412,12 @@ class VizApp:
                            seed=int(seed))
 
     @_guarded
+    @_control
     def _speed_changed(self, _event) -> None:
         self.session.set_speed(float(self.speed.value))
 
     @_guarded
+    @_control
     def _map_changed(self, _event) -> None:
         names = self._route_names(self.map_menu.value)
         self._setting = True
@@ -350,11 +429,13 @@ class VizApp:
         self._reset()
 
     @_guarded
+    @_control
     def _episode_changed(self, _event) -> None:
         if not self._setting:
             self._reset()
 
     @_guarded
+    @_control
     def _save_clicked(self, event) -> None:
         path = self.session.save()
         self.show_notice(f"recorded {path}")
@@ -363,6 +444,7 @@ class VizApp:
             event.client.send_file_download(path.name, path.read_bytes())
 
     @_guarded
+    @_control
     def _time_moved(self, _event) -> None:
         if self._setting:
             return

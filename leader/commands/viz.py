@@ -21,24 +21,35 @@ def register(subparsers) -> None:
     budget.add_argument("--trials", type=int, default=None, help="fixed trial budget per decision instead")
     p.add_argument("--steps", type=int, default=240, help="episode length cap in decisions (default 240)")
     p.add_argument("--checkpoint", default=None, help="LEADER checkpoint (default: the shipped one)")
-    p.add_argument("--host", default="127.0.0.1", help="address to bind (default 127.0.0.1, this machine only)")
+    p.add_argument("--host", default="127.0.0.1",
+                   help="address to bind (default 127.0.0.1, this machine only; any other address warns: "
+                        "the page has no login)")
     p.add_argument("--port", type=int, default=8080, help="port (default 8080)")
     p.add_argument("--record", default=None, metavar="FILE",
                    help="save each episode to this replay file (.npz) when it ends or is reset")
     p.add_argument("--replay", default=None, metavar="FILE", help="play back a recorded episode instead")
     p.add_argument("--paused", action="store_true", help="start paused (press Play in the page)")
+    p.add_argument("--view-only", action="store_true",
+                   help="show the scene and the figures without the controls (no map, route or planner choice, "
+                        "no play/pause/step, no recording from the page), e.g. for a demo on a shared network")
     p.set_defaults(func=run)
 
 
 def run(args) -> int:
     from sim2d.errors import MapError
     from sim2d.scene import resolve_scene
-    from viz.app import VizApp, serve_forever
+    from viz.app import VizApp, network_warning, serve_forever
     from viz.session import SessionConfig
 
+    if args.paused and args.view_only:
+        print("leader viz: --paused and --view-only do not go together (nobody could press Play)", file=sys.stderr)
+        return 2
+    warning = network_warning(args.host, args.port, view_only=args.view_only)
+    if warning:
+        print(f"leader viz: {warning}", file=sys.stderr, flush=True)
     try:
         if args.replay:
-            app = VizApp.replay(args.replay, host=args.host, port=args.port)
+            app = VizApp.replay(args.replay, host=args.host, port=args.port, view_only=args.view_only)
         else:
             scene = resolve_scene(args.map)
             route = scene.route(int(args.route) if args.route.isdigit() else args.route)
@@ -47,7 +58,7 @@ def run(args) -> int:
                                    time_per_move=time_per_move, trials=args.trials, max_steps=args.steps,
                                    checkpoint=args.checkpoint)
             app = VizApp.live(config, host=args.host, port=args.port, record_path=args.record,
-                              autoplay=not args.paused)
+                              autoplay=not args.paused, view_only=args.view_only)
     except (MapError, OSError, ValueError, KeyError) as exc:
         print(f"leader viz: {exc}", file=sys.stderr)
         return 2

@@ -223,3 +223,22 @@ def test_page_draws_the_scene_and_the_attention_colours(browser, live_app, tmp_p
         if not second.is_closed():
             second.close()
         page.close()
+
+
+def test_view_only_page_has_no_controls(browser):
+    config = SessionConfig(map="straight", route="train-0", planner="DESPOT-TTC", seed=1, time_per_move=None,
+                           trials=5, max_steps=100)
+    app = VizApp.live(config, port=free_port(), view_only=True)
+    page = browser.new_page(viewport=VIEWPORT)
+    try:
+        app.start()
+        page.goto(app.url)
+        page.get_by_text("View only: this page has no controls.").wait_for(timeout=120_000)
+        page.get_by_text("follow ego").wait_for(timeout=30_000)
+        for label in ("Play", "Pause", "Step", "Reset", "Save recording"):
+            assert page.get_by_role("button", name=label).count() == 0, label
+        assert page.get_by_text("planner", exact=True).count() == 0
+        assert app.session.wait_for(2, timeout=60)  # it plays without anyone pressing Play
+    finally:
+        page.close()
+        app.close()

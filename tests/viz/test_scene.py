@@ -265,3 +265,86 @@ def test_viz_command_parses_its_options():
     args = parser.parse_args(["viz", "--port", "9000", "--replay", "x.npz", "--host", "0.0.0.0"])
     assert (args.port, args.replay, args.host) == (9000, "x.npz", "0.0.0.0")
     assert viz.run(parser.parse_args(["viz", "--map", "no-such-map"])) == 2
+
+
+def input_labels(app) -> set[str]:
+    """Labels of the page's input elements (what a browser can send values to)."""
+    return {h.label for h in app.server.gui._gui_input_handle_from_uuid.values()}
+
+
+CONTROLS = ("map_menu", "route_menu", "planner_menu", "seed", "run_buttons", "speed", "record", "time_slider")
+
+
+def test_loopback_hosts_and_the_network_warning():
+    for host in ("127.0.0.1", "127.8.0.1", "::1", "[::1]", "localhost", "LocalHost", "viz.localhost", "::ffff:127.0.0.1"):
+        assert app_mod.is_loopback(host), host
+        assert app_mod.network_warning(host, 8080) == ""
+    for host in ("0.0.0.0", "::", "", "192.168.1.20", "10.0.0.7", "fe80::1%eth0"):
+        assert not app_mod.is_loopback(host), host
+    warning = app_mod.network_warning("0.0.0.0", 8080)
+    assert "not a loopback address" in warning and "port 8080" in warning and "no login" in warning
+    assert "write recordings" in warning and "--view-only" in warning
+    assert "view only" in app_mod.network_warning("0.0.0.0", 8080, view_only=True)
+
+
+def test_viz_command_warns_off_loopback(capsys):
+    import argparse
+
+    from leader.commands import viz
+
+    parser = argparse.ArgumentParser()
+    viz.register(parser.add_subparsers(dest="command"))
+    # An unknown map stops the command after the warning and before any server starts.
+    assert viz.run(parser.parse_args(["viz", "--host", "0.0.0.0", "--map", "no-such-map"])) == 2
+    err = capsys.readouterr().err
+    assert "WARNING: --host '0.0.0.0' is not a loopback address" in err and "no scene named 'no-such-map'" in err
+    assert viz.run(parser.parse_args(["viz", "--host", "localhost", "--map", "no-such-map"])) == 2
+    assert "WARNING" not in capsys.readouterr().err
+    assert viz.run(parser.parse_args(["viz", "--view-only", "--paused"])) == 2
+    assert "do not go together" in capsys.readouterr().err
+
+
+def test_view_only_live_app_has_no_controls_and_refuses_control_actions(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)  # where a refused save would have written
+    config = SessionConfig(map="straight", route="train-0", planner="DESPOT-TTC", **FAST)
+    full = app_mod.VizApp.live(config, port=free_port(), autoplay=False)
+    try:
+        assert {"map", "route", "planner", "seed", "run", "speed", "Save recording"} <= input_labels(full)
+    finally:
+        full.close()
+
+    app = app_mod.VizApp.live(config, port=free_port(), autoplay=False, view_only=True)
+    try:
+        assert all(getattr(app, name) is None for name in CONTROLS)
+        assert input_labels(app) == {"highlight", "follow ego"}
+        s = app.session
+        app.start()
+        assert s.wait_for(2, timeout=60)  # it plays by itself
+        episode = s.episode
+        for action in (lambda: app._run_clicked(None), app._reset, lambda: app._save_clicked(None),
+                       lambda: app._speed_changed(None), lambda: app._map_changed(None),
+                       lambda: app._episode_changed(None)):
+            app.show_notice("")
+            action()
+            assert app.notice_text == app_mod.VIEW_ONLY_REFUSED
+        assert s.playing and s.episode is episode and s.config == config
+        assert list(tmp_path.iterdir()) == []
+    finally:
+        app.close()
+
+
+def test_view_only_replay_plays_without_controls(roundabout, tmp_path):
+    episode, frames = roundabout
+    path = frame_mod.save_replay(tmp_path / "r.npz", frames, episode.state.route[:episode.state.route_n],
+                                 {"map": "roundabout", "route": "train-0", "planner": "DESPOT-TTC", "seed": 1})
+    app = app_mod.VizApp.replay(str(path), port=free_port(), view_only=True)
+    try:
+        assert all(getattr(app, name) is None for name in CONTROLS)
+        assert input_labels(app) == {"highlight", "follow ego"}
+        app.session.set_speed(4.0)
+        app.start()
+        assert wait_until(lambda: app.session.index == len(app.session.frames) - 1, timeout=10)
+        app._time_moved(None)
+        assert app.notice_text == app_mod.VIEW_ONLY_REFUSED
+    finally:
+        app.close()
