@@ -1,6 +1,8 @@
 # Two commands set up a fresh machine:
 #   make demo   install and run the main job
 #   make test   install and run the test suite
+# and one checks the package as users install it:
+#   make wheel-check   build the wheel, install it in a fresh venv, drive from outside the checkout
 PYTHON ?= python3
 VENV   ?= .venv
 BIN    := $(VENV)/bin
@@ -8,7 +10,7 @@ BIN    := $(VENV)/bin
 # project's own range (pyproject.toml) is then already satisfied.
 TORCH  ?= torch==2.13.0
 
-.PHONY: demo test bench clean
+.PHONY: demo test wheel-check bench clean
 
 $(BIN)/activate:
 	$(PYTHON) -m venv $(VENV)
@@ -24,6 +26,21 @@ demo: $(VENV)/.installed
 
 test: $(VENV)/.installed
 	$(BIN)/python -m pytest -q
+
+# The maps, the scenes and the shipped checkpoint must come from the installed
+# package, so the commands run in an empty folder with a venv that never saw the
+# checkout. build/ goes first: setuptools reuses it, and a file deleted here
+# would still ship.
+wheel-check:
+	rm -rf build
+	set -e; tmp=$$(mktemp -d); trap 'rm -rf "$$tmp"' EXIT; \
+	$(PYTHON) -m pip wheel -q --no-deps -w "$$tmp/dist" .; \
+	$(PYTHON) -m venv "$$tmp/venv"; \
+	"$$tmp/venv/bin/pip" install -q "$(TORCH)"; \
+	"$$tmp/venv/bin/pip" install -q "$$(ls "$$tmp"/dist/leader_py-*.whl)[osm]"; \
+	cd "$$tmp"; \
+	venv/bin/leader maps info magic --json; \
+	venv/bin/leader drive --map magic --steps 3 --trials 5 --planner leader --no-progress
 
 bench: $(VENV)/.installed
 	$(BIN)/python bench/maps.py
