@@ -33,14 +33,6 @@ def register(subparsers) -> None:
     p.set_defaults(func=run)
 
 
-def load_scene_arg(name: str):
-    from pathlib import Path
-
-    from sim2d.scene import load_scene, project_scene
-
-    return load_scene(name) if name.endswith(".toml") or Path(name).is_file() else project_scene(name)
-
-
 def run(args) -> int:
     import dataclasses
 
@@ -48,9 +40,10 @@ def run(args) -> int:
 
     from leader.attention import make_attention
     from leader.driving.loop import DriveConfig, Episode
+    from sim2d.scene import resolve_scene
 
     try:
-        scene = load_scene_arg(args.map)
+        scene = resolve_scene(args.map)
         key = int(args.route) if args.route.isdigit() else args.route
         route = scene.route(key, args.split if isinstance(key, int) else None)
     except MapError as exc:
