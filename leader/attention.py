@@ -218,8 +218,13 @@ class PlannerSpec:
             ``seed`` seeds any randomness of the attention, ``checkpoint`` is a file or run
             folder of learned weights (None: the shipped ones); attentions without either ignore them.
         evaluation_only: an attention that may be evaluated but never trained with or against
-            (say, one that reads the true intentions).
+            (say, one that reads the true intentions); :func:`make_attention` builds it only when
+            asked with ``evaluation=True``, and the commands other than ``leader eval`` and the
+            view do not offer it.
         in_view: offered by the browser view.
+        episode: ``"module:attribute"`` of the closed-loop episode class the planner needs, where
+            it is not the plain :class:`leader.driving.loop.Episode` (the true-intention ceiling
+            replaces the belief, so it needs its own); None: the plain one.
     """
 
     name: str
@@ -227,20 +232,33 @@ class PlannerSpec:
     entry_point: str
     evaluation_only: bool = False
     in_view: bool = True
+    episode: str | None = None
 
     def __post_init__(self):
-        module, sep, attribute = self.entry_point.partition(":")
-        if not (module and sep and attribute):
-            raise ValueError(f"planner {self.name!r}: entry_point must be 'module:attribute', "
-                             f"not {self.entry_point!r}")
+        for point in (self.entry_point, self.episode):
+            if point is None:
+                continue
+            module, sep, attribute = point.partition(":")
+            if not (module and sep and attribute):
+                raise ValueError(f"planner {self.name!r}: an entry point must be 'module:attribute', not {point!r}")
+        if self.in_view and self.evaluation_only:
+            raise ValueError(f"planner {self.name!r}: an evaluation-only planner is not offered by the view")
 
     def constructor(self) -> Callable:
         """The callable behind :attr:`entry_point` (imports its module)."""
-        module, _, attribute = self.entry_point.partition(":")
-        target = importlib.import_module(module)
-        for part in attribute.split("."):
-            target = getattr(target, part)
-        return target
+        return _resolve(self.entry_point)
+
+    def episode_class(self):
+        """The episode class behind :attr:`episode`, or None for the plain closed loop."""
+        return None if self.episode is None else _resolve(self.episode)
+
+
+def _resolve(point: str):
+    module, _, attribute = point.partition(":")
+    target = importlib.import_module(module)
+    for part in attribute.split("."):
+        target = getattr(target, part)
+    return target
 
 
 PLANNERS: tuple[PlannerSpec, ...] = (
@@ -248,13 +266,15 @@ PLANNERS: tuple[PlannerSpec, ...] = (
     PlannerSpec("ttc", "DESPOT-TTC", "leader.attention:_ttc"),
     PlannerSpec("belief", "DESPOT-Belief (q = b)", "leader.attention:_belief", in_view=False),
     PlannerSpec("leader", "LEADER", "leader.learning.shipped:load_learned_attention"),
+    PlannerSpec("oracle", "Oracle (true intentions: a ceiling)", "leader.evaluation.oracle:OracleAttention",
+                evaluation_only=True, in_view=False, episode="leader.evaluation.oracle:OracleEpisode"),
 )
 """Every planner, in the order that choices and tables list them."""
 
 
-def planner_names() -> tuple[str, ...]:
-    """The names of :data:`PLANNERS`, in order."""
-    return tuple(p.name for p in PLANNERS)
+def planner_names(evaluation: bool = False) -> tuple[str, ...]:
+    """The names of :data:`PLANNERS`, in order; the evaluation-only ones only with ``evaluation``."""
+    return tuple(p.name for p in PLANNERS if evaluation or not p.evaluation_only)
 
 
 def planner(name: str) -> PlannerSpec:
@@ -269,21 +289,26 @@ def planner(name: str) -> PlannerSpec:
     raise ValueError(f"unknown planner {name!r}: choose from {', '.join(planner_names())}")
 
 
-def planner_help() -> str:
-    """``name (label), ...`` for help texts."""
-    return ", ".join(f"{p.name} ({p.label})" for p in PLANNERS)
+def planner_help(evaluation: bool = False) -> str:
+    """``name (label), ...`` for help texts (the evaluation-only planners only with ``evaluation``)."""
+    return ", ".join(f"{p.name} ({p.label})" for p in PLANNERS if evaluation or not p.evaluation_only)
 
 
-def make_attention(name: str, seed: int = 0, checkpoint=None) -> Attention:
+def make_attention(name: str, seed: int = 0, checkpoint=None, evaluation: bool = False) -> Attention:
     """The attention of the planner called ``name`` (see :data:`PLANNERS`).
 
     Args:
-        name: a planner name (``uniform``, ``ttc``, ``belief``, ``leader``).
+        name: a planner name (``uniform``, ``ttc``, ``belief``, ``leader``; ``oracle`` with ``evaluation``).
         seed: seed of the attention's own randomness (the learned generator's noise).
         checkpoint: learned weights, a file or a run folder (None: the shipped ones).
+        evaluation: the caller is the evaluation (:mod:`leader.evaluation`), which alone may build an
+            evaluation-only planner.
 
     Raises:
-        ValueError: no planner has that name.
+        ValueError: no planner has that name, or it is evaluation-only and ``evaluation`` is not set.
         leader.learning.checkpoint.CheckpointError: a learned attention's weights do not load.
     """
-    return planner(name).constructor()(seed=seed, checkpoint=checkpoint)
+    spec = planner(name)
+    if spec.evaluation_only and not evaluation:
+        raise ValueError(f"planner {name!r} ({spec.label}) is for evaluation only: run it with leader eval")
+    return spec.constructor()(seed=seed, checkpoint=checkpoint)

@@ -146,14 +146,22 @@ class Episode:
     def observe(self) -> DrivingObs:
         return observe(self.state, self.config.sim.ds, self.config.num_slots)
 
+    def belief_and_attention(self, z: DrivingObs) -> tuple[np.ndarray, np.ndarray]:
+        """The belief b (updated with ``z``) and the attention q the planner gets at this decision, (N, M) each."""
+        b = self.update_belief(z)
+        return b, self.attention(b, z)
+
+    def update_belief(self, z: DrivingObs) -> np.ndarray:
+        """The intention belief b (N, M) after observation ``z``."""
+        return self.belief.update(z.exo_id, z.path_version, z.path_valid & z.exo_valid[:, None], z.exo_pose())
+
     def step(self) -> StepRecord:
         """One decision and one world step."""
         if self.done:
             raise RuntimeError("the episode is over")
         t0 = time.perf_counter()
         z = self.observe()
-        b = self.belief.update(z.exo_id, z.path_version, z.path_valid & z.exo_valid[:, None], z.exo_pose())
-        q = self.attention(b, z)
+        b, q = self.belief_and_attention(z)
         result = self.planner.plan(z, b, q, self.plan_rng)
         self.belief.predict(z.exo_id, self.planner.predict(z, result.action))
         latency = time.perf_counter() - t0

@@ -177,15 +177,16 @@ _WARM: set = set()
 
 def job_episode(job: Job, steps: int):
     """The episode a job drives, capped at ``steps`` decisions (the same seed, route and crowd every time)."""
-    from leader.attention import make_attention
+    from leader.attention import make_attention, planner
     from leader.driving.loop import DriveConfig, Episode
 
     scene = job.scene.load()
     route = scene.route(job.route)
     crowd = {**scene.crowd_for(route), **dict(job.crowd)} if job.crowd else None
     config = DriveConfig(max_steps=steps).with_trials(job.trials)
-    attention = make_attention(job.planner, seed=job.seed, checkpoint=job.checkpoint)
-    return Episode(scene, route, attention, config, seed=job.seed, crowd=crowd)
+    attention = make_attention(job.planner, seed=job.seed, checkpoint=job.checkpoint, evaluation=True)
+    episode = planner(job.planner).episode_class() or Episode
+    return episode(scene, route, attention, config, seed=job.seed, crowd=crowd)
 
 
 @lru_cache(maxsize=None)

@@ -146,6 +146,30 @@ def headline(stats: dict, learned: str = "leader", baselines=("uniform", "ttc"),
     return lines
 
 
+def headroom(stats: dict, low: str = "uniform", ceiling: str = "oracle", scope: str = ALL) -> list[str]:
+    """How much of the collision gap from ``low`` (DESPOT-Uniform) to the true-intention ceiling each planner takes.
+
+    The share is ``(c_low - c) / (c_low - c_ceiling)`` on the collision rate, paired with nothing (the
+    planners drive the same runs, so the means compare like for like); 1 is the ceiling, 0 is no better
+    than ``low``, negative is worse.
+    """
+    if (scope, low) not in stats or (scope, ceiling) not in stats:
+        return []
+    metric = "collisions_per_1000_steps"
+    c_low, c_top = stats[scope, low][metric], stats[scope, ceiling][metric]
+    gap = c_low - c_top
+    lines = [f"The ceiling ({label(ceiling)}) knows every observed agent's true intention; it is evaluated, never "
+             f"trained with, and no other planner can read the truth. Collision gap from {label(low)} to it: "
+             f"{c_low:.3g} - {c_top:.3g} = {gap:.3g} per 1000 steps."]
+    if gap <= 0:
+        return lines + ["The ceiling is not safer than the low end here: no headroom to share."]
+    shares = [f"{label(p)} {(c_low - stats[scope, p][metric]) / gap:.0%}" for s, p in stats
+              if s == scope and p not in (low, ceiling)]
+    if shares:
+        lines.append("Share of that gap each planner takes: " + ", ".join(shares) + ".")
+    return lines
+
+
 def markdown(rows: list[dict], title: str = "Results") -> str:
     """The tables of a run log as Markdown: all maps, per map, and LEADER's paired differences."""
     if not rows:
@@ -170,6 +194,8 @@ def markdown(rows: list[dict], title: str = "Results") -> str:
         out.append("LEADER checkpoint (SHA-256, first 16 hex digits): " + ", ".join(f"`{d}`" for d in digests)
                    + (" -- more than one: these runs mix checkpoints." if len(digests) > 1 else "."))
     out += ["", "### All maps", "", _table(stats, [ALL], planners, with_map=False), ""]
+    if "oracle" in planners:
+        out += headroom(stats) + [""]
     out += ["### Per map", "", _table(stats, maps, planners, with_map=True), ""]
     if "leader" in planners:
         others = [p for p in planners if p != "leader"]

@@ -34,7 +34,7 @@ def add_arguments(p) -> None:
 
     config = protocol.ProtocolConfig
     p.add_argument("--out", required=True, help="output folder (runs.jsonl, config.json, table.md, table.csv)")
-    flags.add_field(p, config, "planners", f"comma-separated: {attention.planner_help()} "
+    flags.add_field(p, config, "planners", f"comma-separated: {attention.planner_help(evaluation=True)} "
                     "(default {default}; --diagnose belief: uniform)", default=None)
     flags.add_field(p, config, "runs", "episodes per planner, spread evenly over the routes")
     flags.add_field(p, config, "steps", "decisions per episode at most (3 per second)")
