@@ -252,6 +252,23 @@ def _clear_pieces(out_lane, out_arc, out_s, out_dir):
 
 
 @numba.njit(cache=True, nogil=True)
+def _clear_rows(m, max_paths, out_points, out_n, out_kind, out_lane, out_arc, out_s, out_dir):
+    """Empty candidate rows ``m..max_paths-1`` (no path, kind -1) and NaN every row's points past its length."""
+    cap = out_points.shape[1]
+    for k in range(m, max_paths):
+        out_n[k] = 0
+        out_kind[k] = -1
+        out_lane[k] = -2
+        out_arc[k] = 0.0
+        out_s[k] = 0.0
+        out_dir[k] = 1.0
+    for k in range(max_paths):
+        for j in range(out_n[k], cap):
+            out_points[k, j, 0] = math.nan
+            out_points[k, j, 1] = math.nan
+
+
+@numba.njit(cache=True, nogil=True)
 def _turn(points, n):
     h0 = math.atan2(points[1, 1] - points[0, 1], points[1, 0] - points[0, 0])
     h1 = math.atan2(points[n - 1, 1] - points[n - 2, 1], points[n - 1, 0] - points[n - 2, 0])
@@ -263,8 +280,6 @@ def vehicle_candidates(lane, s, points, arc, lane_start, lane_len, is_junction, 
                        on_route, length, change_length, ds, scratch, out_points, out_n, out_kind,
                        out_lane, out_arc, out_s, out_dir):
     max_paths = out_points.shape[0]
-    cap = out_points.shape[1]
-    kmax = out_lane.shape[1]
     done = np.zeros((max_paths, K_MAX), dtype=np.int64)
     done_len = np.zeros(max_paths, dtype=np.int64)
     _clear_pieces(out_lane, out_arc, out_s, out_dir)
@@ -306,17 +321,7 @@ def vehicle_candidates(lane, s, points, arc, lane_start, lane_len, is_junction, 
                 out_n[m] = n
                 out_kind[m] = CUT_IN if on_route[nb] else LANE_CHANGE
                 m += 1
-    for k in range(m, max_paths):
-        out_n[k] = 0
-        out_kind[k] = -1
-        out_lane[k] = -2
-        out_arc[k] = 0.0
-        out_s[k] = 0.0
-        out_dir[k] = 1.0
-    for k in range(max_paths):
-        for j in range(out_n[k], cap):
-            out_points[k, j, 0] = math.nan
-            out_points[k, j, 1] = math.nan
+    _clear_rows(m, max_paths, out_points, out_n, out_kind, out_lane, out_arc, out_s, out_dir)
     return m
 
 
@@ -376,8 +381,6 @@ def crossing_hit(px, py, nx, ny, sw_points, sw_start, t_min, t_max):
 def pedestrian_candidates(w, s, direction, sw_points, sw_start, cross_t, cross_w, cross_v, length, ds, scratch,
                           out_points, out_n, out_kind, out_lane, out_arc, out_s, out_dir):
     max_paths = out_points.shape[0]
-    cap = out_points.shape[1]
-    kmax = out_lane.shape[1]
     _clear_pieces(out_lane, out_arc, out_s, out_dir)
     m = 0
     q, acc, _ = _gather_walk(w, s, direction, sw_points, sw_start, ds, length + ds, scratch, 0, 0.0,
@@ -414,15 +417,5 @@ def pedestrian_candidates(w, s, direction, sw_points, sw_start, cross_t, cross_w
             out_n[row] = n
             out_kind[row] = CROSS
             m += 1
-    for k in range(m, max_paths):
-        out_n[k] = 0
-        out_kind[k] = -1
-        out_lane[k] = -2
-        out_arc[k] = 0.0
-        out_s[k] = 0.0
-        out_dir[k] = 1.0
-    for k in range(max_paths):
-        for j in range(out_n[k], cap):
-            out_points[k, j, 0] = math.nan
-            out_points[k, j, 1] = math.nan
+    _clear_rows(m, max_paths, out_points, out_n, out_kind, out_lane, out_arc, out_s, out_dir)
     return m

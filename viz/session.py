@@ -107,7 +107,27 @@ def make_episode(config: SessionConfig):
     return Episode(scene, route, attention, drive, seed=config.seed), used, notice
 
 
-class LiveSession:
+class _SessionThread:
+    """The background thread of a session: started once, stopped by setting ``_stop`` under ``lock``."""
+
+    thread_name = "leader-viz"
+    lock: threading.Condition
+    _stop: bool
+    _thread: threading.Thread | None
+
+    def start(self) -> None:
+        self._thread = threading.Thread(target=self._run, name=self.thread_name, daemon=True)
+        self._thread.start()
+
+    def _stop_thread(self, timeout: float) -> None:
+        with self.lock:
+            self._stop = True
+            self.lock.notify_all()
+        if self._thread is not None:
+            self._thread.join(timeout)
+
+
+class LiveSession(_SessionThread):
     """One live episode stepped in a background thread.
 
     Args:
@@ -118,6 +138,8 @@ class LiveSession:
             also saved there when it ends, is reset, or the session stops
             (the file holds the latest one).
     """
+
+    thread_name = "leader-viz-session"
 
     def __init__(self, config: SessionConfig, on_frame: Callable | None = None, on_notice: Callable | None = None,
                  record_path: str | None = None):
@@ -142,17 +164,9 @@ class LiveSession:
         self._thread: threading.Thread | None = None
 
     # ------------------------------------------------------------------ commands (any thread)
-    def start(self) -> None:
-        self._thread = threading.Thread(target=self._run, name="leader-viz-session", daemon=True)
-        self._thread.start()
-
     def stop(self, timeout: float = 5.0) -> None:
         """Stop the thread (after the decision in progress); with a record path, save the episode so far."""
-        with self.lock:
-            self._stop = True
-            self.lock.notify_all()
-        if self._thread is not None:
-            self._thread.join(timeout)
+        self._stop_thread(timeout)
         if self.record_path and self.decisions_in_episode() and not self._saved:
             self._autosave()
 
@@ -323,13 +337,15 @@ def default_record_name(config: SessionConfig) -> str:
     return f"viz-{Path(config.map).stem}-{config.route}-seed{config.seed}.npz"
 
 
-class ReplaySession:
+class ReplaySession(_SessionThread):
     """A recorded episode, shown frame by frame, played back at the control rate.
 
     Args:
         replay: the recording.
         on_frame: ``on_frame(session, frame)`` whenever the shown frame changes.
     """
+
+    thread_name = "leader-viz-replay"
 
     def __init__(self, replay: frame_mod.Replay, on_frame: Callable | None = None):
         self.lock = threading.Condition()
@@ -345,16 +361,11 @@ class ReplaySession:
         self._thread: threading.Thread | None = None
 
     def start(self) -> None:
-        self._thread = threading.Thread(target=self._run, name="leader-viz-replay", daemon=True)
-        self._thread.start()
+        super().start()
         self.seek(0)
 
     def stop(self, timeout: float = 5.0) -> None:
-        with self.lock:
-            self._stop = True
-            self.lock.notify_all()
-        if self._thread is not None:
-            self._thread.join(timeout)
+        self._stop_thread(timeout)
 
     def play(self) -> None:
         with self.lock:
