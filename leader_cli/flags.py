@@ -76,7 +76,8 @@ def add_field(parser, config, name: str, help: str, *, flag: str | None = None, 
         raise TypeError(f"{name}: no command-line option for a field of type {f.type!r}")
     options = dict(help=help.replace(DEFAULT, str(default)), default=default)
     if kind == "bool":
-        options["action"] = "store_true"
+        # A switch that is on by default is turned off by its --no- form.
+        options["action"] = argparse.BooleanOptionalAction if default is True else "store_true"
     else:
         options["type"] = _TYPES[kind]
     if suppress:

@@ -13,6 +13,20 @@ learner replays single steps from those stored states (truncated
 backpropagation of length one): the states were computed by the actor's copy
 of the networks, which lags the learner's by up to one weight refresh.
 
+Counterfactual decisions. At every ``counterfactual_every``-th decision of an
+episode (t = 0, n, 2n, ...) the actor plans again from the same (b, z) and
+the same random stream (a copy of the planner's generator taken before the
+real plan, one fresh copy per alternative, so every alternative draws the
+same random numbers) under a few other q's (:data:`ALTERNATIVES`). Each
+alternative is one more row that shares the real sample's b, z, mask and both
+GRU states, and differs in q and V-hat: the critic sees how V-hat changes
+with q at a fixed state. The executed action stays the real plan's, and no
+real stream (world, planner, generator noise) is touched, so the episode is
+the one it would be without them. An alternative equal to the real q is not
+planned. Every ``holdout_every``-th such group of an episode (from an offset
+drawn from the episode's stream) is held out: its real row and its
+alternatives go to the critic check, never to training.
+
 Backends, one interface (``submit`` a request of up to ``num_steps`` steps to
 an idle actor, ``poll`` for finished requests, ``close``):
 
@@ -32,6 +46,7 @@ checkpoints only there, which makes a resumed run repeat an uninterrupted one.
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 from dataclasses import dataclass, field
 
@@ -41,7 +56,12 @@ import torch
 from leader import workers as workers_mod
 from leader.learning.encoding import encode_belief, encode_obs, intention_mask
 from leader.learning.networks import Critic, Generator, NetConfig
-from leader.learning.replay import FIELDS
+from leader.learning.replay import FIELDS, GROUP_FIELDS
+
+ALTERNATIVES = ("uniform", "generator", "ttc", "resample", "mix")
+"""The alternative q's of a counterfactual decision: uniform; G's q at this step (the real q once
+warm-up is over, so not planned again then); TTC's; G's q from the same GRU state with fresh noise
+eps; and G's q mixed half-way toward uniform."""
 
 
 @dataclass(frozen=True)
@@ -55,6 +75,9 @@ class ActorSpec:
         max_episode_steps: an episode's length cap [decisions].
         net: network sizes.
         seed: the run's seed; episode k of actor i draws from SeedSequence([seed, i, k]).
+        counterfactual_every: plan the alternatives at every this many decisions of an episode (0: never).
+        alternatives: which of :data:`ALTERNATIVES`, in this order.
+        holdout_every: hold out every this many counterfactual groups of an episode (0: none).
     """
 
     maps: tuple[str, ...]
@@ -63,6 +86,16 @@ class ActorSpec:
     max_episode_steps: int
     net: NetConfig
     seed: int
+    counterfactual_every: int = 0
+    alternatives: tuple[str, ...] = ("uniform", "generator", "ttc", "resample")
+    holdout_every: int = 0
+
+    def __post_init__(self):
+        unknown = [a for a in self.alternatives if a not in ALTERNATIVES]
+        if unknown:
+            raise ValueError(f"unknown counterfactual q {unknown}: choose from {', '.join(ALTERNATIVES)}")
+        if self.counterfactual_every < 0 or self.holdout_every < 0:
+            raise ValueError("counterfactual_every and holdout_every must be non-negative")
 
 
 @dataclass
@@ -71,13 +104,18 @@ class ActorResult:
 
     Attributes:
         actor: the actor's index.
-        samples: one array per replay field, rows in step order.
+        samples: one array per replay field, rows in step order (held-out decisions left out).
+        counterfactual: the same fields, one row per alternative q of the decisions not held out.
+        heldout: the held-out groups' rows (real and alternatives), with :data:`GROUP_FIELDS`;
+            ``group`` numbers this request's groups from 0.
         steps: decisions taken.
         episodes: metrics of the episodes finished in this request (dicts).
         at_boundary: True if the request ended at an episode's end.
         version: the weight version the request planned with (the trainer logs how many
             versions it was behind the learner's: ``actor_lag``).
-        plan_seconds: wall time spent stepping [s].
+        plan_seconds: wall time spent stepping, counterfactual planning included [s].
+        plans: planner searches (one per decision and one per alternative planned).
+        counterfactual_seconds: wall time of the alternatives' searches [s].
     """
 
     actor: int
@@ -87,6 +125,10 @@ class ActorResult:
     at_boundary: bool = False
     version: int = -1
     plan_seconds: float = 0.0
+    counterfactual: dict[str, np.ndarray] = field(default_factory=dict)
+    heldout: dict[str, np.ndarray] = field(default_factory=dict)
+    plans: int = 0
+    counterfactual_seconds: float = 0.0
 
 
 class _ActorAttention:
@@ -104,7 +146,7 @@ class _ActorAttention:
         self.learned.reset()
 
     def __call__(self, belief, obs):
-        q = self.learned(belief, obs)
+        self.generator_q = q = self.learned(belief, obs)
         return self.uniform(belief, obs) if self.uniform is not None else q
 
 
@@ -146,10 +188,13 @@ class PlannerActor:
         map_name, route = self.routes[int(rng.integers(len(self.routes)))]
         episode_seed = int(rng.integers(2**31 - 1))
         self.learned.set_seed(int(rng.integers(2**31 - 1)))
+        # Drawn after the draws above, which stay what they were before counterfactual decisions existed.
+        self._holdout_offset = int(rng.integers(max(self.spec.holdout_every, 1)))
+        self._cf_noise = torch.Generator().manual_seed(int(rng.integers(2**31 - 1)))
         config = dataclasses.replace(DriveConfig().with_trials(self.spec.trials),
                                      max_steps=self.spec.max_episode_steps)
-        self.episode = Episode(self.scenes[map_name], route, _ActorAttention(self.learned, warmup), config,
-                               seed=episode_seed)
+        self.attention = _ActorAttention(self.learned, warmup)
+        self.episode = Episode(self.scenes[map_name], route, self.attention, config, seed=episode_seed)
         self._h_critic = self.critic.initial_state()
         self._episode_info = dict(actor=self.actor_id, actor_episode=k, map=map_name, route=route.name,
                                   seed=episode_seed, phase="warmup" if warmup else "learned",
@@ -175,14 +220,21 @@ class PlannerActor:
         if weights is not None:
             self.set_weights(weights, version)
         t0 = time.perf_counter()
-        rows: dict[str, list] = {k: [] for k in FIELDS}
+        every, holdout = self.spec.counterfactual_every, self.spec.holdout_every
+        rows, counterfactual, heldout = [], [], []
         episodes = []
         at_boundary = False
+        decisions, plans, cf_seconds = 0, 0, 0.0
         for _ in range(int(num_steps)):
             if self.episode is None:
                 self._start_episode(warmup)
             ep = self.episode
+            t = len(ep.records)
+            due = every > 0 and t % every == 0
+            stream = copy.deepcopy(ep.plan_rng) if due else None
             rec = ep.step()
+            decisions += 1
+            plans += 1
             b = encode_belief(rec.belief, rec.obs)
             z = encode_obs(rec.obs)
             mask = intention_mask(rec.obs)
@@ -190,19 +242,70 @@ class PlannerActor:
             h_critic = self._h_critic
             _, self._h_critic = self.critic(torch.from_numpy(b)[None], torch.from_numpy(z)[None],
                                             torch.from_numpy(np.asarray(rec.q, np.float32))[None], h_critic)
-            for k, v in (("b", b), ("z", z), ("mask", mask), ("q", rec.q), ("value", rec.value),
-                         ("h_gen", h_gen[0].numpy()), ("h_critic", h_critic[0].numpy())):
-                rows[k].append(v)
+            row = dict(b=b, z=z, mask=mask, q=rec.q, value=rec.value, h_gen=h_gen[0].numpy(),
+                       h_critic=h_critic[0].numpy())
+            alts = []
+            if due:
+                t1 = time.perf_counter()
+                alts = [dict(row, q=q, value=replan(ep.planner, stream, rec, q).value)
+                        for q in self.alternatives(rec, b, z, mask, h_gen)]
+                plans += len(alts)
+                cf_seconds += time.perf_counter() - t1
+            if alts and holdout > 0 and (t // every) % holdout == self._holdout_offset:
+                group = len({r["group"] for r in heldout})
+                heldout += [dict(r, group=group, real=k == 0) for k, r in enumerate([row, *alts])]
+            else:
+                rows.append(row)
+                counterfactual += alts
             if ep.done:
                 episodes.append({**self._episode_info, **ep.metrics().to_dict()})
                 self.episode = None
                 at_boundary = True
                 break
-        n = len(rows["value"])
-        dtypes = {"mask": np.bool_}
-        samples = {k: np.asarray(v, dtype=dtypes.get(k, np.float32)) for k, v in rows.items()}
-        return ActorResult(actor=self.actor_id, samples=samples, steps=n, episodes=episodes,
-                           at_boundary=at_boundary, version=self.version, plan_seconds=time.perf_counter() - t0)
+        return ActorResult(actor=self.actor_id, samples=_stack(rows, FIELDS), steps=decisions, episodes=episodes,
+                           at_boundary=at_boundary, version=self.version, plan_seconds=time.perf_counter() - t0,
+                           counterfactual=_stack(counterfactual, FIELDS),
+                           heldout=_stack(heldout, FIELDS + GROUP_FIELDS), plans=plans,
+                           counterfactual_seconds=cf_seconds)
+
+    def alternatives(self, rec, b: np.ndarray, z: np.ndarray, mask: np.ndarray, h_gen: torch.Tensor
+                     ) -> list[np.ndarray]:
+        """The spec's alternative q's of decision ``rec`` (N, M), each unlike the real q."""
+        from leader.attention import TTCAttention, UniformAttention
+
+        generator_q = self.attention.generator_q
+        out = []
+        for kind in self.spec.alternatives:
+            if kind == "uniform":
+                q = UniformAttention()(rec.belief, rec.obs)
+            elif kind == "generator":
+                q = generator_q
+            elif kind == "ttc":
+                q = TTCAttention()(rec.belief, rec.obs)
+            elif kind == "resample":
+                eps = torch.randn(1, self.spec.net.noise_dim, generator=self._cf_noise)
+                q = self.generator(torch.from_numpy(b)[None], torch.from_numpy(z)[None], eps,
+                                   torch.from_numpy(mask)[None], h_gen)[0][0].numpy().astype(np.float64)
+            else:  # mix
+                q = 0.5 * generator_q + 0.5 * UniformAttention()(rec.belief, rec.obs)
+            if not np.array_equal(q, rec.q):
+                out.append(q)
+        return out
+
+
+def replan(planner, stream: np.random.Generator, rec, q: np.ndarray):
+    """Decision ``rec`` planned again under ``q`` (N, M) by its episode's ``planner``, from a fresh copy of
+    ``stream``, the planner's generator as it was before the real plan: every alternative draws the real
+    plan's random numbers, and ``stream`` itself is left as it is."""
+    return planner.plan(rec.obs, rec.belief, q, copy.deepcopy(stream))
+
+
+_DTYPES = {"mask": np.bool_, "group": np.int64, "real": np.bool_}
+
+
+def _stack(rows: list[dict], names: tuple[str, ...]) -> dict[str, np.ndarray]:
+    """Rows of per-field values as one array per field (float32 unless :data:`_DTYPES` says otherwise)."""
+    return {k: np.asarray([r[k] for r in rows], dtype=_DTYPES.get(k, np.float32)) for k in names}
 
 
 class ActorError(RuntimeError):

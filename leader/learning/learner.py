@@ -56,12 +56,19 @@ class Learner:
         self.noise = torch.Generator().manual_seed(seed + 1)
         self.updates = 0
 
-    def update(self, batch: dict[str, np.ndarray], train_generator: bool) -> dict[str, float]:
-        """One critic step, and one generator step unless in warm-up."""
+    def update(self, batch: dict[str, np.ndarray], train_generator: bool,
+               critic_extra: dict[str, np.ndarray] | None = None) -> dict[str, float]:
+        """One critic step, and one generator step unless in warm-up (or gated).
+
+        ``critic_extra``: more rows for the critic's step only (the counterfactual
+        samples); the generator learns from ``batch``'s states alone.
+        """
         t = {k: torch.from_numpy(np.ascontiguousarray(v)) for k, v in batch.items()}
-        target = t["value"].float() / self.config.value_scale
-        v, _ = self.critic(t["b"], t["z"], t["q"], t["h_critic"])
-        critic_loss = torch.mean((v - target) ** 2)
+        c = t if critic_extra is None else {
+            k: torch.from_numpy(np.ascontiguousarray(np.concatenate([batch[k], critic_extra[k]])))
+            for k in ("b", "z", "q", "value", "h_critic")}
+        v, _ = self.critic(c["b"], c["z"], c["q"], c["h_critic"])
+        critic_loss = torch.mean((v - c["value"].float() / self.config.value_scale) ** 2)
         self.opt_critic.zero_grad()
         critic_loss.backward()
         torch.nn.utils.clip_grad_norm_(self.critic.parameters(), self.config.grad_clip)
@@ -70,7 +77,7 @@ class Learner:
         if train_generator:
             for p in self.critic.parameters():
                 p.requires_grad_(False)
-            eps = torch.randn(len(target), self.net_config.noise_dim, generator=self.noise)
+            eps = torch.randn(len(t["value"]), self.net_config.noise_dim, generator=self.noise)
             q, _ = self.generator(t["b"], t["z"], eps, t["mask"], t["h_gen"])
             value, _ = self.critic(t["b"], t["z"], q, t["h_critic"])
             gen_loss = value.mean()
@@ -83,6 +90,18 @@ class Learner:
             out["generator_loss"] = float(gen_loss.detach())
         self.updates += 1
         return out
+
+    @torch.no_grad()
+    def critic_values(self, rows: dict[str, np.ndarray], chunk: int = 1024) -> tuple[np.ndarray, float]:
+        """The critic's value of each row in V-hat's units (R,), and its loss on them (eq. 8's MSE)."""
+        n = len(rows["value"])
+        out = np.zeros(n, np.float64)
+        for a in range(0, n, chunk):
+            t = {k: torch.from_numpy(np.ascontiguousarray(rows[k][a:a + chunk])) for k in ("b", "z", "q", "h_critic")}
+            out[a:a + chunk] = self.critic(t["b"], t["z"], t["q"], t["h_critic"])[0].double().numpy()
+        target = np.asarray(rows["value"], np.float64) / self.config.value_scale
+        loss = float(np.mean((out - target) ** 2)) if n else float("nan")
+        return out * self.config.value_scale, loss
 
     def generator_weights(self) -> dict[str, np.ndarray]:
         """The generator's weights as numpy arrays (what actors load)."""

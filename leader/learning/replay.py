@@ -4,6 +4,13 @@ The GRU cells carry history within an episode. Each sample stores the hidden
 states the generator and the critic had when the step was planned, so a
 batch of single steps can be replayed exactly (the states are treated as
 inputs, not trained through: truncated backpropagation of length one).
+
+Three buffers of the same rows make up a run's experience: the on-policy
+samples (one per decision the actors took), the counterfactual samples (the
+same decision's b, z, mask and GRU states, planned again under another q:
+see :mod:`leader.learning.actors`), and the held-out groups the critic check
+reads (:data:`GROUP_FIELDS` added: which decision a row belongs to, and
+whether it is the real plan), which no update ever samples.
 """
 
 from __future__ import annotations
@@ -13,6 +20,8 @@ from dataclasses import dataclass
 import numpy as np
 
 FIELDS = ("b", "z", "mask", "q", "value", "h_gen", "h_critic")
+GROUP_FIELDS = ("group", "real")
+"""A held-out row's decision (an id shared by the real plan and its alternatives) and whether it is the real plan."""
 
 
 @dataclass(frozen=True)
@@ -39,12 +48,20 @@ class Sample:
 
 
 class ReplayBuffer:
-    """Ring buffer; the oldest samples are overwritten once full."""
+    """Ring buffer; the oldest samples are overwritten once full.
 
-    def __init__(self, capacity: int, b_dim: int, z_dim: int, num_slots: int, num_intentions: int, hidden: int):
+    Args:
+        prefix: the name of its entries in a checkpoint (``replay``, ``cf_replay``, ``heldout``).
+        grouped: also hold :data:`GROUP_FIELDS` (the held-out groups).
+    """
+
+    def __init__(self, capacity: int, b_dim: int, z_dim: int, num_slots: int, num_intentions: int, hidden: int,
+                 prefix: str = "replay", grouped: bool = False):
         if capacity < 1:
             raise ValueError("capacity must be at least 1")
         self.capacity = int(capacity)
+        self.prefix = prefix
+        self.fields = FIELDS + (GROUP_FIELDS if grouped else ())
         n, m = num_slots, num_intentions
         self._data = {
             "b": np.zeros((capacity, b_dim), np.float32),
@@ -55,6 +72,8 @@ class ReplayBuffer:
             "h_gen": np.zeros((capacity, hidden), np.float32),
             "h_critic": np.zeros((capacity, hidden), np.float32),
         }
+        if grouped:
+            self._data.update(group=np.zeros(capacity, np.int64), real=np.zeros(capacity, np.bool_))
         self.size = 0
         self.cursor = 0
         self.total_added = 0
@@ -71,14 +90,16 @@ class ReplayBuffer:
         self.total_added += 1
 
     def add_batch(self, arrays: dict[str, np.ndarray]) -> None:
-        """Append rows: one array per field of :data:`FIELDS`, all with the same first axis."""
+        """Append rows: one array per field of :attr:`fields`, all with the same first axis."""
         n = len(arrays["value"])
+        if n == 0:
+            return
         if n > self.capacity:
             arrays = {k: v[n - self.capacity:] for k, v in arrays.items()}
             self.total_added += n - self.capacity
             n = self.capacity
         idx = (self.cursor + np.arange(n)) % self.capacity
-        for name in FIELDS:
+        for name in self.fields:
             self._data[name][idx] = arrays[name]
         self.cursor = int((self.cursor + n) % self.capacity)
         self.size = min(self.size + n, self.capacity)
@@ -91,21 +112,29 @@ class ReplayBuffer:
         idx = rng.integers(0, self.size, size=batch)
         return {name: arr[idx] for name, arr in self._data.items()}
 
+    def rows(self) -> dict[str, np.ndarray]:
+        """Every row held, oldest first."""
+        order = (self.cursor + np.arange(self.size)) % self.capacity if self.size == self.capacity \
+            else np.arange(self.size)
+        return {name: arr[order] for name, arr in self._data.items()}
+
     def state_dict(self) -> dict:
         """Plain arrays and numbers (for a checkpoint)."""
-        out = {f"replay.{k}": v[: self.size].copy() for k, v in self._data.items()}
-        out.update({"replay.size": self.size, "replay.cursor": self.cursor, "replay.total_added": self.total_added})
+        p = self.prefix
+        out = {f"{p}.{k}": v[: self.size].copy() for k, v in self._data.items()}
+        out.update({f"{p}.size": self.size, f"{p}.cursor": self.cursor, f"{p}.total_added": self.total_added})
         return out
 
     def load_state_dict(self, state: dict) -> None:
-        size = int(state["replay.size"])
+        p = self.prefix
+        size = int(state[f"{p}.size"])
         if size > self.capacity:
             raise ValueError(f"checkpoint holds {size} samples, more than the capacity {self.capacity}")
         for k, arr in self._data.items():
-            src = np.asarray(state[f"replay.{k}"])
+            src = np.asarray(state[f"{p}.{k}"])
             if src.shape[1:] != arr.shape[1:]:
                 raise ValueError(f"replay field {k} has shape {src.shape[1:]}, expected {arr.shape[1:]}")
             arr[:size] = src
         self.size = size
-        self.cursor = int(state["replay.cursor"])
-        self.total_added = int(state["replay.total_added"])
+        self.cursor = int(state[f"{p}.cursor"])
+        self.total_added = int(state[f"{p}.total_added"])

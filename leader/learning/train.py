@@ -8,6 +8,18 @@ minimise C(b, z, G(b, z, eps)) with C frozen (eq. 9). Warm-up: the first
 ``warmup_steps`` decisions are planned with uniform q and only the critic is
 trained. Actors get fresh weights every ``weights_every`` learner updates.
 
+Counterfactual decisions and the critic check (issue 12). At every
+``counterfactual_every``-th decision the actors also plan the same (b, z) with
+the same random numbers under other q's (uniform, TTC, G's q with fresh
+noise, ...): extra critic samples at the real sample's state, in a buffer of
+their own that each critic update draws as many rows from as from the
+on-policy buffer (the generator learns from the on-policy states only). Every
+``holdout_every``-th group of those is held out; every ``check_every``
+updates the critic is checked on the newest ``check_groups`` of them
+(:mod:`leader.learning.critic_check`: correlation and sign agreement of its
+q-differences with the planner's, and its loss there), and with
+``gate_generator`` the generator trains only while that check passes.
+
 What V-hat means. The planner samples its K start states from q and weighs
 them by p/q (self-normalised), so V-hat is an estimate of the value under the
 belief b whatever q is; q changes which futures the K scenarios contain, not
@@ -23,7 +35,7 @@ Run folder (``--out``)::
     curves.csv         one row per finished episode: the paper's learning curves
     log.jsonl          one line per log interval: counters, losses, steps per second, actor lag
     config.json        the TrainConfig of the run
-    tb/                TensorBoard: charts/* (curves, SPS) and losses/*
+    tb/                TensorBoard: charts/* (curves, SPS), losses/* and critic_check/*
 
     leader train --maps magic,meskel,highway --actors 2 --hours 2 --out runs/NAME
 """
@@ -41,6 +53,7 @@ import numpy as np
 import torch
 
 from leader.learning import actors as actors_mod
+from leader.learning import critic_check
 from leader.learning.checkpoint import CheckpointError, load_checkpoint, save_checkpoint
 from leader.learning.learner import Learner, LearnerConfig
 from leader.learning.networks import NetConfig
@@ -81,6 +94,22 @@ class TrainConfig:
     generator_layers: int = _f(10, "fully connected layers before the generator's GRU (paper: 10)")
     critic_layers: int = _f(6, "fully connected layers before the critic's GRU (paper: 6)")
     noise_dim: int = _f(16, "size of the generator's noise eps")
+    counterfactual_every: int = _f(3, "plan every this many decisions of an episode again under other q's, "
+                                      "from the same (b, z) and random numbers, for the critic (0: off)")
+    counterfactual_q: str = _f("uniform,generator,ttc,resample",
+                               "comma-separated alternative q's of a counterfactual decision: uniform, generator "
+                               "(G's q, planned only in warm-up), ttc, resample (G's q with fresh noise), mix "
+                               "(G's q half-way to uniform)")
+    counterfactual_buffer: int = _f(20000, "capacity of the counterfactual samples' buffer [samples]")
+    holdout_every: int = _f(10, "hold out every this many counterfactual decisions of an episode for the critic "
+                                "check (never trained on; 0: none)")
+    check_every: int = _f(100, "learner updates between critic checks on the held-out decisions")
+    check_groups: int = _f(500, "held-out decisions the critic check reads (the newest)")
+    gate_generator: bool = _f(True, "train the generator only while the critic passes its check")
+    gate_correlation: float = _f(0.5, "the check's least correlation of the critic's q-differences with the "
+                                      "planner's")
+    gate_sign: float = _f(0.75, "the check's least share of q-differences with the planner's sign")
+    gate_min_groups: int = _f(20, "the check's least number of held-out decisions for a verdict")
     chunk_steps: int = _f(10, "decisions per actor request (an actor gets new weights between requests)")
     weights_every: int = _f(50, "learner updates between weight refreshes sent to the actors")
     checkpoint_minutes: float = _f(5.0, "minutes between checkpoints (and one at the end)", runtime=True)
@@ -100,15 +129,31 @@ class TrainConfig:
         if not self.map_names:
             raise ValueError("maps must name at least one scene")
         for name in ("actors", "trials", "max_episode_steps", "batch", "buffer_size", "chunk_steps",
-                     "weights_every"):
+                     "weights_every", "counterfactual_buffer", "check_every", "check_groups"):
             if getattr(self, name) < 1:
                 raise ValueError(f"{name} must be at least 1")
-        for name in ("warmup_steps", "total_steps", "checkpoint_steps"):
+        for name in ("warmup_steps", "total_steps", "checkpoint_steps", "counterfactual_every", "holdout_every"):
             if getattr(self, name) < 0:
                 raise ValueError(f"{name} must be non-negative")
         if not (self.hours > 0 and self.updates_per_step >= 0 and self.checkpoint_minutes > 0
                 and self.log_seconds > 0):
             raise ValueError("hours, checkpoint_minutes and log_seconds must be positive, updates_per_step >= 0")
+        unknown = [a for a in self.alternatives if a not in actors_mod.ALTERNATIVES]
+        if unknown or (self.counterfactual_every and not self.alternatives):
+            raise ValueError(f"counterfactual_q must name one or more of {', '.join(actors_mod.ALTERNATIVES)}, "
+                             f"not {self.counterfactual_q!r}")
+        if self.gate_generator and not (self.counterfactual_every and self.holdout_every):
+            raise ValueError("gate_generator needs held-out counterfactual decisions: counterfactual_every and "
+                             "holdout_every above 0 (or --no-gate-generator)")
+        self.gate()
+
+    @property
+    def alternatives(self) -> tuple[str, ...]:
+        return tuple(m.strip() for m in self.counterfactual_q.split(",") if m.strip())
+
+    def gate(self) -> critic_check.GateConfig:
+        return critic_check.GateConfig(min_correlation=self.gate_correlation, min_sign=self.gate_sign,
+                                       min_groups=self.gate_min_groups)
 
     @property
     def map_names(self) -> tuple[str, ...]:
@@ -133,6 +178,8 @@ CURVE_COLUMNS = ("episode", "env_steps", "updates", "wall_s", "phase", "actor", 
                  "seed", "version", "steps", "reward", "collisions", "collisions_per_1000_steps", "mean_speed",
                  "distance_m", "smoothness")
 CHECKPOINT = "last.pt"
+BEFORE_COUNTERFACTUALS = dict(counterfactual_every=0, gate_generator=False)
+"""What a run saved before these options existed ran with (its resume keeps to it)."""
 
 
 def resolve_config(given: dict) -> TrainConfig:
@@ -150,7 +197,7 @@ def resolve_config(given: dict) -> TrainConfig:
         raise CheckpointError(path, "no run to resume here (no config.json)")
     saved = json.loads(path.read_text())
     known = {f.name for f in fields(TrainConfig)}
-    saved = {k: v for k, v in saved.items() if k in known}
+    saved = {**BEFORE_COUNTERFACTUALS, **{k: v for k, v in saved.items() if k in known}}
     clash = {k: (saved[k], v) for k, v in given.items() if k not in RUNTIME_FIELDS and k in saved and saved[k] != v}
     if clash:
         text = ", ".join(f"{k}: run has {a!r}, given {b!r}" for k, (a, b) in clash.items())
@@ -220,9 +267,15 @@ class TrainLog:
             if row.get(k) is not None:
                 self.writer.add_scalar(f"losses/{k}", row[k], step)
         for k in ("sps", "updates_per_second", "recent_reward", "recent_collision_rate", "recent_mean_speed",
-                  "actor_lag"):
+                  "actor_lag", "plans_per_second", "plans_per_decision", "counterfactual_time_share"):
             if row.get(k) is not None:
                 self.writer.add_scalar(f"charts/{k}", row[k], step)
+
+    def critic_check(self, result: dict, step: int) -> None:
+        """TensorBoard scalars of one critic check (``critic_check/*``) at decision count ``step``."""
+        for k in ("corr", "sign", "groups", "val_loss", "passes"):
+            if result.get(k) is not None:
+                self.writer.add_scalar(f"critic_check/{k}", float(result[k]), step)
 
     def close(self) -> None:
         self._curves.close()
@@ -281,14 +334,24 @@ class Trainer:
         self.replay = ReplayBuffer(config.buffer_size, net.b_dim, net.z_dim, net.num_slots, net.num_intentions,
                                    net.hidden)
         self.replay_rng = np.random.default_rng(np.random.SeedSequence([config.seed, 7]))
+        # The counterfactual samples (trained on) and the held-out groups (only checked), when on.
+        counterfactual = config.counterfactual_every > 0
+        self.cf_replay = (ReplayBuffer(config.counterfactual_buffer, net.b_dim, net.z_dim, net.num_slots,
+                                       net.num_intentions, net.hidden, prefix="cf_replay")
+                          if counterfactual else None)
+        self.heldout = (ReplayBuffer(config.check_groups * (1 + len(config.alternatives)), net.b_dim, net.z_dim,
+                                     net.num_slots, net.num_intentions, net.hidden, prefix="heldout", grouped=True)
+                        if counterfactual and config.holdout_every else None)
         self.counters = dict(env_steps=0, episodes=0, updates=0, version=0, train_seconds=0.0,
-                             actor_episodes=[0] * config.actors)
+                             actor_episodes=[0] * config.actors, plans=0, heldout_groups=0, critic_check=None)
         saved_actor_weights = self._restore() if config.resume else None
         (self.out / "config.json").write_text(json.dumps(asdict(config), indent=1, sort_keys=True))
 
         self.log_files = TrainLog(self.out, self.counters["episodes"], self.counters["env_steps"], config.resume)
         spec = actors_mod.ActorSpec(maps=config.map_names, split=config.split, trials=config.trials,
-                                    max_episode_steps=config.max_episode_steps, net=net, seed=config.seed)
+                                    max_episode_steps=config.max_episode_steps, net=net, seed=config.seed,
+                                    counterfactual_every=config.counterfactual_every,
+                                    alternatives=config.alternatives, holdout_every=config.holdout_every)
         self.deterministic = config.actor_backend == "inprocess"
         self.backend = actors_mod.make_actors(config.actor_backend, spec, config.actors,
                                               self.counters["actor_episodes"], config.ray_address)
@@ -303,6 +366,9 @@ class Trainer:
         self.losses: dict[str, list[float]] = {"critic_loss": [], "generator_loss": []}
         self.lags: list[int] = []
         """Per result since the last log line: weight versions the actor was behind the learner."""
+        self.log_plans = self.counters["plans"]
+        self.plan_seconds = [0.0, 0.0]
+        """Since the last log line: the actors' planning time, and the part of it spent on alternatives [s]."""
         # The weights the actors plan with (up to weights_every updates behind the learner's).
         self.current = saved_actor_weights or self._weights()
         self.sent_version = [-1] * config.actors
@@ -320,6 +386,17 @@ class Trainer:
                                          if k.startswith("replay.")} | {k: meta["replay"][k] for k in meta["replay"]})
         except (KeyError, ValueError) as exc:
             raise CheckpointError(path, f"replay buffer does not fit: {exc}") from None
+        for buffer in (self.cf_replay, self.heldout):
+            if buffer is None:
+                continue
+            if buffer.prefix not in meta:
+                raise CheckpointError(path, f"it was saved without the {buffer.prefix} buffer that "
+                                            "counterfactual decisions need")
+            try:
+                buffer.load_state_dict({k: v.numpy() for k, v in tensors.items()
+                                        if k.startswith(buffer.prefix + ".")} | meta[buffer.prefix])
+            except (KeyError, ValueError) as exc:
+                raise CheckpointError(path, f"{buffer.prefix} buffer does not fit: {exc}") from None
         self.replay_rng.bit_generator.state = meta["replay_rng"]
         counters = self.counters
         counters.update(meta["counters"])
@@ -392,6 +469,7 @@ class Trainer:
             self.lags.append(counters["version"] - res.version)
             if res.steps:
                 self.replay.add_batch(res.samples)
+            self._add_counterfactuals(res)
             counters["env_steps"] += res.steps
             for ep in res.episodes:
                 counters["episodes"] += 1
@@ -403,6 +481,35 @@ class Trainer:
                 self.recent.append(row)
         del self.recent[:-100]
 
+    def _add_counterfactuals(self, res: actors_mod.ActorResult) -> None:
+        """A result's alternatives into their buffer, its held-out groups (numbered run-wide) into theirs."""
+        counters = self.counters
+        counters["plans"] += res.plans
+        self.plan_seconds[0] += res.plan_seconds
+        self.plan_seconds[1] += res.counterfactual_seconds
+        if self.cf_replay is not None and len(res.counterfactual.get("value", ())):
+            self.cf_replay.add_batch(res.counterfactual)
+        held = res.heldout
+        if self.heldout is not None and len(held.get("value", ())):
+            self.heldout.add_batch(dict(held, group=held["group"] + counters["heldout_groups"]))
+            counters["heldout_groups"] += int(held["group"].max()) + 1
+
+    def check_critic(self) -> dict:
+        """The critic check on the newest held-out groups: groups, pairs, corr, sign, val_loss, passes."""
+        rows = self.heldout.rows()
+        values, val_loss = self.learner.critic_values(rows)
+        result = critic_check.check(values, rows["value"], rows["group"], rows["real"])
+        result.update(val_loss=val_loss, updates=self.counters["updates"],
+                      passes=critic_check.passes(result, self.config.gate()))
+        return result
+
+    def _generator_trains(self) -> bool:
+        """Past warm-up, and, with gate_generator, while the last critic check passed."""
+        config, counters = self.config, self.counters
+        if counters["env_steps"] < config.warmup_steps:
+            return False
+        return not config.gate_generator or bool((counters["critic_check"] or {}).get("passes"))
+
     def learn(self) -> None:
         """Learner updates up to updates_per_step per decision collected; in parallel runs at most half a
         second at a time, so that the actors are kept busy."""
@@ -411,9 +518,14 @@ class Trainer:
         target = int(config.updates_per_step * counters["env_steps"])
         while (counters["updates"] < target and len(self.replay) >= min(config.batch, config.buffer_size)
                and time.perf_counter() < t_budget):
-            result = self.learner.update(self.replay.sample(config.batch, self.replay_rng),
-                                         train_generator=counters["env_steps"] >= config.warmup_steps)
+            batch = self.replay.sample(config.batch, self.replay_rng)
+            extra = (self.cf_replay.sample(config.batch, self.replay_rng)
+                     if self.cf_replay is not None and len(self.cf_replay) else None)
+            result = self.learner.update(batch, train_generator=self._generator_trains(), critic_extra=extra)
             counters["updates"] = self.learner.updates
+            if self.heldout is not None and len(self.heldout) and counters["updates"] % config.check_every == 0:
+                counters["critic_check"] = self.check_critic()
+                self.log_files.critic_check(counters["critic_check"], counters["env_steps"])
             for k, v in result.items():
                 self.losses[k].append(v)
             if counters["updates"] % config.weights_every == 0:
@@ -442,7 +554,15 @@ class Trainer:
                    recent_reward=_mean([r["reward"] for r in recent]),
                    recent_collision_rate=_mean([r["collisions_per_1000_steps"] for r in recent]),
                    recent_mean_speed=_mean([r["mean_speed"] for r in recent]),
-                   actor_lag=_mean(self.lags))
+                   actor_lag=_mean(self.lags),
+                   plans_per_second=(counters["plans"] - self.log_plans) / dt,
+                   plans_per_decision=((counters["plans"] - self.log_plans) / (counters["env_steps"] - self.log_steps)
+                                       if counters["env_steps"] > self.log_steps else None),
+                   counterfactual_time_share=(self.plan_seconds[1] / self.plan_seconds[0]
+                                              if self.plan_seconds[0] > 0 else None),
+                   critic_check=counters["critic_check"], generator_gated=(
+                       config.gate_generator and counters["env_steps"] >= config.warmup_steps
+                       and not self._generator_trains()))
         self.log_files.interval(row)
         if not config.quiet:
             def fmt(v, p=".3g"):
@@ -452,19 +572,33 @@ class Trainer:
                           f"Lc {fmt(row['critic_loss'])} Lg {fmt(row['generator_loss'])} "
                           f"R {fmt(row['recent_reward'])} col/1k {fmt(row['recent_collision_rate'])} "
                           f"v {fmt(row['recent_mean_speed'])} sps {row['sps']:.1f} "
-                          f"ups {row['updates_per_second']:.1f}")
+                          f"ups {row['updates_per_second']:.1f}{self._check_text(row)}")
         for values in (*self.losses.values(), self.lags):
             values.clear()
         self.last_log, self.log_steps, self.log_updates = now, counters["env_steps"], counters["updates"]
+        self.log_plans, self.plan_seconds = counters["plans"], [0.0, 0.0]
+
+    @staticmethod
+    def _check_text(row: dict) -> str:
+        """The progress line's tail: plans per decision and the last critic check, where there are any."""
+        out = "" if row["plans_per_decision"] is None else f" plans/dec {row['plans_per_decision']:.2f}"
+        check = row["critic_check"]
+        if check:
+            def fmt(v):
+                return "-" if v is None else f"{v:.2f}"
+            out += (f" check corr {fmt(check['corr'])} sign {fmt(check['sign'])} n {check['groups']} "
+                    f"Lval {fmt(check['val_loss'])} {'pass' if check['passes'] else 'fail'}")
+        return out
 
     def checkpoint(self) -> None:
         """Write last.pt: networks, optimisers, replay, counters, RNG states and the actors' weights."""
         tensors = self.learner.tensors()
-        rs = self.replay.state_dict()
-        tensors.update({k: v for k, v in rs.items() if isinstance(v, np.ndarray)})
-        tensors.update({f"actor_weights.{k}": v for k, v in self.current.items()})
         meta = self.learner.meta()
-        meta.update(counters=self.counters, config=asdict(self.config),
-                    replay_rng=self.replay_rng.bit_generator.state,
-                    replay={k: v for k, v in rs.items() if not isinstance(v, np.ndarray)})
+        for buffer in (self.replay, self.cf_replay, self.heldout):
+            if buffer is not None:
+                rs = buffer.state_dict()
+                tensors.update({k: v for k, v in rs.items() if isinstance(v, np.ndarray)})
+                meta[buffer.prefix] = {k: v for k, v in rs.items() if not isinstance(v, np.ndarray)}
+        tensors.update({f"actor_weights.{k}": v for k, v in self.current.items()})
+        meta.update(counters=self.counters, config=asdict(self.config), replay_rng=self.replay_rng.bit_generator.state)
         save_checkpoint(self.out / CHECKPOINT, tensors, meta)
