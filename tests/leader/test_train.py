@@ -21,17 +21,24 @@ from leader.learning.shipped import SHIPPED, load_learned_attention
 
 TINY = dict(backend="inprocess", actors=1, maps="straight", max_episode_steps=20, trials=5, hidden=16,
             generator_layers=2, critic_layers=2, noise_dim=4, warmup_steps=40, batch=8, buffer_size=500,
-            chunk_steps=7, weights_every=5, log_seconds=0.5, quiet=True)
+            chunk_steps=7, weights_every=5, log_seconds=0.5, quiet=True, counterfactual_every=0,
+            gate_generator=False)
+# Counterfactual decisions, held-out groups and a gate loose enough to open within a tiny run.
+TINY_COUNTERFACTUAL = dict(TINY, counterfactual_every=3, holdout_every=2, counterfactual_buffer=300, check_every=5,
+                           check_groups=20, gate_generator=True, gate_correlation=-1.0, gate_sign=0.0,
+                           gate_min_groups=2)
 
 
 def tiny_args(**over) -> list[str]:
-    opts = {**TINY, "total_steps": 100, "checkpoint_steps": 20, **over}
+    opts = {**TINY_COUNTERFACTUAL, "total_steps": 100, "checkpoint_steps": 20, **over}
     args = []
     for k, v in opts.items():
         flag = "--" + k.replace("_", "-")
         if v is True:
             args.append(flag)
-        elif v is not False:
+        elif v is False:
+            args += ["--no-" + flag[2:]] if k == "gate_generator" else []
+        else:
             args += [flag, str(v)]
     return args
 

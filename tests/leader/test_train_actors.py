@@ -1,5 +1,6 @@
 """Planner actors: samples with GRU states; local processes and Ray give what the in-process actor gives."""
 
+import copy
 import csv
 
 import numpy as np
@@ -99,3 +100,60 @@ def test_ray_backend_trains_with_two_actors(tmp_path):
     with open(tmp_path / "run" / "curves.csv", newline="") as f:
         rows = list(csv.DictReader(f))
     assert {r["actor"] for r in rows} == {"0", "1"}
+
+
+CF_SPEC = actors_mod.ActorSpec(maps=("straight",), split="train", trials=5, max_episode_steps=12, net=NET, seed=5,
+                               counterfactual_every=3, alternatives=("uniform", "generator", "ttc", "resample", "mix"),
+                               holdout_every=2)
+
+
+def test_counterfactual_replanning_is_reproducible_bit_for_bit():
+    """From the planner's stream as it was before the real plan, the real q gives the real V-hat and action
+    exactly, and any q gives the same answer twice."""
+    from leader.attention import TTCAttention
+
+    actor = actors_mod.PlannerActor(CF_SPEC, 0)
+    actor.set_weights(weights(), 0)
+    actor._start_episode(warmup=False)
+    ep = actor.episode
+    for _ in range(4):
+        stream = copy.deepcopy(ep.plan_rng)
+        before = copy.deepcopy(stream.bit_generator.state)
+        rec = ep.step()
+        again = actors_mod.replan(ep.planner, stream, rec, rec.q)
+        assert again.value == rec.value and again.action == rec.action
+        q = TTCAttention()(rec.belief, rec.obs)
+        one, two = (actors_mod.replan(ep.planner, stream, rec, q) for _ in range(2))
+        assert one.value == two.value and one.action == two.action
+        assert stream.bit_generator.state == before  # each replan draws from a copy of its own
+
+
+def test_counterfactual_samples_share_the_real_state_and_leave_the_episode_alone():
+    w = weights()
+    res = actors_mod.PlannerActor(CF_SPEC, 0).run(num_steps=12, warmup=False, weights=w, version=0)
+    again = actors_mod.PlannerActor(CF_SPEC, 0).run(num_steps=12, warmup=False, weights=w, version=0)
+    for part in ("samples", "counterfactual", "heldout"):
+        for k, v in getattr(res, part).items():
+            np.testing.assert_array_equal(v, getattr(again, part)[k], err_msg=f"{part}.{k}")
+    cf, held = res.counterfactual, res.heldout
+    assert res.steps == 12 and len(res.samples["value"]) + held["real"].sum() == 12
+    assert res.plans == 12 + len(cf["value"]) + (~held["real"]).sum() and res.counterfactual_seconds > 0
+    # decisions 0, 3, 6, 9 planned again; one of every two such groups held out (an offset per episode)
+    assert held["real"].sum() == 2 and len(cf["value"]) > 0
+    # every alternative is the state of a real row with another q
+    real_rows = {r.tobytes(): i for i, r in enumerate(res.samples["z"])}
+    for j in range(len(cf["value"])):
+        i = real_rows[cf["z"][j].tobytes()]
+        for k in ("b", "mask", "h_gen", "h_critic"):
+            np.testing.assert_array_equal(cf[k][j], res.samples[k][i])
+        assert not np.array_equal(cf["q"][j], res.samples["q"][i])
+        assert np.all(cf["q"][j][~cf["mask"][j]] == 0.0)
+    # the decisions taken are those of an actor without counterfactuals
+    plain = actors_mod.PlannerActor(SPEC_12, 0).run(num_steps=12, warmup=False, weights=w, version=0)
+    taken = {z.tobytes(): (q.tobytes(), v) for part in (res.samples, {k: v[held["real"]] for k, v in held.items()})
+             for z, q, v in zip(part["z"], part["q"], part["value"])}
+    assert taken == {z.tobytes(): (q.tobytes(), v) for z, q, v in
+                     zip(plain.samples["z"], plain.samples["q"], plain.samples["value"])}
+
+
+SPEC_12 = actors_mod.ActorSpec(maps=("straight",), split="train", trials=5, max_episode_steps=12, net=NET, seed=5)
