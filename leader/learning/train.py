@@ -104,7 +104,8 @@ class TrainConfig:
     holdout_every: int = _f(10, "hold out every this many counterfactual decisions of an episode for the critic "
                                 "check (never trained on; 0: none)")
     check_every: int = _f(100, "learner updates between critic checks on the held-out decisions")
-    check_groups: int = _f(500, "held-out decisions the critic check reads (the newest)")
+    check_groups: int = _f(500, "held-out decisions the critic check reads: room for this many with every "
+                                "alternative planned, the newest kept")
     gate_generator: bool = _f(True, "train the generator only while the critic passes its check")
     gate_correlation: float = _f(0.5, "the check's least correlation of the critic's q-differences with the "
                                       "planner's")
