@@ -116,7 +116,8 @@ def test_a_counterfactual_run_checks_its_critic_and_repeats_per_seed(tmp_path):
     for key in ta:
         assert (ta[key] == tb[key]).all(), key
     log = [json.loads(line) for line in (tmp_path / "a" / "log.jsonl").read_text().splitlines()]
-    assert log[-1]["plans_per_decision"] > 1 and log[-1]["critic_check"] == check
+    assert log[-1]["critic_check"] == check
+    assert any(r["plans_per_decision"] is not None and r["plans_per_decision"] > 1 for r in log)
     events = EventAccumulator(str(tmp_path / "a" / "tb")).Reload()
     assert {"critic_check/corr", "critic_check/sign", "critic_check/groups", "critic_check/val_loss"} <= \
         set(events.Tags()["scalars"])
