@@ -9,6 +9,7 @@
     leader eval --diagnose critic --runs 15 --every 6 --steps 80 --out results/NAME    # OUT/critic_check.json
     leader eval --diagnose replay --run-dir runs/RUN --out results/NAME                # OUT/replay_fit.json
     leader eval --diagnose belief --split train --runs 15 --steps 80 --out results/NAME  # OUT/belief_check.json
+    leader eval --diagnose collisions --planners oracle,uniform --runs 60 --steps 80 --out results/NAME  # OUT/collisions.json
 
 Running the same command again resumes: finished runs are skipped.
 """
@@ -71,7 +72,8 @@ def add_arguments(p) -> None:
                         "and measures their attention and collisions; 'critic' re-plans LEADER's decisions with "
                         "three attentions and compares the critic's values; 'replay' fits the critic to the "
                         "replay buffer of --run-dir (leader/evaluation/diagnostics.py); 'belief' scores the "
-                        "intention belief against the true intentions (leader/evaluation/belief_check.py)")
+                        "intention belief against the true intentions (leader/evaluation/belief_check.py); 'collisions' "
+                        "records and classifies every collision (leader/evaluation/collisions.py)")
     p.add_argument("--every", type=int, default=6, help="with --diagnose critic: every EVERY-th decision")
     p.add_argument("--run-dir", default=None, help="with --diagnose replay: a training run folder (its last.pt)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
@@ -89,13 +91,13 @@ def planners_of(args) -> tuple[str, ...]:
     return tuple(p.strip() for p in args.planners.split(",") if p.strip())
 
 
-DIAGNOSES = ("attention", "critic", "replay", "belief")
+DIAGNOSES = ("attention", "critic", "replay", "belief", "collisions")
 DIAGNOSIS_FILES = {"attention": "diagnostics.json", "critic": "critic_check.json", "replay": "replay_fit.json",
-                   "belief": "belief_check.json"}
+                   "belief": "belief_check.json", "collisions": "collisions.json"}
 
 
 def _diagnose(args) -> int:
-    from leader.evaluation import belief_check, diagnostics, protocol
+    from leader.evaluation import belief_check, collisions, diagnostics, protocol
     from leader.learning.checkpoint import CheckpointError
 
     out = Path(args.out) / DIAGNOSIS_FILES[args.diagnose]
@@ -123,6 +125,9 @@ def _diagnose(args) -> int:
             result = [diagnostics.critic_check(jobs, args.checkpoint, every=args.every, progress=tick)["summary"]]
         elif args.diagnose == "belief":
             result = [t.summary() for t in belief_check.belief_check(jobs, tick).values()]
+        elif args.diagnose == "collisions":
+            tallies = collisions.collisions(jobs, tick)
+            result = [t.summary() for t in tallies.values()]
         else:
             result = [d.summary() for d in diagnostics.diagnose(jobs, tick).values()]
         if bar is not None:
@@ -130,13 +135,17 @@ def _diagnose(args) -> int:
     except (ValueError, CheckpointError) as exc:
         print(f"leader eval: {exc}", file=sys.stderr)
         return 2
+    short = dict(belief=belief_check.short_summary, collisions=collisions.short_summary).get(args.diagnose)
     for row in result:
-        print(json.dumps(belief_check.short_summary(row) if args.diagnose == "belief" else row))
+        print(json.dumps(short(row) if short else row))
     settings = dict(diagnose=args.diagnose, planners=list(planners), runs=args.runs, steps=args.steps,
                     trials=args.trials, maps=args.maps, seed_base=args.seed_base, checkpoint=args.checkpoint,
                     every=args.every, split=args.split)
     if args.diagnose == "belief":
         print(belief_check.plot_reliability(result, out.with_suffix(".png")))
+    if args.diagnose == "collisions":
+        print(diagnostics.write_json(out, collisions.payload(tallies, settings)))
+        return 0
     print(diagnostics.write_json(out, dict(settings=settings, planners=result)))
     return 0
 

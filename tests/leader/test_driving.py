@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import dataclasses
-from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -15,6 +14,7 @@ from leader.driving.loop import DriveConfig, Episode
 from leader.driving.observe import observe
 from leader.driving.planner import LEADER_PLANNER, DrivingPlanner
 from obs_factory import line
+from scene_factory import Forced, stopped_car_ahead
 from sim2d import layout
 from sim2d import world as world_mod
 from sim2d.scene import project_scene
@@ -185,43 +185,6 @@ def test_model_and_simulator_agree_step_for_step():
     assert compared > 50
 
 
-class _Forced:
-    """A stand-in planner that takes the actions it is given (and predicts as the real one does)."""
-
-    def __init__(self, planner, actions):
-        self.planner, self.actions = planner, list(actions)
-
-    def plan(self, obs, belief, q, rng):
-        return SimpleNamespace(action=self.actions.pop(0), value=0.0, trials=0)
-
-    def predict(self, obs, action):
-        return self.planner.predict(obs, action)
-
-
-def _stopped_car_ahead(ep, s_car):
-    """Put the episode's one car, stopped for good, on the ego's route ``s_car`` metres ahead."""
-    st = ep.state
-    exo = st.exo
-    i = int(np.flatnonzero(exo.valid)[0])
-    k = int(s_car / ep.config.sim.ds)
-    p = exo.cand_points.shape[2]
-    exo.cand_points[i] = np.nan
-    exo.cand_n[i] = 0
-    exo.cand_points[i, 0] = st.route[k:k + p]
-    exo.cand_n[i, 0] = p
-    exo.cand_prob[i] = 0.0
-    exo.cand_prob[i, 0] = 1.0
-    exo.cand_version[i] += 1
-    exo.intent[i] = 0
-    exo.progress[i] = 0.0
-    exo.xy[i] = st.route[k]
-    d = st.route[k + 1] - st.route[k]
-    exo.heading[i] = np.arctan2(d[1], d[0])
-    exo.speed[i] = 0.0
-    exo.pref_speed[i] = 0.0
-    return i
-
-
 @pytest.mark.parametrize("case", ["crowd", "collision"])
 def test_the_world_and_the_model_pay_the_same_reward(case):
     """The closed loop's reward of a world step is the model's on the same transition (true intentions, no
@@ -239,9 +202,9 @@ def test_the_world_and_the_model_pay_the_same_reward(case):
     cfg = DriveConfig(max_steps=len(actions), sim=QUIET).with_trials(10)
     ep = Episode(scene, route, UniformAttention(), cfg, seed=5, crowd=crowd)
     if case == "collision":
-        _stopped_car_ahead(ep, 12.0)
+        stopped_car_ahead(ep, 12.0)
     model_planner = DrivingPlanner(ep.sim, cfg.planner, num_slots=N, noise=False, yield_cone_deg=None)
-    ep.planner = _Forced(ep.planner, actions)
+    ep.planner = Forced(ep.planner, actions)
     terminal = 1.0 / (1.0 - cfg.planner.discount)
     collided = False
     while not ep.done and not collided:
@@ -260,7 +223,7 @@ def test_stops_behind_a_stopped_car():
     ep = Episode(scene, route, UniformAttention(), DriveConfig(max_steps=60).with_trials(100), seed=0, crowd=crowd)
     st = ep.state
     exo = st.exo
-    i = _stopped_car_ahead(ep, 40.0)
+    i = stopped_car_ahead(ep, 40.0)
     m = ep.run()
     assert m.collisions == 0
     assert ep.records[-1].speed < 0.3

@@ -1,0 +1,44 @@
+"""Hand-rigged episodes for the leader tests: a planner that takes given actions, a car stopped on the route."""
+
+from __future__ import annotations
+
+from types import SimpleNamespace
+
+import numpy as np
+
+
+class Forced:
+    """A stand-in planner that takes the actions it is given (and predicts as the real one does)."""
+
+    def __init__(self, planner, actions):
+        self.planner, self.actions = planner, list(actions)
+
+    def plan(self, obs, belief, q, rng):
+        return SimpleNamespace(action=self.actions.pop(0), value=0.0, trials=0)
+
+    def predict(self, obs, action):
+        return self.planner.predict(obs, action)
+
+
+def stopped_car_ahead(ep, s_car):
+    """Put the episode's one car, stopped for good, on the ego's route ``s_car`` metres ahead."""
+    st = ep.state
+    exo = st.exo
+    i = int(np.flatnonzero(exo.valid)[0])
+    k = int(s_car / ep.config.sim.ds)
+    p = exo.cand_points.shape[2]
+    exo.cand_points[i] = np.nan
+    exo.cand_n[i] = 0
+    exo.cand_points[i, 0] = st.route[k:k + p]
+    exo.cand_n[i, 0] = p
+    exo.cand_prob[i] = 0.0
+    exo.cand_prob[i, 0] = 1.0
+    exo.cand_version[i] += 1
+    exo.intent[i] = 0
+    exo.progress[i] = 0.0
+    exo.xy[i] = st.route[k]
+    d = st.route[k + 1] - st.route[k]
+    exo.heading[i] = np.arctan2(d[1], d[0])
+    exo.speed[i] = 0.0
+    exo.pref_speed[i] = 0.0
+    return i
