@@ -132,7 +132,7 @@ class _Before:
     def __init__(self, state):
         exo = state.exo
         self.ego = state.ego.copy()
-        self.in_contact = set(int(a) for a in state.collision_ids)
+        self.in_contact = {int(a) for a in state.collision_ids}
         self.slot = {int(exo.agent_id[i]): int(i) for i in np.flatnonzero(exo.valid)}
         self.xy, self.heading, self.speed = exo.xy.copy(), exo.heading.copy(), exo.speed.copy()
         intent = np.clip(exo.intent, 0, exo.cand_kind.shape[1] - 1)
