@@ -12,8 +12,11 @@ the world does not stop bodies that overlap):
 - the ego's speed before and after the step [m/s], its action and the last
   few actions, whether it was braking (action DEC, or slower after the step);
 - the agent's id, type, speed [m/s], heading relative to the ego's [deg],
-  closing speed along the line between the centres [m/s, > 0: approaching]
-  and the box gap to the ego [m];
+  closing speed along the line between the centres [m/s, > 0: approaching],
+  the box gap to the ego [m], and how much of it each one's own motion over
+  the step closed (``ego_closes``, ``agent_closes`` [m]: the gap less the gap
+  with that one moved and the other held); ``struck_by_agent`` when the
+  agent's motion closed more of it than the ego's;
 - where the contact is on the ego's box (:func:`contact_face`): the bearing
   of the agent's centre in the ego frame [deg, 0 ahead, > 0 to the left] and
   the face it lies beyond: ``front``, ``rear``, ``left`` or ``right``;
@@ -30,8 +33,9 @@ the world does not stop bodies that overlap):
 Classes (:func:`classify`), the first rule that holds wins:
 
 1. ``stopped_struck``: the ego was (nearly) standing, under
-   :data:`STOPPED_SPEED` after the step, or it was braking and the agent came
-   from its rear or its side. The ego could hardly have done more.
+   :data:`STOPPED_SPEED` after the step, or it was braking and the agent
+   struck its rear or its side (``struck_by_agent``). The ego could hardly
+   have done more.
 2. ``rule_breaker``: the agent is inattentive, non-yielding, cutting in or
    crossing: one of the crowd's rare behaviours (rates in ``CrowdConfig``).
 3. ``unobserved``: the agent was not among the planner's observed slots.
@@ -39,8 +43,12 @@ Classes (:func:`classify`), the first rule that holds wins:
    did not favour the agent's true intention (or the truth was none of its
    candidates). The ceiling's b is the truth, so it has no such collisions
    unless the truth is off its candidates.
-5. ``planner``: the ego was moving, saw a rule-abiding agent and knew (or
-   favoured) its intention, and drove into it.
+5. ``side_swept``: as ``planner`` below, but at the ego's side or rear: the
+   ego, on its route, swept into an agent beside it (mostly a bike or a
+   pedestrian on the inside of a turn, where the box's rear cuts the corner).
+   The ego cannot steer off its route; only its speed could have helped.
+6. ``planner``: the ego was moving, saw a rule-abiding agent ahead and knew
+   (or favoured) its intention, and drove into it.
 
 A record is also marked ``crowd_suspect`` when it is ``stopped_struck`` by a
 rule-abiding agent: a crowd that sees and yields to the ego struck an ego
@@ -62,7 +70,7 @@ from leader.evaluation.diagnostics import STOPPED_SPEED
 from sim2d import collision, intentions
 from sim2d import world as world_mod
 
-CLASSES = ("stopped_struck", "rule_breaker", "unobserved", "misread", "planner")
+CLASSES = ("stopped_struck", "rule_breaker", "unobserved", "misread", "side_swept", "planner")
 FACES = ("front", "left", "right", "rear")
 RULE_FLAGS = ("inattentive", "non_yielding", "cut_in", "crossing")
 TYPE_NAMES = ("car", "bike", "pedestrian")
@@ -108,10 +116,11 @@ def wrap_deg(angle: float) -> float:
 def classify(record: dict) -> str:
     """The class of one collision record (see the module docstring for the rules and their order).
 
-    Reads ``ego_speed_after``, ``braking``, ``face``, the flags of
-    :data:`RULE_FLAGS`, ``observed`` and ``belief_right``.
+    Reads ``ego_speed_after``, ``braking``, ``face``, ``struck_by_agent``,
+    the flags of :data:`RULE_FLAGS`, ``observed`` and ``belief_right``.
     """
-    if record["ego_speed_after"] < STOPPED_SPEED or (record["braking"] and record["face"] != "front"):
+    side = record["face"] != "front"
+    if record["ego_speed_after"] < STOPPED_SPEED or (record["braking"] and side and record["struck_by_agent"]):
         return "stopped_struck"
     if is_rule_breaker(record):
         return "rule_breaker"
@@ -119,7 +128,7 @@ def classify(record: dict) -> str:
         return "unobserved"
     if not record["belief_right"]:
         return "misread"
-    return "planner"
+    return "side_swept" if side else "planner"
 
 
 def is_rule_breaker(record: dict) -> bool:
@@ -149,7 +158,12 @@ def _agent_record(state, before: _Before, agent_id: int, rec, truth: np.ndarray,
     ex, ey, eh, ev = e[world_mod.EGO_X], e[world_mod.EGO_Y], e[world_mod.EGO_HEADING], e[world_mod.EGO_SPEED]
     el, ew = e[world_mod.EGO_LENGTH], e[world_mod.EGO_WIDTH]
     bearing, face = contact_face((ex, ey), eh, el, ew, xy)
-    gap = collision.box_separation(ex, ey, eh, el, ew, xy[0], xy[1], heading, exo.length[i], exo.width[i])
+    al, aw = exo.length[i], exo.width[i]
+    gap = collision.box_separation(ex, ey, eh, el, ew, xy[0], xy[1], heading, al, aw)
+    # How far each one's own motion over the step closed the gap, the other held where it was.
+    ax, ay, ah = state.ego[[world_mod.EGO_X, world_mod.EGO_Y, world_mod.EGO_HEADING]]
+    ego_closes = gap - collision.box_separation(ax, ay, ah, el, ew, xy[0], xy[1], heading, al, aw)
+    agent_closes = gap - collision.box_separation(ex, ey, eh, el, ew, *exo.xy[i], exo.heading[i], al, aw)
     rx, ry = xy[0] - ex, xy[1] - ey
     d = max(math.hypot(rx, ry), 1e-9)
     rvx = speed * math.cos(heading) - ev * math.cos(eh)
@@ -163,6 +177,8 @@ def _agent_record(state, before: _Before, agent_id: int, rec, truth: np.ndarray,
                braking=bool(rec.action == reward.DEC or rec.speed < ev - SLOWER),
                agent_speed=speed, relative_heading_deg=wrap_deg(math.degrees(heading - eh)),
                closing_speed=float(-(rvx * rx + rvy * ry) / d), gap_before=float(gap),
+               ego_closes=float(ego_closes), agent_closes=float(agent_closes),
+               struck_by_agent=bool(agent_closes > ego_closes),
                bearing_deg=bearing, face=face,
                inattentive=not bool(exo.sees_ego[i]), non_yielding=bool(exo.ego_resp[i] < 1.0),
                cut_in=path_kind == intentions.CUT_IN, crossing=path_kind == intentions.CROSS,

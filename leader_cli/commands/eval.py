@@ -9,7 +9,7 @@
     leader eval --diagnose critic --runs 15 --every 6 --steps 80 --out results/NAME    # OUT/critic_check.json
     leader eval --diagnose replay --run-dir runs/RUN --out results/NAME                # OUT/replay_fit.json
     leader eval --diagnose belief --split train --runs 15 --steps 80 --out results/NAME  # OUT/belief_check.json
-    leader eval --diagnose collisions --planners oracle,uniform --runs 60 --steps 80 --out results/NAME  # OUT/collisions.json
+    leader eval --diagnose collisions --planners oracle,uniform --runs 60 --out results/NAME  # OUT/collisions.json
 
 Running the same command again resumes: finished runs are skipped.
 """
@@ -72,8 +72,8 @@ def add_arguments(p) -> None:
                         "and measures their attention and collisions; 'critic' re-plans LEADER's decisions with "
                         "three attentions and compares the critic's values; 'replay' fits the critic to the "
                         "replay buffer of --run-dir (leader/evaluation/diagnostics.py); 'belief' scores the "
-                        "intention belief against the true intentions (leader/evaluation/belief_check.py); 'collisions' "
-                        "records and classifies every collision (leader/evaluation/collisions.py)")
+                        "intention belief against the true intentions (leader/evaluation/belief_check.py); "
+                        "'collisions' records and classifies every collision (leader/evaluation/collisions.py)")
     p.add_argument("--every", type=int, default=6, help="with --diagnose critic: every EVERY-th decision")
     p.add_argument("--run-dir", default=None, help="with --diagnose replay: a training run folder (its last.pt)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")

@@ -36,8 +36,8 @@ def test_contact_face_follows_the_ego_heading_and_position():
 
 
 def _record(**kw):
-    base = dict(ego_speed_after=3.0, braking=False, face="front", inattentive=False, non_yielding=False,
-                cut_in=False, crossing=False, observed=True, belief_right=True)
+    base = dict(ego_speed_after=3.0, braking=False, face="front", struck_by_agent=False, inattentive=False,
+                non_yielding=False, cut_in=False, crossing=False, observed=True, belief_right=True)
     return dict(base, **kw)
 
 
@@ -45,9 +45,11 @@ def _record(**kw):
     (_record(), "planner"),
     (_record(ego_speed_after=0.2), "stopped_struck"),
     (_record(ego_speed_after=0.2, inattentive=True, observed=False), "stopped_struck"),  # the first rule wins
-    (_record(braking=True, face="rear"), "stopped_struck"),
-    (_record(braking=True, face="left"), "stopped_struck"),
-    (_record(braking=True), "planner"),  # braking into what is ahead is still the ego's doing
+    (_record(braking=True, face="rear", struck_by_agent=True), "stopped_struck"),
+    (_record(braking=True, face="left", struck_by_agent=True), "stopped_struck"),
+    (_record(braking=True, struck_by_agent=True), "planner"),  # braking into what is ahead is still the ego's doing
+    (_record(braking=True, face="left"), "side_swept"),  # the ego's own motion closed the gap at its side
+    (_record(face="right", struck_by_agent=True), "side_swept"),  # not braking
     (_record(inattentive=True), "rule_breaker"),
     (_record(non_yielding=True, observed=False), "rule_breaker"),
     (_record(cut_in=True), "rule_breaker"),
@@ -65,7 +67,7 @@ def test_summary_counts_classes_faces_and_suspects():
                  **{"class": "rule_breaker", "crowd_suspect": False})]
     s = col.CollisionTally("x", episodes=4, steps=200, episodes_with_collision=1, records=recs).summary()
     assert s["collisions"] == 2 and s["collisions_per_1000_steps"] == pytest.approx(10.0)
-    assert s["classes"] == dict(stopped_struck=1, rule_breaker=1, unobserved=0, misread=0, planner=0)
+    assert s["classes"] == dict(stopped_struck=1, rule_breaker=1, unobserved=0, misread=0, side_swept=0, planner=0)
     assert s["class_shares"]["rule_breaker"] == 0.5 and s["crowd_suspect"] == 1
     assert s["faces"] == dict(front=1, left=1, right=0, rear=0)
     assert s["agent_types"] == dict(car=1, bike=1, pedestrian=0) and s["flags"]["inattentive"] == 1
@@ -96,6 +98,7 @@ def test_a_rigged_collision_is_recorded_and_written(tmp_path):
     assert first["ego_speed_after"] >= first["ego_speed_before"] > col.STOPPED_SPEED
     # The car backs off a little as the ego comes (it sees the ego), so the ego closes on it at less than its speed.
     assert 0.0 < first["closing_speed"] < first["ego_speed_before"] and 0.0 <= first["gap_before"] < 1.0
+    assert first["ego_closes"] > 0.0 > first["agent_closes"] and not first["struck_by_agent"]
     assert first["observed"] and first["true_intention"] == 0 and first["belief_favourite"] == 0
     assert not any(first[f] for f in col.RULE_FLAGS)
     assert first["class"] == "planner" and not first["crowd_suspect"]
