@@ -86,3 +86,24 @@ def sample_independent(
     with np.errstate(divide="ignore"):
         log_ratio = (np.log(p[rows, values]) - np.log(q[rows, values])).sum(axis=1)
     return values, normalised_weights(log_ratio)
+
+
+def ess_share(p: np.ndarray, q: np.ndarray) -> np.ndarray:
+    """Effective sample size of importance sampling from q for p, as a share of the samples, per variable.
+
+    ``1 / sum_x p(x)^2 / q(x)`` (Kish's ESS over K, for K large): 1 when q = p,
+    small when q puts its mass where p has little. p's rows are normalised
+    first; entries where both are zero (invalid values) count for nothing.
+
+    Args:
+        p: (..., num_values) target weights (non-negative).
+        q: (..., num_values) proposal.
+
+    Returns:
+        (...,) shares in (0, 1] (a variable with q = 0 where p > 0 gets a share near 0).
+    """
+    p = np.asarray(p, dtype=np.float64)
+    q = np.asarray(q, dtype=np.float64)
+    pn = p / np.maximum(p.sum(axis=-1, keepdims=True), 1e-300)
+    second = (pn * pn / np.maximum(q, 1e-300)).sum(axis=-1)
+    return 1.0 / np.maximum(second, 1e-300)

@@ -38,6 +38,8 @@ from pathlib import Path
 
 import numpy as np
 
+from leader.despot import importance
+
 CONTESTED_MIN = 2  # valid intentions that make an agent contested
 STOPPED_SPEED = 0.5  # [m/s] an ego this slow at a collision was (nearly) standing still
 TIE_TOL = 1e-9
@@ -70,10 +72,9 @@ def attention_stats(q: np.ndarray, belief: np.ndarray, ttc_scores: np.ndarray, v
     out["ttc_untied"] = int(untied.sum())
     out["agree_ttc"] = int((untied & (fav == tc.argmax(axis=1))).sum())
     out["b_at_q"] = float(bc[rows, fav].sum())
-    bn = bc / np.maximum(bc.sum(axis=1, keepdims=True), 1e-300)
-    second = np.where(vc, bn * bn / np.maximum(qc, 1e-300), 0.0).sum(axis=1)
-    out["log_ess"] = float(-np.log(np.maximum(second, 1e-300)).sum())
-    out["agent_ess"] = float((1.0 / np.maximum(second, 1e-300)).sum())
+    ess = importance.ess_share(bc, qc)
+    out["log_ess"] = float(np.log(ess).sum())
+    out["agent_ess"] = float(ess.sum())
     return out
 
 

@@ -41,7 +41,7 @@ import torch
 from leader import workers as workers_mod
 from leader.learning.encoding import encode_belief, encode_obs, intention_mask
 from leader.learning.networks import Critic, Generator, NetConfig
-from leader.learning.replay import FIELDS
+from leader.learning.replay import FIELDS, OPTIONAL_FIELDS
 
 
 @dataclass(frozen=True)
@@ -112,6 +112,7 @@ class PlannerActor:
     """One planner actor: episodes of random training routes with the current generator."""
 
     def __init__(self, spec: ActorSpec, actor_id: int, episodes_done: int = 0):
+        from leader.attention import TTCAttention
         from leader.learning.learned_attention import LearnedAttention
         from sim2d.scene import project_scene
 
@@ -130,6 +131,7 @@ class PlannerActor:
         self.episode = None
         self._episode_info: dict = {}
         self._h_critic = self.critic.initial_state()
+        self._ttc = TTCAttention()
 
     def set_weights(self, weights: dict[str, np.ndarray], version: int) -> None:
         """Load ``generator.*`` and ``critic.*`` arrays (the learner's current networks)."""
@@ -175,7 +177,7 @@ class PlannerActor:
         if weights is not None:
             self.set_weights(weights, version)
         t0 = time.perf_counter()
-        rows: dict[str, list] = {k: [] for k in FIELDS}
+        rows: dict[str, list] = {k: [] for k in FIELDS + OPTIONAL_FIELDS}
         episodes = []
         at_boundary = False
         for _ in range(int(num_steps)):
@@ -191,7 +193,8 @@ class PlannerActor:
             _, self._h_critic = self.critic(torch.from_numpy(b)[None], torch.from_numpy(z)[None],
                                             torch.from_numpy(np.asarray(rec.q, np.float32))[None], h_critic)
             for k, v in (("b", b), ("z", z), ("mask", mask), ("q", rec.q), ("value", rec.value),
-                         ("h_gen", h_gen[0].numpy()), ("h_critic", h_critic[0].numpy())):
+                         ("h_gen", h_gen[0].numpy()), ("h_critic", h_critic[0].numpy()),
+                         ("q_ttc", self._warm_start_target(rec))):
                 rows[k].append(v)
             if ep.done:
                 episodes.append({**self._episode_info, **ep.metrics().to_dict()})
@@ -203,6 +206,13 @@ class PlannerActor:
         samples = {k: np.asarray(v, dtype=dtypes.get(k, np.float32)) for k, v in rows.items()}
         return ActorResult(actor=self.actor_id, samples=samples, steps=n, episodes=episodes,
                            at_boundary=at_boundary, version=self.version, plan_seconds=time.perf_counter() - t0)
+
+
+    def _warm_start_target(self, rec) -> np.ndarray:
+        """DESPOT-TTC's q at a warm-up episode's step (the warm start's target); zeros after warm-up."""
+        if self._episode_info["phase"] != "warmup":
+            return np.zeros_like(rec.q)
+        return self._ttc(rec.belief, rec.obs)
 
 
 class ActorError(RuntimeError):

@@ -15,6 +15,10 @@ from leader.learning.networks import Generator
 class LearnedAttention:
     """q = G(b, z, eps), eps ~ N(0, I) from its own seeded stream (zeros if deterministic).
 
+    q is the generator's output, its own attention mixed with the belief by
+    ``generator.config.mix`` (:func:`leader.learning.networks.defensive_mixture`):
+    the training actors and the evaluation plan with the same q.
+
     After each call, :attr:`h_before` holds the GRU state the step started from
     (what a replay sample stores).
     """

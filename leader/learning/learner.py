@@ -8,12 +8,17 @@ reparameterisation). GRU states come from the replay samples (see
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import asdict, dataclass
 
 import numpy as np
 import torch
 
-from leader.learning.networks import Critic, Generator, NetConfig
+from leader.learning.networks import Critic, Generator, NetConfig, normalise_on
+
+
+WARM_STARTS = ("none", "ttc", "belief")
+"""What G may imitate during warm-up (:attr:`LearnerConfig.warm_start`)."""
 
 
 @dataclass(frozen=True)
@@ -27,6 +32,10 @@ class LearnerConfig:
         value_scale: V-hat is divided by this before fitting (keeps the
             critic's targets of order one; collisions cost hundreds).
         grad_clip: clip each network's gradient norm at this.
+        warm_start: while only the critic trains (warm-up), also fit G's own q
+            (before the mixture with b) to this attention by KL(target || q_G)
+            per agent: ``ttc`` (the samples' ``q_ttc``, DESPOT-TTC's q), ``belief``
+            (b) or ``none``; the minimax game then starts from it.
     """
 
     lr_critic: float = 1e-4
@@ -34,12 +43,15 @@ class LearnerConfig:
     batch: int = 128
     value_scale: float = 10.0
     grad_clip: float = 10.0
+    warm_start: str = "none"
 
     def __post_init__(self):
         if not (self.lr_critic > 0 and self.lr_generator > 0 and self.value_scale > 0 and self.grad_clip > 0):
             raise ValueError("learning rates, value_scale and grad_clip must be positive")
         if self.batch < 1:
             raise ValueError("batch must be at least 1")
+        if self.warm_start not in WARM_STARTS:
+            raise ValueError(f"warm_start must be one of {', '.join(WARM_STARTS)}, not {self.warm_start!r}")
 
 
 class Learner:
@@ -57,7 +69,7 @@ class Learner:
         self.updates = 0
 
     def update(self, batch: dict[str, np.ndarray], train_generator: bool) -> dict[str, float]:
-        """One critic step, and one generator step unless in warm-up."""
+        """One critic step, and one generator step unless in warm-up (then the warm start's step, if any)."""
         t = {k: torch.from_numpy(np.ascontiguousarray(v)) for k, v in batch.items()}
         target = t["value"].float() / self.config.value_scale
         v, _ = self.critic(t["b"], t["z"], t["q"], t["h_critic"])
@@ -81,8 +93,34 @@ class Learner:
             for p in self.critic.parameters():
                 p.requires_grad_(True)
             out["generator_loss"] = float(gen_loss.detach())
+        elif self.config.warm_start != "none":
+            out["warm_start_loss"] = self.warm_start_step(t)
         self.updates += 1
         return out
+
+    def warm_start_step(self, t: dict[str, torch.Tensor]) -> float:
+        """One step of G's own q towards the warm start's target: mean per-agent KL(target || q_G).
+
+        Agents whose target has no mass on their valid intentions (samples
+        without a TTC target) do not count.
+        """
+        c = self.net_config
+        mask = t["mask"]
+        raw = t["q_ttc"] if self.config.warm_start == "ttc" else t["b"][:, : c.q_dim].view(-1, c.num_slots,
+                                                                                           c.num_intentions)
+        raw = torch.where(mask, raw.float().clamp_min(0.0), torch.zeros_like(raw, dtype=torch.float32))
+        counted = raw.sum(dim=-1) > 0
+        target = normalise_on(raw, mask)
+        eps = torch.randn(len(mask), c.noise_dim, generator=self.noise)
+        q, _ = self.generator.own(t["b"], t["z"], eps, mask, t["h_gen"])
+        terms = torch.where(target > 0, target * (torch.log(target.clamp_min(1e-30)) -
+                                                  torch.log(q.clamp_min(1e-30))), torch.zeros_like(q))
+        loss = (terms.sum(dim=-1) * counted).sum() / counted.sum().clamp_min(1)
+        self.opt_generator.zero_grad()
+        loss.backward()
+        torch.nn.utils.clip_grad_norm_(self.generator.parameters(), self.config.grad_clip)
+        self.opt_generator.step()
+        return float(loss.detach())
 
     def generator_weights(self) -> dict[str, np.ndarray]:
         """The generator's weights as numpy arrays (what actors load)."""
@@ -106,7 +144,11 @@ class Learner:
         """Restore from :meth:`tensors` / :meth:`meta`; a size mismatch is a clear error."""
         from leader.learning.checkpoint import CheckpointError
 
-        if meta.get("net") != asdict(self.net_config):
+        try:
+            saved = NetConfig(**meta["net"])  # fields newer than the checkpoint take their defaults
+        except (KeyError, TypeError, ValueError):
+            saved = None
+        if saved != self.net_config:
             raise CheckpointError(source, f"network sizes {meta.get('net')} do not match {asdict(self.net_config)}")
         for prefix, module in (("generator.", self.generator), ("critic.", self.critic)):
             state = {k[len(prefix):]: v for k, v in tensors.items() if k.startswith(prefix)}
@@ -128,14 +170,21 @@ class Learner:
         self.updates = int(meta.get("updates", 0))
 
 
-def load_generator(tensors: dict[str, torch.Tensor], meta: dict, source: str = "checkpoint") -> Generator:
-    """Only the generator of a checkpoint (what planning at test time needs)."""
+def load_generator(tensors: dict[str, torch.Tensor], meta: dict, source: str = "checkpoint",
+                   mix: float | None = None) -> Generator:
+    """Only the generator of a checkpoint (what planning at test time needs).
+
+    ``mix`` replaces the checkpoint's defensive mixture (``NetConfig.mix``; a
+    checkpoint without one has 0); None keeps it.
+    """
     from leader.learning.checkpoint import CheckpointError
 
     try:
         net = NetConfig(**meta["net"])
     except (KeyError, TypeError, ValueError) as exc:
         raise CheckpointError(source, f"no usable network sizes in the metadata ({exc})") from None
+    if mix is not None:
+        net = dataclasses.replace(net, mix=float(mix))
     gen = Generator(net)
     state = {k[len("generator."):]: v for k, v in tensors.items() if k.startswith("generator.")}
     try:

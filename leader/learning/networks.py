@@ -8,6 +8,14 @@ connected layers -> one value.
 Widths: every hidden layer and GRU state is ``hidden`` wide (default 128): G's
 inference is well under a millisecond on one CPU core at 20 slots x 6
 intentions (``bench/train.py`` measures it).
+
+Defensive mixture. The attention the planner samples from is
+``q = (1 - mix) q_G + mix b`` (Hesterberg 1995; Owen & Zhou 2000), with q_G
+the generator's own masked softmax and b the belief, normalised over the
+valid intentions. Since q >= mix b, every importance weight p/q = b/q is at
+most ``1 / mix``, and the per-agent effective sample share
+``1 / sum b^2 / q`` is at least ``mix``: however sure G is, the K scenarios
+keep saying something about the belief. ``mix = 0`` is G alone.
 """
 
 from __future__ import annotations
@@ -31,6 +39,10 @@ class NetConfig:
         noise_dim: size of the reparameterisation noise eps ~ N(0, I).
         generator_layers: fully connected layers before G's GRU (paper: 10).
         critic_layers: fully connected layers before C's GRU (paper: 6).
+        mix: share of the belief b in the attention, ``q = (1 - mix) q_G + mix b``
+            (unitless, in [0, 1]; weights p/q are at most 1 / mix). Not a size, but
+            part of what G computes, so it is saved with the sizes; checkpoints
+            without it load as 0 (G alone).
     """
 
     num_slots: int = 20
@@ -39,6 +51,7 @@ class NetConfig:
     noise_dim: int = 16
     generator_layers: int = 10
     critic_layers: int = 6
+    mix: float = 0.0
 
     def __post_init__(self):
         for name in ("num_slots", "num_intentions", "hidden", "generator_layers", "critic_layers"):
@@ -46,6 +59,8 @@ class NetConfig:
                 raise ValueError(f"{name} must be at least 1")
         if self.noise_dim < 0:
             raise ValueError("noise_dim must be non-negative")
+        if not 0.0 <= self.mix <= 1.0:
+            raise ValueError(f"mix must lie in [0, 1], not {self.mix}")
 
     @property
     def b_dim(self) -> int:
@@ -79,6 +94,32 @@ def masked_softmax(logits: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
     return torch.where(total > 0, e / total.clamp_min(1e-30), torch.zeros_like(e))
 
 
+def defensive_mixture(q: torch.Tensor, belief: torch.Tensor, mask: torch.Tensor, mix: float) -> torch.Tensor:
+    """``(1 - mix) q + mix b``, with b the belief normalised over ``mask`` (uniform there where it has no mass).
+
+    Args:
+        q: (B, N, M) attention, zero off ``mask``, rows summing to one on it.
+        belief: (B, N, M) belief probabilities (any non-negative weights; renormalised on ``mask``).
+        mask: (B, N, M) bool, valid intentions.
+        mix: the belief's share, in [0, 1]; 0 returns ``q`` itself.
+
+    Returns:
+        (B, N, M): zero off ``mask``; where b > 0, b / result <= 1 / mix.
+    """
+    if mix == 0.0:
+        return q
+    return (1.0 - mix) * q + mix * normalise_on(belief, mask)
+
+
+def normalise_on(x: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
+    """Rows of non-negative weights ``x`` (..., M) normalised over ``mask``; rows without mass there
+    become uniform on ``mask`` (all-masked rows stay zero)."""
+    x = torch.where(mask, x.clamp_min(0.0), torch.zeros_like(x))
+    total = x.sum(dim=-1, keepdim=True)
+    uniform = mask / mask.sum(dim=-1, keepdim=True).clamp_min(1)
+    return torch.where(total > 0, x / torch.where(total > 0, total, torch.ones_like(total)), uniform)
+
+
 class Generator(nn.Module):
     """G(b, z, eps) -> q, with a GRU cell that carries history within an episode."""
 
@@ -95,10 +136,22 @@ class Generator(nn.Module):
 
     def forward(self, b: torch.Tensor, z: torch.Tensor, eps: torch.Tensor, mask: torch.Tensor,
                 h: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        """Attention and the next GRU state.
+        """The attention the planner samples from (G's own, mixed with the belief) and the next GRU state.
+
+        Args and shapes as :meth:`own`; ``config.mix`` of the belief block of ``b``
+        is mixed in (:func:`defensive_mixture`).
+        """
+        q, h = self.own(b, z, eps, mask, h)
+        c = self.config
+        belief = b[:, : c.q_dim].view(-1, c.num_slots, c.num_intentions)
+        return defensive_mixture(q, belief, mask, c.mix), h
+
+    def own(self, b: torch.Tensor, z: torch.Tensor, eps: torch.Tensor, mask: torch.Tensor,
+            h: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """G's own attention q_G (before the mixture with the belief) and the next GRU state.
 
         Args:
-            b: (B, b_dim) encoded belief.
+            b: (B, b_dim) encoded belief (``leader.learning.encoding``: b, then the valid flags).
             z: (B, z_dim) encoded observation.
             eps: (B, noise_dim) standard normal noise.
             mask: (B, N, M) bool, valid intentions.

@@ -13,6 +13,9 @@ from dataclasses import dataclass
 import numpy as np
 
 FIELDS = ("b", "z", "mask", "q", "value", "h_gen", "h_critic")
+OPTIONAL_FIELDS = ("q_ttc",)
+"""Stored beside :data:`FIELDS`, zero where a sample (or an older checkpoint) has none: ``q_ttc``
+(N, M), DESPOT-TTC's attention at the step, the warm start's target (``LearnerConfig.warm_start``)."""
 
 
 @dataclass(frozen=True)
@@ -54,6 +57,7 @@ class ReplayBuffer:
             "value": np.zeros(capacity, np.float32),
             "h_gen": np.zeros((capacity, hidden), np.float32),
             "h_critic": np.zeros((capacity, hidden), np.float32),
+            "q_ttc": np.zeros((capacity, n, m), np.float32),
         }
         self.size = 0
         self.cursor = 0
@@ -66,20 +70,23 @@ class ReplayBuffer:
         k = self.cursor
         for name in FIELDS:
             self._data[name][k] = getattr(sample, name)
+        for name in OPTIONAL_FIELDS:
+            self._data[name][k] = 0.0
         self.cursor = (k + 1) % self.capacity
         self.size = min(self.size + 1, self.capacity)
         self.total_added += 1
 
     def add_batch(self, arrays: dict[str, np.ndarray]) -> None:
-        """Append rows: one array per field of :data:`FIELDS`, all with the same first axis."""
+        """Append rows: one array per field of :data:`FIELDS` (and optionally :data:`OPTIONAL_FIELDS`),
+        all with the same first axis."""
         n = len(arrays["value"])
         if n > self.capacity:
             arrays = {k: v[n - self.capacity:] for k, v in arrays.items()}
             self.total_added += n - self.capacity
             n = self.capacity
         idx = (self.cursor + np.arange(n)) % self.capacity
-        for name in FIELDS:
-            self._data[name][idx] = arrays[name]
+        for name in FIELDS + OPTIONAL_FIELDS:
+            self._data[name][idx] = arrays[name] if name in arrays else 0.0
         self.cursor = int((self.cursor + n) % self.capacity)
         self.size = min(self.size + n, self.capacity)
         self.total_added += n
@@ -102,6 +109,9 @@ class ReplayBuffer:
         if size > self.capacity:
             raise ValueError(f"checkpoint holds {size} samples, more than the capacity {self.capacity}")
         for k, arr in self._data.items():
+            if k in OPTIONAL_FIELDS and f"replay.{k}" not in state:
+                arr[:] = 0.0
+                continue
             src = np.asarray(state[f"replay.{k}"])
             if src.shape[1:] != arr.shape[1:]:
                 raise ValueError(f"replay field {k} has shape {src.shape[1:]}, expected {arr.shape[1:]}")

@@ -16,13 +16,16 @@ from leader.learning.learner import load_generator
 SHIPPED = Path(__file__).resolve().parent / "data" / "leader.pt"
 
 
-def load_learned_attention(checkpoint=None, seed: int = 0, deterministic: bool = False) -> LearnedAttention:
+def load_learned_attention(checkpoint=None, seed: int = 0, deterministic: bool = False,
+                           mix: float | None = None) -> LearnedAttention:
     """The learned attention of ``checkpoint`` (default: the shipped one).
 
     Args:
         checkpoint: a checkpoint file or a run folder (its ``last.pt``); None for :data:`SHIPPED`.
         seed: seed of the generator's noise stream.
         deterministic: eps = 0 instead of noise.
+        mix: the belief's share in q (``NetConfig.mix``) instead of the checkpoint's own
+            (which is 0 for checkpoints saved before the mixture existed).
 
     Raises:
         CheckpointError: the file is missing, corrupt, or holds no usable generator.
@@ -35,4 +38,4 @@ def load_learned_attention(checkpoint=None, seed: int = 0, deterministic: bool =
                 "pass --checkpoint)" if checkpoint is None else "")
         raise CheckpointError(path, "no such file" + hint)
     tensors, meta = load_checkpoint(path)
-    return LearnedAttention(load_generator(tensors, meta, str(path)), seed=seed, deterministic=deterministic)
+    return LearnedAttention(load_generator(tensors, meta, str(path), mix=mix), seed=seed, deterministic=deterministic)

@@ -6,7 +6,11 @@ states of G and of the critic C into a fixed-size replay buffer. The learner
 fits C(b, z, q) to V-hat by mean squared error (eq. 8) and trains G to
 minimise C(b, z, G(b, z, eps)) with C frozen (eq. 9). Warm-up: the first
 ``warmup_steps`` decisions are planned with uniform q and only the critic is
-trained. Actors get fresh weights every ``weights_every`` learner updates.
+trained, while G's own q imitates DESPOT-TTC's (or b) on the replay states
+(``warm_start``), so that the minimax game starts from a sensible attention.
+The planner samples from ``(1 - mix) q_G + mix b`` (``NetConfig.mix``), so no
+importance weight exceeds 1 / mix. Actors get fresh weights every
+``weights_every`` learner updates.
 
 What V-hat means. The planner samples its K start states from q and weighs
 them by p/q (self-normalised), so V-hat is an estimate of the value under the
@@ -23,7 +27,8 @@ Run folder (``--out``)::
     curves.csv         one row per finished episode: the paper's learning curves
     log.jsonl          one line per log interval: counters, losses, steps per second, actor lag
     config.json        the TrainConfig of the run
-    tb/                TensorBoard: charts/* (curves, SPS) and losses/*
+    tb/                TensorBoard: charts/* (curves, SPS), losses/* and attention/ess_share (the
+                       actors' per-agent IS sample share over contested agents)
 
     leader train --maps magic,meskel,highway --actors 2 --hours 2 --out runs/NAME
 """
@@ -40,9 +45,10 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from leader.despot import importance
 from leader.learning import actors as actors_mod
 from leader.learning.checkpoint import CheckpointError, load_checkpoint, save_checkpoint
-from leader.learning.learner import Learner, LearnerConfig
+from leader.learning.learner import WARM_STARTS, Learner, LearnerConfig
 from leader.learning.networks import NetConfig
 from leader.learning.replay import ReplayBuffer
 
@@ -81,6 +87,10 @@ class TrainConfig:
     generator_layers: int = _f(10, "fully connected layers before the generator's GRU (paper: 10)")
     critic_layers: int = _f(6, "fully connected layers before the critic's GRU (paper: 6)")
     noise_dim: int = _f(16, "size of the generator's noise eps")
+    mix: float = _f(0.3, "share of the belief in the planner's attention, q = (1 - mix) q_G + mix b: every "
+                         "weight p/q is at most 1/mix, every agent's IS sample share at least mix")
+    warm_start: str = _f("ttc", "during warm-up also fit G's own q to this attention on the replay states: "
+                                "ttc, belief or none")
     chunk_steps: int = _f(10, "decisions per actor request (an actor gets new weights between requests)")
     weights_every: int = _f(50, "learner updates between weight refreshes sent to the actors")
     checkpoint_minutes: float = _f(5.0, "minutes between checkpoints (and one at the end)", runtime=True)
@@ -95,6 +105,8 @@ class TrainConfig:
     def __post_init__(self):
         if self.backend not in ("inprocess", "process", "ray"):
             raise ValueError(f"backend must be inprocess, process or ray, not {self.backend!r}")
+        if self.warm_start not in WARM_STARTS:
+            raise ValueError(f"warm_start must be one of {', '.join(WARM_STARTS)}, not {self.warm_start!r}")
         if self.split not in ("train", "test"):
             raise ValueError("split must be train or test")
         if not self.map_names:
@@ -106,6 +118,8 @@ class TrainConfig:
         for name in ("warmup_steps", "total_steps", "checkpoint_steps"):
             if getattr(self, name) < 0:
                 raise ValueError(f"{name} must be non-negative")
+        if not 0.0 <= self.mix <= 1.0:
+            raise ValueError(f"mix must lie in [0, 1], not {self.mix}")
         if not (self.hours > 0 and self.updates_per_step >= 0 and self.checkpoint_minutes > 0
                 and self.log_seconds > 0):
             raise ValueError("hours, checkpoint_minutes and log_seconds must be positive, updates_per_step >= 0")
@@ -121,11 +135,15 @@ class TrainConfig:
     def net(self, num_slots: int = 20, num_intentions: int = 6) -> NetConfig:
         return NetConfig(num_slots=num_slots, num_intentions=num_intentions, hidden=self.hidden,
                          noise_dim=self.noise_dim, generator_layers=self.generator_layers,
-                         critic_layers=self.critic_layers)
+                         critic_layers=self.critic_layers, mix=self.mix)
 
     def learner(self) -> LearnerConfig:
         return LearnerConfig(lr_critic=self.lr_critic, lr_generator=self.lr_generator, batch=self.batch,
-                             value_scale=self.value_scale)
+                             value_scale=self.value_scale, warm_start=self.warm_start)
+
+
+LEGACY = dict(mix=0.0, warm_start="none")
+"""What a run saved before these fields existed did: a resumed old run keeps doing it."""
 
 
 RUNTIME_FIELDS = tuple(f.name for f in fields(TrainConfig) if f.metadata["runtime"])
@@ -150,7 +168,7 @@ def resolve_config(given: dict) -> TrainConfig:
         raise CheckpointError(path, "no run to resume here (no config.json)")
     saved = json.loads(path.read_text())
     known = {f.name for f in fields(TrainConfig)}
-    saved = {k: v for k, v in saved.items() if k in known}
+    saved = {k: v for k, v in {**LEGACY, **saved}.items() if k in known}
     clash = {k: (saved[k], v) for k, v in given.items() if k not in RUNTIME_FIELDS and k in saved and saved[k] != v}
     if clash:
         text = ", ".join(f"{k}: run has {a!r}, given {b!r}" for k, (a, b) in clash.items())
@@ -216,9 +234,11 @@ class TrainLog:
         self._log.write(json.dumps(row) + "\n")
         self._log.flush()
         step = row["env_steps"]
-        for k in ("critic_loss", "generator_loss"):
+        for k in ("critic_loss", "generator_loss", "warm_start_loss"):
             if row.get(k) is not None:
                 self.writer.add_scalar(f"losses/{k}", row[k], step)
+        if row.get("ess_share") is not None:
+            self.writer.add_scalar("attention/ess_share", row["ess_share"], step)
         for k in ("sps", "updates_per_second", "recent_reward", "recent_collision_rate", "recent_mean_speed",
                   "actor_lag"):
             if row.get(k) is not None:
@@ -232,6 +252,15 @@ class TrainLog:
 
 def _mean(xs):
     return float(np.mean(xs)) if len(xs) else None
+
+
+def _ess_shares(samples: dict[str, np.ndarray], net: NetConfig) -> np.ndarray:
+    """The per-agent IS sample shares ``1 / sum_theta b^2 / q`` of the samples' q for their b, over the
+    contested agents (two or more valid intentions, as ``leader.evaluation.diagnostics`` counts them)."""
+    mask = samples["mask"]
+    b = samples["b"][:, : net.q_dim].reshape(mask.shape)
+    contested = mask.sum(axis=-1) >= 2
+    return importance.ess_share(np.where(mask, b, 0.0)[contested], np.where(mask, samples["q"], 0.0)[contested])
 
 
 def export_checkpoint(src: str | Path, dst: str | Path) -> Path:
@@ -300,7 +329,9 @@ class Trainer:
         self.last_checkpoint_steps = self.counters["env_steps"]
         self.log_steps, self.log_updates = self.counters["env_steps"], self.counters["updates"]
         self.recent: list[dict] = []
-        self.losses: dict[str, list[float]] = {"critic_loss": [], "generator_loss": []}
+        self.losses: dict[str, list[float]] = {"critic_loss": [], "generator_loss": [], "warm_start_loss": []}
+        self.ess: list[np.ndarray] = []
+        """Per result since the last log line: the per-agent IS sample shares of the q the actors planned with."""
         self.lags: list[int] = []
         """Per result since the last log line: weight versions the actor was behind the learner."""
         # The weights the actors plan with (up to weights_every updates behind the learner's).
@@ -392,6 +423,7 @@ class Trainer:
             self.lags.append(counters["version"] - res.version)
             if res.steps:
                 self.replay.add_batch(res.samples)
+                self.ess.append(_ess_shares(res.samples, self.learner.net_config))
             counters["env_steps"] += res.steps
             for ep in res.episodes:
                 counters["episodes"] += 1
@@ -442,7 +474,9 @@ class Trainer:
                    recent_reward=_mean([r["reward"] for r in recent]),
                    recent_collision_rate=_mean([r["collisions_per_1000_steps"] for r in recent]),
                    recent_mean_speed=_mean([r["mean_speed"] for r in recent]),
-                   actor_lag=_mean(self.lags))
+                   actor_lag=_mean(self.lags),
+                   warm_start_loss=_mean(self.losses["warm_start_loss"]),
+                   ess_share=_mean(np.concatenate(self.ess)) if self.ess else None)
         self.log_files.interval(row)
         if not config.quiet:
             def fmt(v, p=".3g"):
@@ -453,7 +487,7 @@ class Trainer:
                           f"R {fmt(row['recent_reward'])} col/1k {fmt(row['recent_collision_rate'])} "
                           f"v {fmt(row['recent_mean_speed'])} sps {row['sps']:.1f} "
                           f"ups {row['updates_per_second']:.1f}")
-        for values in (*self.losses.values(), self.lags):
+        for values in (*self.losses.values(), self.lags, self.ess):
             values.clear()
         self.last_log, self.log_steps, self.log_updates = now, counters["env_steps"], counters["updates"]
 
