@@ -7,9 +7,11 @@ and optimiser state; ``data/README.md`` says how it was made).
 
 from __future__ import annotations
 
+import dataclasses
+import hashlib
 from pathlib import Path
 
-from leader.learning.checkpoint import CheckpointError, load_checkpoint
+from leader.learning.checkpoint import CheckpointError, load_checkpoint, save_checkpoint
 from leader.learning.learned_attention import LearnedAttention
 from leader.learning.learner import load_generator
 
@@ -30,6 +32,36 @@ def load_learned_attention(checkpoint=None, seed: int = 0, deterministic: bool =
     Raises:
         CheckpointError: the file is missing, corrupt, or holds no usable generator.
     """
+    path = _checkpoint_file(checkpoint)
+    tensors, meta = load_checkpoint(path)
+    return LearnedAttention(load_generator(tensors, meta, str(path), mix=mix), seed=seed, deterministic=deterministic)
+
+
+def save_with_mix(dst, mix: float, checkpoint=None) -> Path:
+    """Write the networks of ``checkpoint`` (default: the shipped one) with the mixture ``mix`` to ``dst``.
+
+    What evaluating a checkpoint with another mixture takes: the evaluation
+    names LEADER's checkpoint by its digest, so runs with two mixtures are
+    never mixed up. The copy keeps no replay or optimiser state and records
+    its source by digest and mixture (``mixed_from``); the same source and
+    mixture give the same bytes.
+
+    Raises:
+        CheckpointError: the source does not load.
+        ValueError: ``mix`` is outside [0, 1].
+    """
+    path = _checkpoint_file(checkpoint)
+    tensors, meta = load_checkpoint(path)
+    net = load_generator(tensors, meta, str(path), mix=mix).config
+    keep = {k: v for k, v in tensors.items() if k.startswith(("generator.", "critic."))}
+    small = {k: meta[k] for k in ("learner", "updates", "counters", "config") if k in meta}
+    digest = hashlib.sha256(path.read_bytes()).hexdigest()
+    small.update(net=dataclasses.asdict(net), mixed_from=dict(sha256=digest, mix=meta["net"].get("mix", 0.0)))
+    return save_checkpoint(dst, keep, small)
+
+
+def _checkpoint_file(checkpoint) -> Path:
+    """The checkpoint file that ``checkpoint`` names (a file, a run folder, or None for :data:`SHIPPED`)."""
     path = SHIPPED if checkpoint is None else Path(checkpoint)
     if path.is_dir():
         path = path / "last.pt"
@@ -37,5 +69,4 @@ def load_learned_attention(checkpoint=None, seed: int = 0, deterministic: bool =
         hint = (" (the shipped checkpoint is missing from this install; train one with `leader train` and "
                 "pass --checkpoint)" if checkpoint is None else "")
         raise CheckpointError(path, "no such file" + hint)
-    tensors, meta = load_checkpoint(path)
-    return LearnedAttention(load_generator(tensors, meta, str(path), mix=mix), seed=seed, deterministic=deterministic)
+    return path

@@ -29,6 +29,9 @@ def register(subparsers) -> None:
     flags.add_field(p, drive, "max_steps", "episode length cap in decisions (default {default})", flag="--steps",
                     default=None)
     p.add_argument("--checkpoint", default=None, help="LEADER checkpoint (default: the shipped one)")
+    p.add_argument("--mix", type=float, default=None,
+                   help="with --planner leader: the belief's share in q, q = (1 - MIX) q_G + MIX b, instead of "
+                        "the checkpoint's own (0 for checkpoints without one)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=run)
 
@@ -38,7 +41,7 @@ def run(args) -> int:
 
     from tqdm import tqdm
 
-    from leader.attention import make_attention
+    from leader.attention import make_attention, planner
     from leader.driving.loop import DriveConfig, Episode
     from sim2d.scene import resolve_scene
 
@@ -56,7 +59,18 @@ def run(args) -> int:
         config = config.with_trials(args.trials)
     elif args.time is not None:
         config = config.with_time(args.time)
-    attention = make_attention(args.planner, seed=args.seed, checkpoint=args.checkpoint)
+    if args.mix is None:
+        attention = make_attention(args.planner, seed=args.seed, checkpoint=args.checkpoint)
+    elif args.planner != "leader":
+        print("leader drive: --mix applies to --planner leader only", file=sys.stderr)
+        return 2
+    else:
+        try:
+            attention = planner(args.planner).constructor()(seed=args.seed, checkpoint=args.checkpoint,
+                                                            mix=args.mix)
+        except ValueError as exc:
+            print(f"leader drive: {exc}", file=sys.stderr)
+            return 2
     episode = Episode(scene, route, attention, config, seed=args.seed)
     bar = tqdm(total=config.max_steps, disable=args.no_progress, desc=f"{scene.name}/{route.name} {args.planner}",
                file=sys.stderr)

@@ -9,6 +9,7 @@
     leader eval --diagnose critic --runs 15 --every 6 --steps 80 --out results/NAME    # OUT/critic_check.json
     leader eval --diagnose replay --run-dir runs/RUN --out results/NAME                # OUT/replay_fit.json
     leader eval --diagnose belief --split train --runs 15 --steps 80 --out results/NAME  # OUT/belief_check.json
+    leader eval --planners leader --mix 0.3 --runs 60 --out results/NAME              # LEADER with q = 0.7 q_G + 0.3 b
 
 Running the same command again resumes: finished runs are skipped.
 """
@@ -60,6 +61,10 @@ def add_arguments(p) -> None:
                                                          "(default ~/.cache/leader-py/summit)")
     flags.add_field(p, config, "seed_base", "run k has seed SEED_BASE + k")
     flags.add_field(p, config, "checkpoint", "LEADER checkpoint (default: the shipped one)")
+    p.add_argument("--mix", type=float, default=None,
+                   help="LEADER's belief share in q, q = (1 - MIX) q_G + MIX b, instead of its checkpoint's own "
+                        "(0 for checkpoints without one): evaluates OUT/leader-mix-MIX.pt, a copy of the "
+                        "checkpoint with that mixture (the tables name it by its digest)")
     p.add_argument("--table-only", action="store_true", help="only rewrite the tables from OUT's runs.jsonl")
     p.add_argument("--plot-curves", metavar="RUN_DIR", default=None,
                    help="plot the learning curves of a training run folder into OUT/curves.png instead")
@@ -180,11 +185,26 @@ def _plot(args) -> int:
     return 0
 
 
+def _with_mix(args) -> None:
+    """With ``--mix``: LEADER plans with a copy of its checkpoint that has that mixture, in OUT."""
+    from leader.learning.shipped import save_with_mix
+
+    if args.mix is not None and not args.table_only:
+        path = save_with_mix(Path(args.out) / f"leader-mix-{args.mix:g}.pt", args.mix, args.checkpoint)
+        args.checkpoint = str(path)
+
+
 def run(args) -> int:
     from leader.evaluation import protocol, tables
+    from leader.learning.checkpoint import CheckpointError
 
     if args.plot_curves:
         return _plot(args)
+    try:
+        _with_mix(args)
+    except (ValueError, CheckpointError) as exc:
+        print(f"leader eval: {exc}", file=sys.stderr)
+        return 2
     if args.diagnose:
         return _diagnose(args)
     out = Path(args.out)
