@@ -132,3 +132,17 @@ def test_new_runs_mix_and_old_runs_resume_without(tmp_path):
     (run / "config.json").write_text(json.dumps(saved))
     resumed = train_mod.resolve_config({"resume": True, "out": str(run)})
     assert resumed.mix == 0.0 and resumed.warm_start == "none"
+
+
+def test_training_logs_the_actors_sample_share_and_the_warm_start(tmp_path):
+    from test_train import TINY
+
+    config = train_mod.TrainConfig(**{**TINY, "log_seconds": 1e-3}, total_steps=60, out=str(tmp_path / "run"))
+    assert config.mix == 0.3 and config.warm_start == "ttc"
+    train_mod.train(config)
+    log = [json.loads(line) for line in (tmp_path / "run" / "log.jsonl").read_text().splitlines()]
+    shares = [r["ess_share"] for r in log if r["ess_share"] is not None]
+    assert shares and all(0.0 < s <= 1.0 + 1e-9 for s in shares)
+    assert any(r["warm_start_loss"] is not None for r in log)
+    _, meta = load_checkpoint(tmp_path / "run" / "last.pt")
+    assert meta["net"]["mix"] == 0.3 and meta["learner"]["warm_start"] == "ttc"
