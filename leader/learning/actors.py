@@ -56,7 +56,7 @@ import torch
 from leader import workers as workers_mod
 from leader.learning.encoding import encode_belief, encode_obs, intention_mask
 from leader.learning.networks import Critic, Generator, NetConfig
-from leader.learning.replay import FIELDS, GROUP_FIELDS
+from leader.learning.replay import FIELDS, GROUP_FIELDS, OPTIONAL_FIELDS
 
 ALTERNATIVES = ("uniform", "generator", "ttc", "resample", "mix")
 """The alternative q's of a counterfactual decision: uniform; G's q at this step (the real q once
@@ -104,8 +104,9 @@ class ActorResult:
 
     Attributes:
         actor: the actor's index.
-        samples: one array per replay field, rows in step order (held-out decisions left out).
-        counterfactual: the same fields, one row per alternative q of the decisions not held out.
+        samples: one array per replay field, rows in step order (held-out decisions left out), with
+            :data:`OPTIONAL_FIELDS` (``q_ttc``: TTC's q at warm-up steps, zeros after).
+        counterfactual: the :data:`FIELDS` alone, one row per alternative q of the decisions not held out.
         heldout: the held-out groups' rows (real and alternatives), with :data:`GROUP_FIELDS`;
             ``group`` numbers this request's groups from 0.
         steps: decisions taken.
@@ -154,6 +155,7 @@ class PlannerActor:
     """One planner actor: episodes of random training routes with the current generator."""
 
     def __init__(self, spec: ActorSpec, actor_id: int, episodes_done: int = 0):
+        from leader.attention import TTCAttention
         from leader.learning.learned_attention import LearnedAttention
         from sim2d.scene import project_scene
 
@@ -172,6 +174,7 @@ class PlannerActor:
         self.episode = None
         self._episode_info: dict = {}
         self._h_critic = self.critic.initial_state()
+        self._ttc = TTCAttention()
 
     def set_weights(self, weights: dict[str, np.ndarray], version: int) -> None:
         """Load ``generator.*`` and ``critic.*`` arrays (the learner's current networks)."""
@@ -243,7 +246,7 @@ class PlannerActor:
             _, self._h_critic = self.critic(torch.from_numpy(b)[None], torch.from_numpy(z)[None],
                                             torch.from_numpy(np.asarray(rec.q, np.float32))[None], h_critic)
             row = dict(b=b, z=z, mask=mask, q=rec.q, value=rec.value, h_gen=h_gen[0].numpy(),
-                       h_critic=h_critic[0].numpy())
+                       h_critic=h_critic[0].numpy(), q_ttc=self._warm_start_target(rec))
             alts = []
             if due:
                 t1 = time.perf_counter()
@@ -262,11 +265,17 @@ class PlannerActor:
                 self.episode = None
                 at_boundary = True
                 break
-        return ActorResult(actor=self.actor_id, samples=_stack(rows, FIELDS), steps=decisions, episodes=episodes,
-                           at_boundary=at_boundary, version=self.version, plan_seconds=time.perf_counter() - t0,
+        return ActorResult(actor=self.actor_id, samples=_stack(rows, FIELDS + OPTIONAL_FIELDS), steps=decisions,
+                           episodes=episodes, at_boundary=at_boundary, version=self.version, plan_seconds=time.perf_counter() - t0,
                            counterfactual=_stack(counterfactual, FIELDS),
                            heldout=_stack(heldout, FIELDS + GROUP_FIELDS), plans=plans,
                            counterfactual_seconds=cf_seconds)
+
+    def _warm_start_target(self, rec) -> np.ndarray:
+        """DESPOT-TTC's q at a warm-up episode's step (the warm start's target); zeros after warm-up."""
+        if self._episode_info["phase"] != "warmup":
+            return np.zeros_like(rec.q)
+        return self._ttc(rec.belief, rec.obs)
 
     def alternatives(self, rec, b: np.ndarray, z: np.ndarray, mask: np.ndarray, h_gen: torch.Tensor
                      ) -> list[np.ndarray]:

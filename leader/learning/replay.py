@@ -10,7 +10,9 @@ samples (one per decision the actors took), the counterfactual samples (the
 same decision's b, z, mask and GRU states, planned again under another q:
 see :mod:`leader.learning.actors`), and the held-out groups the critic check
 reads (:data:`GROUP_FIELDS` added: which decision a row belongs to, and
-whether it is the real plan), which no update ever samples.
+whether it is the real plan), which no update ever samples. Only the
+on-policy buffer holds :data:`OPTIONAL_FIELDS` (the warm start trains G on the
+on-policy states alone; the other two buffers' rows repeat those states).
 """
 
 from __future__ import annotations
@@ -22,6 +24,10 @@ import numpy as np
 FIELDS = ("b", "z", "mask", "q", "value", "h_gen", "h_critic")
 GROUP_FIELDS = ("group", "real")
 """A held-out row's decision (an id shared by the real plan and its alternatives) and whether it is the real plan."""
+OPTIONAL_FIELDS = ("q_ttc",)
+"""Fields a buffer may hold beside its required ones, zero where a sample (or an older checkpoint) has
+none: ``q_ttc`` (N, M), DESPOT-TTC's attention at a warm-up step, the warm start's target
+(``LearnerConfig.warm_start``)."""
 
 
 @dataclass(frozen=True)
@@ -53,27 +59,30 @@ class ReplayBuffer:
     Args:
         prefix: the name of its entries in a checkpoint (``replay``, ``cf_replay``, ``heldout``).
         grouped: also hold :data:`GROUP_FIELDS` (the held-out groups).
+        optional: which of :data:`OPTIONAL_FIELDS` it holds (zero where a batch or checkpoint lacks them).
+
+    Attributes:
+        fields: the fields every batch and checkpoint must carry.
+        optional: the optional fields it holds.
     """
 
     def __init__(self, capacity: int, b_dim: int, z_dim: int, num_slots: int, num_intentions: int, hidden: int,
-                 prefix: str = "replay", grouped: bool = False):
+                 prefix: str = "replay", grouped: bool = False, optional: tuple[str, ...] = OPTIONAL_FIELDS):
         if capacity < 1:
             raise ValueError("capacity must be at least 1")
+        unknown = [k for k in optional if k not in OPTIONAL_FIELDS]
+        if unknown:
+            raise ValueError(f"unknown optional replay fields {unknown}: choose from {', '.join(OPTIONAL_FIELDS)}")
         self.capacity = int(capacity)
         self.prefix = prefix
         self.fields = FIELDS + (GROUP_FIELDS if grouped else ())
+        self.optional = tuple(optional)
         n, m = num_slots, num_intentions
-        self._data = {
-            "b": np.zeros((capacity, b_dim), np.float32),
-            "z": np.zeros((capacity, z_dim), np.float32),
-            "mask": np.zeros((capacity, n, m), np.bool_),
-            "q": np.zeros((capacity, n, m), np.float32),
-            "value": np.zeros(capacity, np.float32),
-            "h_gen": np.zeros((capacity, hidden), np.float32),
-            "h_critic": np.zeros((capacity, hidden), np.float32),
-        }
-        if grouped:
-            self._data.update(group=np.zeros(capacity, np.int64), real=np.zeros(capacity, np.bool_))
+        layout = {"b": ((b_dim,), np.float32), "z": ((z_dim,), np.float32), "mask": ((n, m), np.bool_),
+                  "q": ((n, m), np.float32), "value": ((), np.float32), "h_gen": ((hidden,), np.float32),
+                  "h_critic": ((hidden,), np.float32), "group": ((), np.int64), "real": ((), np.bool_),
+                  "q_ttc": ((n, m), np.float32)}
+        self._data = {k: np.zeros((capacity, *layout[k][0]), layout[k][1]) for k in self.fields + self.optional}
         self.size = 0
         self.cursor = 0
         self.total_added = 0
@@ -85,12 +94,15 @@ class ReplayBuffer:
         k = self.cursor
         for name in FIELDS:
             self._data[name][k] = getattr(sample, name)
+        for name in self.optional:
+            self._data[name][k] = 0.0
         self.cursor = (k + 1) % self.capacity
         self.size = min(self.size + 1, self.capacity)
         self.total_added += 1
 
     def add_batch(self, arrays: dict[str, np.ndarray]) -> None:
-        """Append rows: one array per field of :attr:`fields`, all with the same first axis."""
+        """Append rows: one array per field of :attr:`fields` (and of :attr:`optional`, where there is one),
+        all with the same first axis; other arrays are not kept."""
         n = len(arrays["value"])
         if n == 0:
             return
@@ -101,6 +113,8 @@ class ReplayBuffer:
         idx = (self.cursor + np.arange(n)) % self.capacity
         for name in self.fields:
             self._data[name][idx] = arrays[name]
+        for name in self.optional:
+            self._data[name][idx] = arrays[name] if name in arrays else 0.0
         self.cursor = int((self.cursor + n) % self.capacity)
         self.size = min(self.size + n, self.capacity)
         self.total_added += n
@@ -131,6 +145,9 @@ class ReplayBuffer:
         if size > self.capacity:
             raise ValueError(f"checkpoint holds {size} samples, more than the capacity {self.capacity}")
         for k, arr in self._data.items():
+            if k in self.optional and f"{p}.{k}" not in state:
+                arr[:] = 0.0
+                continue
             src = np.asarray(state[f"{p}.{k}"])
             if src.shape[1:] != arr.shape[1:]:
                 raise ValueError(f"replay field {k} has shape {src.shape[1:]}, expected {arr.shape[1:]}")

@@ -6,14 +6,19 @@ states of G and of the critic C into a fixed-size replay buffer. The learner
 fits C(b, z, q) to V-hat by mean squared error (eq. 8) and trains G to
 minimise C(b, z, G(b, z, eps)) with C frozen (eq. 9). Warm-up: the first
 ``warmup_steps`` decisions are planned with uniform q and only the critic is
-trained. Actors get fresh weights every ``weights_every`` learner updates.
+trained, while G's own q imitates DESPOT-TTC's (or b) on the replay states
+(``warm_start``), so that the minimax game starts from a sensible attention.
+The planner samples from ``(1 - mix) q_G + mix b`` (``NetConfig.mix``), so no
+importance weight exceeds 1 / mix. Actors get fresh weights every
+``weights_every`` learner updates.
 
 Counterfactual decisions and the critic check (issue 12). At every
 ``counterfactual_every``-th decision the actors also plan the same (b, z) with
 the same random numbers under other q's (uniform, TTC, G's q with fresh
 noise, ...): extra critic samples at the real sample's state, in a buffer of
 their own that each critic update draws as many rows from as from the
-on-policy buffer (the generator learns from the on-policy states only). Every
+on-policy buffer (the generator and the warm start learn from the on-policy
+states only). Every
 ``holdout_every``-th group of those is held out; every ``check_every``
 updates the critic is checked on the newest ``check_groups`` of them
 (:mod:`leader.learning.critic_check`: correlation and sign agreement of its
@@ -35,7 +40,8 @@ Run folder (``--out``)::
     curves.csv         one row per finished episode: the paper's learning curves
     log.jsonl          one line per log interval: counters, losses, steps per second, actor lag
     config.json        the TrainConfig of the run
-    tb/                TensorBoard: charts/* (curves, SPS), losses/* and critic_check/*
+    tb/                TensorBoard: charts/* (curves, SPS), losses/*, critic_check/* and
+                       attention/ess_share (the actors' per-agent IS sample share over contested agents)
 
     leader train --maps magic,meskel,highway --actors 2 --hours 2 --out runs/NAME
 """
@@ -52,10 +58,11 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from leader.despot import importance
 from leader.learning import actors as actors_mod
 from leader.learning import critic_check
 from leader.learning.checkpoint import CheckpointError, load_checkpoint, save_checkpoint
-from leader.learning.learner import Learner, LearnerConfig
+from leader.learning.learner import WARM_STARTS, Learner, LearnerConfig
 from leader.learning.networks import NetConfig
 from leader.learning.replay import ReplayBuffer
 
@@ -94,6 +101,10 @@ class TrainConfig:
     generator_layers: int = _f(10, "fully connected layers before the generator's GRU (paper: 10)")
     critic_layers: int = _f(6, "fully connected layers before the critic's GRU (paper: 6)")
     noise_dim: int = _f(16, "size of the generator's noise eps")
+    mix: float = _f(0.3, "share of the belief in the planner's attention, q = (1 - mix) q_G + mix b: every "
+                         "weight p/q is at most 1/mix, every agent's IS sample share at least mix")
+    warm_start: str = _f("ttc", "during warm-up also fit G's own q to this attention on the replay states: "
+                                "ttc, belief or none")
     counterfactual_every: int = _f(3, "plan every this many decisions of an episode again under other q's, "
                                       "from the same (b, z) and random numbers, for the critic (0: off)")
     counterfactual_q: str = _f("uniform,generator,ttc,resample",
@@ -125,6 +136,8 @@ class TrainConfig:
     def __post_init__(self):
         if self.backend not in ("inprocess", "process", "ray"):
             raise ValueError(f"backend must be inprocess, process or ray, not {self.backend!r}")
+        if self.warm_start not in WARM_STARTS:
+            raise ValueError(f"warm_start must be one of {', '.join(WARM_STARTS)}, not {self.warm_start!r}")
         if self.split not in ("train", "test"):
             raise ValueError("split must be train or test")
         if not self.map_names:
@@ -136,6 +149,8 @@ class TrainConfig:
         for name in ("warmup_steps", "total_steps", "checkpoint_steps", "counterfactual_every", "holdout_every"):
             if getattr(self, name) < 0:
                 raise ValueError(f"{name} must be non-negative")
+        if not 0.0 <= self.mix <= 1.0:
+            raise ValueError(f"mix must lie in [0, 1], not {self.mix}")
         if not (self.hours > 0 and self.updates_per_step >= 0 and self.checkpoint_minutes > 0
                 and self.log_seconds > 0):
             raise ValueError("hours, checkpoint_minutes and log_seconds must be positive, updates_per_step >= 0")
@@ -167,11 +182,19 @@ class TrainConfig:
     def net(self, num_slots: int = 20, num_intentions: int = 6) -> NetConfig:
         return NetConfig(num_slots=num_slots, num_intentions=num_intentions, hidden=self.hidden,
                          noise_dim=self.noise_dim, generator_layers=self.generator_layers,
-                         critic_layers=self.critic_layers)
+                         critic_layers=self.critic_layers, mix=self.mix)
 
     def learner(self) -> LearnerConfig:
         return LearnerConfig(lr_critic=self.lr_critic, lr_generator=self.lr_generator, batch=self.batch,
-                             value_scale=self.value_scale)
+                             value_scale=self.value_scale, warm_start=self.warm_start)
+
+
+LEGACY = dict(mix=0.0, warm_start="none", counterfactual_every=0, gate_generator=False)
+"""For each field that runs saved before it existed lack: what those runs did. A resumed run's
+config.json takes its missing fields from here (the other fields of an old run are all saved, or,
+like holdout_every, do nothing without one of these), so an old run resumes doing what it did."""
+BEFORE_COUNTERFACTUALS = {k: LEGACY[k] for k in ("counterfactual_every", "gate_generator")}
+"""The part of :data:`LEGACY` for runs saved before counterfactual decisions and the gate existed."""
 
 
 RUNTIME_FIELDS = tuple(f.name for f in fields(TrainConfig) if f.metadata["runtime"])
@@ -179,8 +202,6 @@ CURVE_COLUMNS = ("episode", "env_steps", "updates", "wall_s", "phase", "actor", 
                  "seed", "version", "steps", "reward", "collisions", "collisions_per_1000_steps", "mean_speed",
                  "distance_m", "smoothness")
 CHECKPOINT = "last.pt"
-BEFORE_COUNTERFACTUALS = dict(counterfactual_every=0, gate_generator=False)
-"""What a run saved before these options existed ran with (its resume keeps to it)."""
 
 
 def resolve_config(given: dict) -> TrainConfig:
@@ -198,7 +219,7 @@ def resolve_config(given: dict) -> TrainConfig:
         raise CheckpointError(path, "no run to resume here (no config.json)")
     saved = json.loads(path.read_text())
     known = {f.name for f in fields(TrainConfig)}
-    saved = {**BEFORE_COUNTERFACTUALS, **{k: v for k, v in saved.items() if k in known}}
+    saved = {**LEGACY, **{k: v for k, v in saved.items() if k in known}}
     clash = {k: (saved[k], v) for k, v in given.items() if k not in RUNTIME_FIELDS and k in saved and saved[k] != v}
     if clash:
         text = ", ".join(f"{k}: run has {a!r}, given {b!r}" for k, (a, b) in clash.items())
@@ -264,9 +285,11 @@ class TrainLog:
         self._log.write(json.dumps(row) + "\n")
         self._log.flush()
         step = row["env_steps"]
-        for k in ("critic_loss", "generator_loss"):
+        for k in ("critic_loss", "generator_loss", "warm_start_loss"):
             if row.get(k) is not None:
                 self.writer.add_scalar(f"losses/{k}", row[k], step)
+        if row.get("ess_share") is not None:
+            self.writer.add_scalar("attention/ess_share", row["ess_share"], step)
         for k in ("sps", "updates_per_second", "recent_reward", "recent_collision_rate", "recent_mean_speed",
                   "actor_lag", "plans_per_second", "plans_per_decision", "counterfactual_time_share"):
             if row.get(k) is not None:
@@ -286,6 +309,15 @@ class TrainLog:
 
 def _mean(xs):
     return float(np.mean(xs)) if len(xs) else None
+
+
+def _ess_shares(samples: dict[str, np.ndarray], net: NetConfig) -> np.ndarray:
+    """The per-agent IS sample shares ``1 / sum_theta b^2 / q`` of the samples' q for their b, over the
+    contested agents (two or more valid intentions, as ``leader.evaluation.diagnostics`` counts them)."""
+    mask = samples["mask"]
+    b = samples["b"][:, : net.q_dim].reshape(mask.shape)
+    contested = mask.sum(axis=-1) >= 2
+    return importance.ess_share(np.where(mask, b, 0.0)[contested], np.where(mask, samples["q"], 0.0)[contested])
 
 
 def export_checkpoint(src: str | Path, dst: str | Path) -> Path:
@@ -335,13 +367,15 @@ class Trainer:
         self.replay = ReplayBuffer(config.buffer_size, net.b_dim, net.z_dim, net.num_slots, net.num_intentions,
                                    net.hidden)
         self.replay_rng = np.random.default_rng(np.random.SeedSequence([config.seed, 7]))
-        # The counterfactual samples (trained on) and the held-out groups (only checked), when on.
+        # The counterfactual samples (trained on) and the held-out groups (only checked), when on; without
+        # q_ttc, since the warm start learns from the on-policy states alone (theirs repeat those).
         counterfactual = config.counterfactual_every > 0
         self.cf_replay = (ReplayBuffer(config.counterfactual_buffer, net.b_dim, net.z_dim, net.num_slots,
-                                       net.num_intentions, net.hidden, prefix="cf_replay")
+                                       net.num_intentions, net.hidden, prefix="cf_replay", optional=())
                           if counterfactual else None)
         self.heldout = (ReplayBuffer(config.check_groups * (1 + len(config.alternatives)), net.b_dim, net.z_dim,
-                                     net.num_slots, net.num_intentions, net.hidden, prefix="heldout", grouped=True)
+                                     net.num_slots, net.num_intentions, net.hidden, prefix="heldout", grouped=True,
+                                     optional=())
                         if counterfactual and config.holdout_every else None)
         self.counters = dict(env_steps=0, episodes=0, updates=0, version=0, train_seconds=0.0,
                              actor_episodes=[0] * config.actors, plans=0, heldout_groups=0, critic_check=None)
@@ -364,7 +398,9 @@ class Trainer:
         self.last_checkpoint_steps = self.counters["env_steps"]
         self.log_steps, self.log_updates = self.counters["env_steps"], self.counters["updates"]
         self.recent: list[dict] = []
-        self.losses: dict[str, list[float]] = {"critic_loss": [], "generator_loss": []}
+        self.losses: dict[str, list[float]] = {"critic_loss": [], "generator_loss": [], "warm_start_loss": []}
+        self.ess: list[np.ndarray] = []
+        """Per result since the last log line: the per-agent IS sample shares of the q the actors planned with."""
         self.lags: list[int] = []
         """Per result since the last log line: weight versions the actor was behind the learner."""
         self.log_plans = self.counters["plans"]
@@ -470,6 +506,7 @@ class Trainer:
             self.lags.append(counters["version"] - res.version)
             if res.steps:
                 self.replay.add_batch(res.samples)
+                self.ess.append(_ess_shares(res.samples, self.learner.net_config))
             self._add_counterfactuals(res)
             counters["env_steps"] += res.steps
             for ep in res.episodes:
@@ -522,7 +559,8 @@ class Trainer:
             batch = self.replay.sample(config.batch, self.replay_rng)
             extra = (self.cf_replay.sample(config.batch, self.replay_rng)
                      if self.cf_replay is not None and len(self.cf_replay) else None)
-            result = self.learner.update(batch, train_generator=self._generator_trains(), critic_extra=extra)
+            result = self.learner.update(batch, train_generator=self._generator_trains(), critic_extra=extra,
+                                         warm_up=counters["env_steps"] < config.warmup_steps)
             counters["updates"] = self.learner.updates
             if self.heldout is not None and len(self.heldout) and counters["updates"] % config.check_every == 0:
                 counters["critic_check"] = self.check_critic()
@@ -556,6 +594,8 @@ class Trainer:
                    recent_collision_rate=_mean([r["collisions_per_1000_steps"] for r in recent]),
                    recent_mean_speed=_mean([r["mean_speed"] for r in recent]),
                    actor_lag=_mean(self.lags),
+                   warm_start_loss=_mean(self.losses["warm_start_loss"]),
+                   ess_share=_mean(np.concatenate(self.ess)) if self.ess else None,
                    plans_per_second=(counters["plans"] - self.log_plans) / dt,
                    plans_per_decision=((counters["plans"] - self.log_plans) / (counters["env_steps"] - self.log_steps)
                                        if counters["env_steps"] > self.log_steps else None),
@@ -574,7 +614,7 @@ class Trainer:
                           f"R {fmt(row['recent_reward'])} col/1k {fmt(row['recent_collision_rate'])} "
                           f"v {fmt(row['recent_mean_speed'])} sps {row['sps']:.1f} "
                           f"ups {row['updates_per_second']:.1f}{self._check_text(row)}")
-        for values in (*self.losses.values(), self.lags):
+        for values in (*self.losses.values(), self.lags, self.ess):
             values.clear()
         self.last_log, self.log_steps, self.log_updates = now, counters["env_steps"], counters["updates"]
         self.log_plans, self.plan_seconds = counters["plans"], [0.0, 0.0]
