@@ -61,7 +61,7 @@ def test_registry_names_labels_and_constructors():
     for name, kind in (("uniform", UniformAttention), ("ttc", TTCAttention), ("belief", BeliefAttention)):
         att = attention.make_attention(name, seed=4, checkpoint=None)
         assert isinstance(att, kind) and att.name == name
-    with pytest.raises(ValueError, match="unknown planner 'oracle': choose from uniform, ttc, belief, leader"):
-        attention.make_attention("oracle")
+    with pytest.raises(ValueError, match="unknown planner 'astrologer': choose from uniform, ttc, belief, leader"):
+        attention.make_attention("astrologer")
     with pytest.raises(ValueError, match="entry_point must be 'module:attribute'"):
         attention.PlannerSpec("x", "X", "leader.attention")
