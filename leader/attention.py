@@ -235,12 +235,12 @@ class PlannerSpec:
     episode: str | None = None
 
     def __post_init__(self):
-        for point in (self.entry_point, self.episode):
+        for field, point in (("entry_point", self.entry_point), ("episode", self.episode)):
             if point is None:
                 continue
             module, sep, attribute = point.partition(":")
             if not (module and sep and attribute):
-                raise ValueError(f"planner {self.name!r}: an entry point must be 'module:attribute', not {point!r}")
+                raise ValueError(f"planner {self.name!r}: {field} must be 'module:attribute', not {point!r}")
         if self.in_view and self.evaluation_only:
             raise ValueError(f"planner {self.name!r}: an evaluation-only planner is not offered by the view")
 
