@@ -158,7 +158,7 @@ def headroom(stats: dict, low: str = "uniform", ceiling: str = "oracle", scope: 
     metric = "collisions_per_1000_steps"
     c_low, c_top = stats[scope, low][metric], stats[scope, ceiling][metric]
     gap = c_low - c_top
-    lines = [f"The ceiling ({label(ceiling)}) knows every observed agent's true intention; it is evaluated, never "
+    lines = [f"{label(ceiling)} knows every observed agent's true intention; it is evaluated, never "
              f"trained with, and no other planner can read the truth. Collision gap from {label(low)} to it: "
              f"{c_low:.3g} - {c_top:.3g} = {gap:.3g} per 1000 steps."]
     if gap <= 0:
