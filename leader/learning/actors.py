@@ -250,8 +250,9 @@ class PlannerActor:
             alts = []
             if due:
                 t1 = time.perf_counter()
+                warm = self._episode_info["phase"] == "warmup"
                 alts = [dict(row, q=q, value=replan(ep.planner, stream, rec, q).value)
-                        for q in self.alternatives(rec, b, z, mask, h_gen)]
+                        for q in self.alternatives(rec, b, z, mask, h_gen, ttc_q=row["q_ttc"] if warm else None)]
                 plans += len(alts)
                 cf_seconds += time.perf_counter() - t1
             if alts and holdout > 0 and (t // every) % holdout == self._holdout_offset:
@@ -277,10 +278,13 @@ class PlannerActor:
             return np.zeros_like(rec.q)
         return self._ttc(rec.belief, rec.obs)
 
-    def alternatives(self, rec, b: np.ndarray, z: np.ndarray, mask: np.ndarray, h_gen: torch.Tensor
-                     ) -> list[np.ndarray]:
-        """The spec's alternative q's of decision ``rec`` (N, M), each unlike the real q."""
-        from leader.attention import TTCAttention, UniformAttention
+    def alternatives(self, rec, b: np.ndarray, z: np.ndarray, mask: np.ndarray, h_gen: torch.Tensor,
+                     ttc_q: np.ndarray | None = None) -> list[np.ndarray]:
+        """The spec's alternative q's of decision ``rec`` (N, M), each unlike the real q.
+
+        ``ttc_q``: TTC's q of this decision where the caller has it already (the warm start's target).
+        """
+        from leader.attention import UniformAttention
 
         generator_q = self.attention.generator_q
         out = []
@@ -290,7 +294,7 @@ class PlannerActor:
             elif kind == "generator":
                 q = generator_q
             elif kind == "ttc":
-                q = TTCAttention()(rec.belief, rec.obs)
+                q = self._ttc(rec.belief, rec.obs) if ttc_q is None else ttc_q
             elif kind == "resample":
                 eps = torch.randn(1, self.spec.net.noise_dim, generator=self._cf_noise)
                 q = self.generator(torch.from_numpy(b)[None], torch.from_numpy(z)[None], eps,
