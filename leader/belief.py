@@ -29,6 +29,13 @@ class BeliefConfig:
         floor: lower bound of each likelihood factor (unitless, in (0, 1)).
         min_prob: no intention's probability drops below this after normalising.
         forget_after: drop the belief of an agent unseen for this many steps.
+        natural_prior: start (and restart) an agent's belief at the crowd's
+            natural distribution over its candidates where one is given
+            (``prior`` of :meth:`IntentionBelief.update`); else uniform.
+        mix: each step, before the update, move this share of the belief
+            back to its start distribution (unitless, in [0, 1)): a belief
+            can then recover from a wrong turn, and no run of correlated
+            observations makes it certain.
     """
 
     sigma_heading: float = math.radians(5.0)
@@ -36,6 +43,8 @@ class BeliefConfig:
     floor: float = 0.001
     min_prob: float = 1e-4
     forget_after: int = 30
+    natural_prior: bool = False
+    mix: float = 0.0
 
     def __post_init__(self):
         if not (self.sigma_heading > 0 and self.sigma_position > 0):
@@ -46,6 +55,8 @@ class BeliefConfig:
             raise ValueError("min_prob must lie in [0, 0.1)")
         if self.forget_after < 1:
             raise ValueError("forget_after must be at least 1")
+        if not 0.0 <= self.mix < 1.0:
+            raise ValueError("mix must lie in [0, 1)")
 
 
 def likelihood(predicted: np.ndarray, observed: np.ndarray, config: BeliefConfig) -> np.ndarray:
@@ -86,6 +97,24 @@ def bayes_update(prior: np.ndarray, lik: np.ndarray, valid: np.ndarray, min_prob
     return post
 
 
+def start_distribution(valid: np.ndarray, prior: np.ndarray | None, min_prob: float = 0.0) -> np.ndarray:
+    """An agent's belief before any observation: ``prior`` on its valid intentions, or uniform.
+
+    Args:
+        valid: (M,) bool, which intentions exist (at least one).
+        prior: (M,) non-negative weights, or None for uniform.
+        min_prob: floor of each valid intention's probability.
+    """
+    valid = np.asarray(valid, dtype=bool)
+    uniform = valid / valid.sum()
+    if prior is None:
+        return uniform
+    p = np.where(valid, np.maximum(np.asarray(prior, dtype=np.float64), 0.0), 0.0)
+    if not p.sum() > 0.0:
+        return uniform
+    return bayes_update(p, np.ones_like(p), valid, min_prob)
+
+
 class IntentionBelief:
     """Beliefs over the intentions of the agents around the ego.
 
@@ -98,6 +127,7 @@ class IntentionBelief:
         self.num_intentions_max = int(num_intentions_max)
         self.config = config or BeliefConfig()
         self._probs: dict[int, np.ndarray] = {}
+        self._start: dict[int, np.ndarray] = {}
         self._version: dict[int, int] = {}
         self._prediction: dict[int, np.ndarray] = {}
         self._last_seen: dict[int, int] = {}
@@ -105,12 +135,13 @@ class IntentionBelief:
 
     def reset(self) -> None:
         self._probs.clear()
+        self._start.clear()
         self._version.clear()
         self._prediction.clear()
         self._last_seen.clear()
         self._step = 0
 
-    def update(self, ids, versions, valid, observed, next_prediction=None) -> np.ndarray:
+    def update(self, ids, versions, valid, observed, next_prediction=None, prior=None) -> np.ndarray:
         """Fold in one step of observations.
 
         Args:
@@ -123,6 +154,9 @@ class IntentionBelief:
                 agent's pose at the next step, made from the observation now;
                 or None, and give it with :meth:`predict` once known (it may
                 depend on the ego's next action).
+            prior: (N, M) the crowd's natural distribution over each agent's
+                candidates, or None; read where the config's
+                ``natural_prior`` is set, when a belief starts.
 
         Returns:
             (N, M) beliefs, zero on invalid intentions and empty slots.
@@ -132,6 +166,9 @@ class IntentionBelief:
         observed = np.asarray(observed, dtype=np.float64)
         if next_prediction is not None:
             next_prediction = np.asarray(next_prediction, dtype=np.float64)
+        use_prior = self.config.natural_prior and prior is not None
+        if use_prior:
+            prior = np.asarray(prior, dtype=np.float64)
         n, m = valid.shape
         if m != self.num_intentions_max:
             raise ValueError(f"valid has {m} intentions per agent, expected {self.num_intentions_max}")
@@ -143,9 +180,15 @@ class IntentionBelief:
             version = int(versions[k])
             if aid in self._probs and self._version[aid] == version and aid in self._prediction:
                 lik = likelihood(self._prediction[aid], observed[k], self.config)
-                probs = bayes_update(self._probs[aid], lik, valid[k], self.config.min_prob)
+                before = self._probs[aid]
+                if self.config.mix > 0.0:
+                    before = (1.0 - self.config.mix) * before + self.config.mix * self._start[aid]
+                probs = bayes_update(before, lik, valid[k], self.config.min_prob)
+            elif aid in self._probs and self._version[aid] == version:
+                probs = self._probs[aid]  # no prediction to score this step against: keep it
             else:
-                probs = valid[k] / valid[k].sum()
+                probs = self._start[aid] = start_distribution(valid[k], prior[k] if use_prior else None,
+                                                              self.config.min_prob)
             self._probs[aid] = probs
             self._version[aid] = version
             if next_prediction is None:
@@ -156,7 +199,7 @@ class IntentionBelief:
             out[k] = probs
         self._step += 1
         for aid in [a for a, t in self._last_seen.items() if self._step - t > self.config.forget_after]:
-            for store in (self._probs, self._version, self._prediction, self._last_seen):
+            for store in (self._probs, self._start, self._version, self._prediction, self._last_seen):
                 store.pop(aid, None)
         return out
 

@@ -40,6 +40,12 @@ class DrivingObs:
         path_valid: (N, M) bool, which intentions exist.
         path_s: (N, M) the agent's arc length along each path [m].
         path_version: (N,) changes whenever an agent's candidate set changes.
+        path_prior: (N, M) the crowd's natural distribution over each agent's
+            candidates (zero on invalid ones), or None. It follows from the
+            map and the scene's base rates of turning, changing lanes,
+            cutting in and crossing (:func:`sim2d.crowd.natural_probs`): the
+            statistics of the traffic, which a car on the road learns from
+            experience, not any one agent's intention.
     """
 
     ego_xy: np.ndarray
@@ -62,6 +68,7 @@ class DrivingObs:
     path_valid: np.ndarray
     path_s: np.ndarray
     path_version: np.ndarray
+    path_prior: np.ndarray | None = None
 
     @property
     def num_slots(self) -> int:

@@ -153,7 +153,8 @@ class Episode:
 
     def update_belief(self, z: DrivingObs) -> np.ndarray:
         """The intention belief b (N, M) after observation ``z``."""
-        return self.belief.update(z.exo_id, z.path_version, z.path_valid & z.exo_valid[:, None], z.exo_pose())
+        return self.belief.update(z.exo_id, z.path_version, z.path_valid & z.exo_valid[:, None], z.exo_pose(),
+                                  prior=z.path_prior)
 
     def step(self) -> StepRecord:
         """One decision and one world step."""

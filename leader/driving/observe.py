@@ -1,7 +1,8 @@
 """From the simulator's state to the planner's observation: the ego and its 20 nearest agents.
 
-Only what the ego can observe crosses over: poses, speeds, bodies, types and
-each agent's candidate paths (from the map), never the true intention, the
+Only what the ego can observe crosses over: poses, speeds, bodies, types,
+each agent's candidate paths (from the map) and the crowd's natural
+distribution over them (the traffic's base rates), never the true intention, the
 preferred speed or attentiveness. Slots are sim2d's: nearest first, ties by
 agent id, so the same world gives the same slots.
 """
@@ -71,4 +72,5 @@ def observe(state: world_mod.WorldState, ds: float, num_slots: int = 20) -> Driv
         path_valid=valid_path,
         path_s=path_s,
         path_version=o.cand_version.astype(np.int64),
+        path_prior=np.where(valid_path, o.cand_prob, 0.0),
     )
