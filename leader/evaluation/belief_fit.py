@@ -25,7 +25,7 @@ from __future__ import annotations
 
 import itertools
 import math
-from dataclasses import dataclass, replace
+from dataclasses import asdict, dataclass, replace
 
 import numpy as np
 
@@ -172,3 +172,31 @@ def fit_belief(tracks: list[list[Step]], base: BeliefConfig = BeliefConfig(), gr
         if s["log_loss"] is not None and s["log_loss"] < best_loss:
             best, best_loss = config, s["log_loss"]
     return best, table
+
+
+# The settings ``leader eval --diagnose belief-fit`` tries: widths around the
+# measured one-step errors (``residuals``), floors from the reference code's
+# 0.001 up to a heavy tail, and mixing rates (a full product).
+FIT_GRID = dict(
+    natural_prior=(False, True),
+    sigma_position=(0.035, 0.05, 0.1),
+    sigma_heading=tuple(math.radians(d) for d in (5.0, 20.0, 30.0)),
+    floor=(0.001, 0.05, 0.2, 0.3),
+    mix=(0.0, 0.02, 0.05),
+)
+
+
+def fit_report(tracks: list[list[Step]], grid: dict | None = None, base: BeliefConfig = BeliefConfig()) -> dict:
+    """The fit on recorded tracks: the residuals, the base and best settings with their scores, the grid's table."""
+    best, table = fit_belief(tracks, base, FIT_GRID if grid is None else grid)
+    return dict(episodes=len(tracks), steps=sum(len(s) for s in tracks), residuals=residuals(tracks),
+                base=asdict(base), base_scores=replay(tracks, base, "base").summary(),
+                best=asdict(best), best_scores=replay(tracks, best, "best").summary(), grid=table)
+
+
+def short_report(report: dict) -> dict:
+    """One line of a fit: the best settings and the scores before and after."""
+    keys = ("log_loss", "brier", "truth_below_0_01", "favourite_wrong")
+    return dict(episodes=report["episodes"], best=report["best"],
+                base_scores={k: report["base_scores"][k] for k in keys},
+                best_scores={k: report["best_scores"][k] for k in keys})

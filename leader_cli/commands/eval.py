@@ -9,6 +9,7 @@
     leader eval --diagnose critic --runs 15 --every 6 --steps 80 --out results/NAME    # OUT/critic_check.json
     leader eval --diagnose replay --run-dir runs/RUN --out results/NAME                # OUT/replay_fit.json
     leader eval --diagnose belief --split train --runs 15 --steps 80 --out results/NAME  # OUT/belief_check.json
+    leader eval --diagnose belief-fit --split train --runs 24 --steps 80 --out results/NAME  # OUT/belief_fit.json
     leader eval --diagnose collisions --planners oracle,uniform --runs 60 --out results/NAME  # OUT/collisions.json
     leader eval --planners leader --mix 0.3 --runs 60 --out results/NAME              # LEADER with q = 0.7 q_G + 0.3 b
 
@@ -78,6 +79,8 @@ def add_arguments(p) -> None:
                         "three attentions and compares the critic's values; 'replay' fits the critic to the "
                         "replay buffer of --run-dir (leader/evaluation/diagnostics.py); 'belief' scores the "
                         "intention belief against the true intentions (leader/evaluation/belief_check.py); "
+                        "'belief-fit' records what the belief sees along the runs and picks the likelihood "
+                        "settings with the lowest log-loss (leader/evaluation/belief_fit.py); "
                         "'collisions' records and classifies every collision (leader/evaluation/collisions.py)")
     p.add_argument("--every", type=int, default=6, help="with --diagnose critic: every EVERY-th decision")
     p.add_argument("--run-dir", default=None, help="with --diagnose replay: a training run folder (its last.pt)")
@@ -92,17 +95,17 @@ def planners_of(args) -> tuple[str, ...]:
     if args.diagnose == "critic":
         return ("leader",)
     if args.planners is None:
-        return ("uniform",) if args.diagnose == "belief" else protocol.ProtocolConfig.planners
+        return ("uniform",) if args.diagnose in ("belief", "belief-fit") else protocol.ProtocolConfig.planners
     return tuple(p.strip() for p in args.planners.split(",") if p.strip())
 
 
-DIAGNOSES = ("attention", "critic", "replay", "belief", "collisions")
+DIAGNOSES = ("attention", "critic", "replay", "belief", "belief-fit", "collisions")
 DIAGNOSIS_FILES = {"attention": "diagnostics.json", "critic": "critic_check.json", "replay": "replay_fit.json",
-                   "belief": "belief_check.json", "collisions": "collisions.json"}
+                   "belief": "belief_check.json", "belief-fit": "belief_fit.json", "collisions": "collisions.json"}
 
 
 def _diagnose(args) -> int:
-    from leader.evaluation import belief_check, collisions, diagnostics, protocol
+    from leader.evaluation import belief_check, belief_fit, collisions, diagnostics, protocol
     from leader.learning.checkpoint import CheckpointError
 
     out = Path(args.out) / DIAGNOSIS_FILES[args.diagnose]
@@ -130,6 +133,8 @@ def _diagnose(args) -> int:
             result = [diagnostics.critic_check(jobs, args.checkpoint, every=args.every, progress=tick)["summary"]]
         elif args.diagnose == "belief":
             result = [t.summary() for t in belief_check.belief_check(jobs, tick).values()]
+        elif args.diagnose == "belief-fit":
+            result = [belief_fit.fit_report(belief_fit.record_tracks(jobs, tick))]
         elif args.diagnose == "collisions":
             tallies = collisions.collisions(jobs, tick)
             result = [t.summary() for t in tallies.values()]
@@ -140,7 +145,8 @@ def _diagnose(args) -> int:
     except (ValueError, CheckpointError) as exc:
         print(f"leader eval: {exc}", file=sys.stderr)
         return 2
-    short = dict(belief=belief_check.short_summary, collisions=collisions.short_summary).get(args.diagnose)
+    short = {"belief": belief_check.short_summary, "belief-fit": belief_fit.short_report,
+             "collisions": collisions.short_summary}.get(args.diagnose)
     for row in result:
         print(json.dumps(short(row) if short else row))
     settings = dict(diagnose=args.diagnose, planners=list(planners), runs=args.runs, steps=args.steps,
