@@ -74,3 +74,14 @@ def write_osm(path: Path, nodes: dict[int, tuple[float, float]], ways: list[tupl
     lines.append("</osm>")
     path.write_text("\n".join(lines) + "\n", encoding="utf-8")
     return path
+
+
+# A plain four-way crossing: two two-lane-per-direction roads, each arm ARM metres long.
+CROSSING_ARM = 120.0  # [m]: straight drives across are 240 m, more than a scene's shortest route
+CROSSING_TAGS = {"highway": "primary", "lanes": "2", "maxspeed": "40"}
+
+
+def write_crossing(path: Path, arm: float = CROSSING_ARM) -> Path:
+    """An OSM file of a four-way crossing with arms ``arm`` metres long (two ways crossing at node 5)."""
+    nodes = {1: (-arm, 0.0), 2: (arm, 0.0), 3: (0.0, -arm), 4: (0.0, arm), 5: (0.0, 0.0)}
+    return write_osm(path, nodes, [([1, 5, 2], CROSSING_TAGS), ([3, 5, 4], CROSSING_TAGS)])

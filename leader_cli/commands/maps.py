@@ -1,4 +1,4 @@
-"""``leader maps``: import OpenStreetMap extracts and inspect lane graphs."""
+"""``leader maps``: import OpenStreetMap extracts, write scenes on them, and inspect lane graphs."""
 
 from __future__ import annotations
 
@@ -21,6 +21,30 @@ def register(subparsers) -> None:
     imp.add_argument("-o", "--output", type=Path, required=True, help="the .net.xml to write")
     imp.set_defaults(func=_import)
 
+    from sim2d.scene_writer import SceneSpec
+
+    spec = SceneSpec()
+    scene = sub.add_parser("scene", help="write a scene (spread routes, train/test split, crowd) on a network",
+                           description="Choose spread-out ego routes from entry to exit lanes of a SUMO network, "
+                                       "split them into training and held-out routes, and write a scene file "
+                                       "with the crowd settings; the traffic side is the network's. The same "
+                                       "inputs give the same file.")
+    scene.add_argument("network", type=Path, help="a .net.xml (from leader maps import)")
+    scene.add_argument("-o", "--output", type=Path, required=True, help="the scene .toml to write")
+    scene.add_argument("--routes", type=int, default=spec.num_routes,
+                       help="routes to choose, fewer where the map has fewer (default %(default)s)")
+    scene.add_argument("--test-share", type=float, default=spec.test_share,
+                       help="share of the routes held out for evaluation (default %(default)s)")
+    scene.add_argument("--cars", type=int, default=spec.num_cars, help="cars in the crowd (default %(default)s)")
+    scene.add_argument("--bikes", type=int, default=spec.num_bikes, help="bikes (default %(default)s)")
+    scene.add_argument("--pedestrians", type=int, default=spec.num_pedestrians,
+                       help="pedestrians (default %(default)s)")
+    scene.add_argument("--seed", type=int, default=spec.seed,
+                       help="route k's crowd seed is SEED + k (default %(default)s)")
+    scene.add_argument("--min-length", type=float, default=spec.min_length,
+                       help="the shortest route [m] (default %(default)s)")
+    scene.set_defaults(func=_scene)
+
     info = sub.add_parser("info", help="load a network or scene and print a summary")
     info.add_argument("path", type=Path, help="a .net.xml file, a scene .toml, or a project scene's name (magic)")
     info.add_argument("--json", action="store_true", help="print one JSON object only")
@@ -40,6 +64,25 @@ def _import(args) -> int:
     s = graph.summary()
     print(f"wrote {out}: {s['lanes']} lanes ({s['junction_lanes']} junction lanes), "
           f"{s['connections']} connections, {'left' if s['lefthand'] else 'right'}-hand traffic")
+    return 0
+
+
+def _scene(args) -> int:
+    from sim2d.scene import load_scene
+    from sim2d.scene_writer import SceneSpec, write_scene
+
+    try:
+        spec = SceneSpec(num_routes=args.routes, test_share=args.test_share, num_cars=args.cars,
+                         num_bikes=args.bikes, num_pedestrians=args.pedestrians, seed=args.seed,
+                         min_length=args.min_length)
+        scene = load_scene(write_scene(args.network, args.output, spec))
+        lengths = [scene.route_path(r).length for r in scene.routes]
+    except (MapError, ValueError) as exc:
+        print(f"leader maps scene: {exc}", file=sys.stderr)
+        return 2
+    print(f"wrote {args.output}: {len(scene.routes_for('train'))} training and {len(scene.routes_for('test'))} "
+          f"held-out routes of {min(lengths):.0f} to {max(lengths):.0f} m, "
+          f"{'left' if scene.lefthand else 'right'}-hand traffic")
     return 0
 
 
