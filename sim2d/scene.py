@@ -222,6 +222,12 @@ def resolve_scene(name_or_path: str | os.PathLike) -> Scene:
             error lists the known names).
     """
     text = os.fspath(name_or_path)
-    if text.endswith(".toml") or Path(text).is_file():
+    if is_scene_path(text):
         return load_scene(text)
     return project_scene(text)
+
+
+def is_scene_path(name_or_path: str | os.PathLike) -> bool:
+    """Whether :func:`resolve_scene` reads ``name_or_path`` as a scene file (not a project scene's name)."""
+    text = os.fspath(name_or_path)
+    return text.endswith(".toml") or Path(text).is_file()

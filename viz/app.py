@@ -72,6 +72,14 @@ def _control(method):
     return wrapper
 
 
+def map_choices(current: str, given=()) -> list[str]:
+    """The map control's entries: ``current`` and the ``given`` scenes (in order, once each), then the project's
+    own scenes."""
+    project = project_scene_names()
+    mine = [m for m in dict.fromkeys([current, *given]) if m not in project]
+    return mine + project
+
+
 def is_loopback(host: str) -> bool:
     """Whether a server bound to ``host`` is reachable from this machine only.
 
@@ -153,8 +161,9 @@ class VizApp:
     """
 
     def __init__(self, server: viser.ViserServer, session, map_name: str, *, is_replay: bool,
-                 view_only: bool = False):
+                 view_only: bool = False, maps: tuple[str, ...] = ()):
         self.server = server
+        self.maps = tuple(maps)
         self.session = session
         self.is_replay = is_replay
         self.view_only = view_only
@@ -176,12 +185,16 @@ class VizApp:
     # ------------------------------------------------------------------ construction
     @classmethod
     def live(cls, config: SessionConfig, host: str = "127.0.0.1", port: int = 8080, record_path: str | None = None,
-             autoplay: bool = True, view_only: bool = False) -> "VizApp":
-        """A live episode; ``view_only``: the page has no controls (the episode plays from the start)."""
+             autoplay: bool = True, view_only: bool = False, maps=()) -> "VizApp":
+        """A live episode; ``view_only``: the page has no controls (the episode plays from the start).
+
+        ``maps``: scene names or files the map control lists before the project's own scenes (with
+        ``config.map``, which is always listed).
+        """
         server = viser.ViserServer(host=host, port=port, label="LEADER", verbose=False)
         try:
             session = LiveSession(config, record_path=record_path)
-            app = cls(server, session, config.map, is_replay=False, view_only=view_only)
+            app = cls(server, session, config.map, is_replay=False, view_only=view_only, maps=tuple(maps))
             session.on_notice = app.show_notice
             session.playing = autoplay or view_only
         except BaseException:
@@ -225,7 +238,8 @@ class VizApp:
         gui.configure_theme(control_width="large", dark_mode=False)
         self.title = gui.add_markdown("**LEADER**: learned attention over exo-agents' intentions")
         self.notice = gui.add_markdown("", visible=False)
-        self.status = gui.add_markdown("Starting ...")
+        cold = None if self.is_replay else getattr(self.session, "first_run", None)
+        self.status = gui.add_markdown(f"Starting: {cold} ..." if cold else "Starting ...")
         # The controls' handles; None where the page has no such control.
         self.time_slider = self.run_buttons = self.speed = None
         self.map_menu = self.route_menu = self.planner_menu = self.seed = self.record = None
@@ -243,9 +257,7 @@ class VizApp:
         else:
             c = self.session.config
             with gui.add_folder("Episode"):
-                maps = project_scene_names()
-                if c.map not in maps:
-                    maps = [c.map] + maps
+                maps = map_choices(c.map, self.maps)
                 self.map_menu = gui.add_dropdown("map", maps, initial_value=c.map)
                 self.route_menu = gui.add_dropdown("route", self._route_names(c.map), initial_value=c.route)
                 self.planner_menu = gui.add_dropdown("planner", tuple(PLANNERS), initial_value=c.planner)

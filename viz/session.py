@@ -162,6 +162,10 @@ class LiveSession(_SessionThread):
         self._stop = False
         self._saved = False
         self._thread: threading.Thread | None = None
+        from leader.driving.planner import first_run_note
+
+        self.first_run = first_run_note()
+        """What the first episode waits for on a cold numba cache (None when warm)."""
 
     # ------------------------------------------------------------------ commands (any thread)
     def stop(self, timeout: float = 5.0) -> None:
@@ -254,6 +258,10 @@ class LiveSession(_SessionThread):
     def _do_reset(self, config: SessionConfig) -> None:
         if self.record_path and self.decisions_in_episode() and not self._saved:
             self._autosave()
+        cold = self.first_run if self.episode is None else None
+        if cold:
+            self._say(f"{cold} ...")
+        t0 = time.monotonic()
         try:
             episode, used, notice = make_episode(config)
             start = frame_mod.start_frame(episode)
@@ -261,6 +269,10 @@ class LiveSession(_SessionThread):
             traceback.print_exc()
             self._say(f"cannot start {config.map} / {config.route}: {type(exc).__name__}: {exc}")
             return
+        if cold:
+            print(f"leader viz: compiled in {time.monotonic() - t0:.0f} s", flush=True)
+            if not notice and self.on_notice is not None:
+                self.on_notice("")
         with self.lock:
             self.config, self.episode, self.planner_used, self.notice = config, episode, used, notice
             self.frames, self.index, self._steps_requested, self._saved = [start], 0, 0, False

@@ -39,6 +39,7 @@ process (parsing eleven files for the driving model) and 0.1 ms after.
 from __future__ import annotations
 
 import dataclasses
+import glob
 import hashlib
 import importlib
 import importlib.util
@@ -282,6 +283,20 @@ def compile_model(model: Model) -> types.ModuleType:
         spec.loader.exec_module(module)
         _compiled[key] = module
     return module
+
+
+def is_cached(model: Model) -> bool:
+    """Whether the search compiled against ``model``'s functions is in numba's disk cache already.
+
+    True where its generated module (named after the digest of today's
+    sources) exists and numba has written an index of cached machine code
+    beside it; False on a fresh checkout and after an edit to any file the
+    search or the model imports (each of which costs a compile of the kernels).
+    Reads files only: compiles nothing.
+    """
+    _, name = _generated_source(model)
+    folder = _cache_dir()
+    return (folder / f"{name}.py").is_file() and any((folder / "__pycache__").glob(f"{glob.escape(name)}.*.nbi"))
 
 
 def _generated_source(model: Model, root: Path | None = None) -> tuple[str, str]:

@@ -36,6 +36,22 @@ def make_model(num_slots: int, num_intentions: int, path_points: int) -> Model:
                  data=dm.empty_data(num_slots, num_intentions, path_points, 8))
 
 
+FIRST_RUN_NOTE = "compiling the planner's kernels (first run only, about a minute on two cores)"
+"""What a cold start waits for, and roughly how long (measured: about 52 s on two cores)."""
+
+
+def first_run_note() -> str | None:
+    """:data:`FIRST_RUN_NOTE` where the driving search is not in numba's disk cache yet, else None.
+
+    The generated search is named after the digest of every file the model
+    imports (the simulator's kernels included), so a cached search means
+    that those kernels were compiled from today's sources too.
+    """
+    from leader.despot import search
+
+    return None if search.is_cached(make_model(1, 1, 2)) else FIRST_RUN_NOTE
+
+
 class DrivingPlanner:
     """Plans the ego's acceleration in a :class:`sim2d.world.Simulator`'s world.
 

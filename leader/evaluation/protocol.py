@@ -67,7 +67,30 @@ def _load_scene(source: str):
 
 
 def project_scenes(names: Iterable[str] = PROJECT_MAPS) -> list[SceneRef]:
-    return [SceneRef(n, n) for n in names]
+    """References to scenes by project scene name or scene file path (``magic``, ``my/crossing.toml``).
+
+    A project scene is keyed by its name; a scene file by the ``name`` inside
+    it and referred to by its absolute path, so that worker processes find it
+    from any folder.
+
+    Raises:
+        MapError: a scene file that is missing or malformed, or an unknown name.
+        ValueError: two scenes with the same key.
+    """
+    from sim2d.scene import is_scene_path, load_scene
+
+    refs = []
+    for n in names:
+        if is_scene_path(n):
+            path = Path(n).resolve()
+            refs.append(SceneRef(load_scene(path).name, str(path)))
+        else:
+            refs.append(SceneRef(n, n))
+    keys = [r.key for r in refs]
+    twice = sorted({k for k in keys if keys.count(k) > 1})
+    if twice:
+        raise ValueError(f"two scenes are both named {', '.join(twice)}; give each scene file its own name")
+    return refs
 
 
 @dataclass(frozen=True)

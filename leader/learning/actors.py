@@ -69,7 +69,7 @@ class ActorSpec:
     """What every actor needs to know (picklable; sent to actor processes).
 
     Attributes:
-        maps: project scene names whose routes the actor drives.
+        maps: project scene names or scene file paths whose routes the actor drives.
         split: ``train`` or ``test`` routes.
         trials: planner trial budget per decision.
         max_episode_steps: an episode's length cap [decisions].
@@ -157,12 +157,12 @@ class PlannerActor:
     def __init__(self, spec: ActorSpec, actor_id: int, episodes_done: int = 0):
         from leader.attention import TTCAttention
         from leader.learning.learned_attention import LearnedAttention
-        from sim2d.scene import project_scene
+        from sim2d.scene import resolve_scene
 
         torch.set_num_threads(1)
         self.spec = spec
         self.actor_id = int(actor_id)
-        self.scenes = {name: project_scene(name) for name in spec.maps}
+        self.scenes = {name: resolve_scene(name) for name in spec.maps}
         self.routes = [(name, r) for name in spec.maps for r in self.scenes[name].routes_for(spec.split)]
         if not self.routes:
             raise ValueError(f"no {spec.split} routes in maps {spec.maps}")

@@ -77,7 +77,8 @@ class TrainConfig:
     """Everything a training run takes; each field is a ``leader train`` option."""
 
     out: str = _f("runs/leader", "run folder: checkpoints, curves, TensorBoard logs", runtime=True)
-    maps: str = _f("magic,meskel,highway", "comma-separated project scenes whose routes the actors drive")
+    maps: str = _f("magic,meskel,highway", "comma-separated project scene names or scene files whose routes the "
+                                                 "actors drive")
     split: str = _f("train", "which routes of the maps: train or test")
     actors: int = _f(2, "planner actors", runtime=True)
     backend: str = _f("process", "actor backend: inprocess (deterministic), process (local processes) or ray",

@@ -43,6 +43,7 @@ def run(args) -> int:
 
     from leader.attention import make_attention, planner
     from leader.driving.loop import DriveConfig, Episode
+    from leader.driving.planner import first_run_note
     from sim2d.scene import resolve_scene
 
     try:
@@ -71,6 +72,9 @@ def run(args) -> int:
         except ValueError as exc:
             print(f"leader drive: {exc}", file=sys.stderr)
             return 2
+    note = first_run_note()
+    if note:
+        print(f"leader drive: {note} ...", file=sys.stderr, flush=True)
     episode = Episode(scene, route, attention, config, seed=args.seed)
     bar = tqdm(total=config.max_steps, disable=args.no_progress, desc=f"{scene.name}/{route.name} {args.planner}",
                file=sys.stderr)

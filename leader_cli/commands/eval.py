@@ -44,7 +44,7 @@ def add_arguments(p) -> None:
     p.add_argument("--workers", type=int, default=2, help="worker processes (spawn); 0 runs in this process")
     p.add_argument("--ray-address", default=None,
                    help="run on Ray: 'local' starts a local Ray with --workers CPUs, else a cluster address")
-    p.add_argument("--maps", default=",".join(protocol.PROJECT_MAPS), help="project scenes of the main set")
+    p.add_argument("--maps", default=",".join(protocol.PROJECT_MAPS), help="comma-separated project scene names or scene files (.toml) of the main set")
     p.add_argument("--split", choices=("test", "train"), default="test",
                    help="which routes of each scene: test (held out, the default) or train (where "
                         "settings are chosen)")

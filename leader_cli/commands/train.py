@@ -27,16 +27,37 @@ def run(args) -> int:
 
     from leader.learning.checkpoint import CheckpointError
     from leader.learning.train import TrainConfig, resolve_config, train
+    from leader.driving.planner import first_run_note
+    from sim2d.scene import resolve_scene
 
     names = {f.name for f in fields(TrainConfig)}
     given = {k: v for k, v in vars(args).items() if k in names}
     try:
+        if "maps" in given:
+            given["maps"] = _absolute_scene_paths(given["maps"])
         config = resolve_config(given)
+        for name in config.map_names:
+            resolve_scene(name)  # a bad map fails here, not in an actor process
+        note = None if config.export else first_run_note()
+        if note:
+            print(f"leader train: {note}, before the first progress line ...", file=sys.stderr, flush=True)
         train(config, print_fn=lambda s: print(s, file=sys.stderr, flush=True))
     except (CheckpointError, ValueError) as exc:
         print(f"leader train: {exc}", file=sys.stderr)
         return 2
     return 0
+
+
+def _absolute_scene_paths(maps: str) -> str:
+    """``--maps`` with every scene file made absolute, so that actors and a resumed run find it from any folder."""
+    from pathlib import Path
+
+    from sim2d.scene import is_scene_path
+
+    names = [m.strip() for m in maps.split(",") if m.strip()]
+    if not any(is_scene_path(m) for m in names):
+        return maps
+    return ",".join(str(Path(m).resolve()) if is_scene_path(m) else m for m in names)
 
 
 def main(argv: list[str] | None = None) -> int:

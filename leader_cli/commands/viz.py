@@ -2,7 +2,19 @@
 
 from __future__ import annotations
 
+import argparse
 import sys
+
+
+class _MapsAction(argparse.Action):
+    """``--map`` given again and again: the first is the episode's map, every one is listed in the page's map
+    control (in ``more_maps``, beside the project's own scenes)."""
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        more = list(getattr(namespace, "more_maps", None) or [])
+        if not more:
+            setattr(namespace, self.dest, values)
+        setattr(namespace, "more_maps", more + [values])
 
 
 def register(subparsers) -> None:
@@ -15,7 +27,9 @@ def register(subparsers) -> None:
         description="Serve a viser page that drives one episode live (or replays a recording) and shows the "
                     "lanes, the agents, their intentions coloured by attention rank, and the belief beside "
                     "the attention.")
-    flags.add_field(p, config, "map", "project scene name (maps/NAME.toml) or a scene file path")
+    flags.add_field(p, config, "map", "project scene name (maps/NAME.toml) or a scene file path (default "
+                                      "{default}); given more than once, the first is driven and all are listed in "
+                                      "the page's map control", action=_MapsAction)
     flags.add_field(p, config, "route", "route name in the scene (default {default})")
     flags.add_field(p, config, "planner", f"attention; {{default}} falls back to {session.FALLBACK_PLANNER} "
                                           "while no trained checkpoint loads", choices=tuple(session.PLANNERS))
@@ -57,6 +71,9 @@ def run(args) -> int:
         if args.replay:
             app = VizApp.replay(args.replay, host=args.host, port=args.port, view_only=args.view_only)
         else:
+            maps = getattr(args, "more_maps", None) or [args.map]
+            for extra in maps[1:]:
+                resolve_scene(extra)  # a bad one fails here, not in the page
             scene = resolve_scene(args.map)
             route = scene.route(int(args.route) if args.route.isdigit() else args.route)
             time_per_move = args.time if args.time is not None else (
@@ -65,7 +82,7 @@ def run(args) -> int:
                                    time_per_move=time_per_move, trials=args.trials, max_steps=args.steps,
                                    checkpoint=args.checkpoint)
             app = VizApp.live(config, host=args.host, port=args.port, record_path=args.record,
-                              autoplay=not args.paused, view_only=args.view_only)
+                              autoplay=not args.paused, view_only=args.view_only, maps=maps)
     except (MapError, OSError, ValueError, KeyError) as exc:
         print(f"leader viz: {exc}", file=sys.stderr)
         return 2
