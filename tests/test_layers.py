@@ -27,6 +27,7 @@ LAYERS: tuple[tuple[str, ...], ...] = (
     ("leader.driving",),
     ("leader.learning",),
     ("leader.evaluation",),
+    ("leader.api",),  # the notebook surface over all of leader
     ("viz",),
     ("leader_cli", "bench", "maps"),
 )

@@ -37,29 +37,21 @@ def register(subparsers) -> None:
 
 
 def run(args) -> int:
-    import dataclasses
-
     from tqdm import tqdm
 
+    from leader import api
     from leader.attention import make_attention, planner
-    from leader.driving.loop import DriveConfig, Episode
+    from leader.driving.loop import Episode
     from leader.driving.planner import first_run_note
     from sim2d.scene import resolve_scene
 
     try:
         scene = resolve_scene(args.map)
-        key = int(args.route) if args.route.isdigit() else args.route
-        route = scene.route(key, args.split if isinstance(key, int) else None)
+        route = api.route_of(scene, args.route, args.split)
     except MapError as exc:
         print(f"leader drive: {exc}", file=sys.stderr)
         return 2
-    config = DriveConfig()
-    if args.steps is not None:
-        config = dataclasses.replace(config, max_steps=args.steps)
-    if args.trials is not None:
-        config = config.with_trials(args.trials)
-    elif args.time is not None:
-        config = config.with_time(args.time)
+    config = api.drive_config(args.steps, args.trials, args.time)
     if args.mix is None:
         attention = make_attention(args.planner, seed=args.seed, checkpoint=args.checkpoint)
     elif args.planner != "leader":

@@ -1,0 +1,158 @@
+"""The project from Python (a notebook): load a scene, run an episode with a named planner, read its metrics,
+or step the world yourself.
+
+    from leader import api
+
+    scene = api.load_scene("magic")                        # a project scene, or a scene file: "my.toml"
+    metrics = api.run_episode(scene, "ttc", steps=30, trials=20)
+    metrics.collisions, metrics.to_dict()                  # leader.metrics.EpisodeMetrics
+
+    episode = api.episode(scene, "uniform", route="train-1", steps=10, trials=20)
+    while not episode.done:
+        record = episode.step()                            # one decision: belief, attention, search, world step
+        record.speed, record.q                             # leader.driving.loop.StepRecord
+
+    world = api.world(scene)                               # no planner: your own accelerations
+    world.step(1.0)                                        # [m/s^2] for one control step
+    world.ego_xy, world.ego_speed, world.observe()
+
+``run_episode(scene, planner, route, split, seed, steps, trials)`` gives the
+same figures as ``leader drive --map ... --route ... --split ... --planner ...
+--seed ... --steps ... --trials ...``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+
+import numpy as np
+
+from leader import attention as attention_mod
+from leader.driving.loop import DriveConfig, Episode
+from leader.driving.observe import observe
+from leader.metrics import EpisodeMetrics
+from leader.observation import DrivingObs
+from sim2d import world as world_mod
+from sim2d.scene import Route, Scene, resolve_scene
+
+__all__ = ["load_scene", "planners", "route_of", "drive_config", "episode", "run_episode", "world", "World"]
+
+
+def load_scene(name_or_path: str | os.PathLike) -> Scene:
+    """A project scene by name (``magic``) or a scene file (``my.toml``, from ``leader maps scene``).
+
+    Raises:
+        MapError: an unknown name, or a missing or malformed file.
+    """
+    return resolve_scene(name_or_path)
+
+
+def planners() -> tuple[str, ...]:
+    """The planner names :func:`episode` takes (``uniform``, ``ttc``, ``belief``, ``leader``)."""
+    return attention_mod.planner_names()
+
+
+def route_of(scene: Scene, route: int | str = 0, split: str = "train") -> Route:
+    """A route of ``scene``: by position within ``split`` (an int, or a string of digits), else by name."""
+    if isinstance(route, str) and route.isdigit():
+        route = int(route)
+    return scene.route(route, split if isinstance(route, int) else None)
+
+
+def drive_config(steps: int | None = None, trials: int | None = None,
+                 time_per_move: float | None = None) -> DriveConfig:
+    """:class:`DriveConfig` with an episode cap of ``steps`` decisions and a budget of ``trials`` per decision
+    (or ``time_per_move`` seconds); what is not given stays the default."""
+    config = DriveConfig()
+    if steps is not None:
+        config = dataclasses.replace(config, max_steps=int(steps))
+    if trials is not None and time_per_move is not None:
+        raise ValueError("give trials or time_per_move, not both")
+    if trials is not None:
+        config = config.with_trials(trials)
+    elif time_per_move is not None:
+        config = config.with_time(time_per_move)
+    return config
+
+
+def episode(scene: Scene | str, planner: str = "uniform", route: int | str = 0, split: str = "train",
+            seed: int = 1, steps: int | None = None, trials: int | None = None,
+            time_per_move: float | None = None, checkpoint: str | None = None) -> Episode:
+    """An episode ready to step: ``.step()`` makes one decision, ``.done`` says when it ended.
+
+    Args:
+        scene: a scene, or a name or file for :func:`load_scene`.
+        planner: one of :func:`planners`.
+        route: see :func:`route_of`.
+        seed: the episode seed (the world's and the planner's streams, and the attention's).
+        steps: the episode's cap in decisions (3 per second).
+        trials: IS-DESPOT trials per decision (a budget that does not depend on the machine).
+        time_per_move: or a wall-clock budget per decision [s].
+        checkpoint: the LEADER checkpoint for ``planner="leader"`` (default: the shipped one).
+    """
+    scene = scene if isinstance(scene, Scene) else load_scene(scene)
+    chosen = route_of(scene, route, split)
+    attention = attention_mod.make_attention(planner, seed=seed, checkpoint=checkpoint)
+    return Episode(scene, chosen, attention, drive_config(steps, trials, time_per_move), seed=seed)
+
+
+def run_episode(scene: Scene | str, planner: str = "uniform", route: int | str = 0, split: str = "train",
+                seed: int = 1, steps: int | None = None, trials: int | None = None,
+                time_per_move: float | None = None, checkpoint: str | None = None) -> EpisodeMetrics:
+    """Drive one episode to its end (goal or ``steps``) and return its metrics; arguments as :func:`episode`."""
+    return episode(scene, planner, route, split, seed, steps, trials, time_per_move, checkpoint).run()
+
+
+@dataclasses.dataclass(eq=False)
+class World:
+    """The simulator on one route, stepped with your own ego accelerations (no planner).
+
+    Attributes:
+        scene: the scene.
+        route: the ego's route.
+        sim: the simulator (:class:`sim2d.world.Simulator`).
+        state: the world state, changed in place by :meth:`step`.
+        streams: the world's random streams.
+        num_slots: agents :meth:`observe` reports.
+    """
+
+    scene: Scene
+    route: Route
+    sim: world_mod.Simulator
+    state: world_mod.WorldState
+    streams: object
+    num_slots: int = 20
+
+    def step(self, ego_accel: float) -> world_mod.WorldState:
+        """One control step (1/3 s) with the ego accelerating at ``ego_accel`` [m/s^2]; the new state."""
+        if not np.isfinite(ego_accel):
+            raise ValueError(f"ego_accel must be finite [m/s^2], not {ego_accel!r}")
+        self.sim.step_inplace(self.state, float(ego_accel), self.streams)
+        return self.state
+
+    @property
+    def ego_xy(self) -> np.ndarray:
+        """(2,) the ego's position [m]."""
+        return self.state.ego[[world_mod.EGO_X, world_mod.EGO_Y]].copy()
+
+    @property
+    def ego_speed(self) -> float:
+        """The ego's speed [m/s]."""
+        return float(self.state.ego[world_mod.EGO_SPEED])
+
+    def observe(self) -> DrivingObs:
+        """What the planner would see now: the ego and the nearest agents with their candidate paths."""
+        return observe(self.state, self.sim.config.ds, self.num_slots)
+
+
+def world(scene: Scene | str, route: int | str = 0, split: str = "train", seed: int = 1) -> World:
+    """The world of ``scene``'s route, seeded as :func:`episode` seeds it, to step yourself."""
+    scene = scene if isinstance(scene, Scene) else load_scene(scene)
+    chosen = route_of(scene, route, split)
+    config = DriveConfig()
+    world_seed, _ = np.random.SeedSequence([int(seed), int(chosen.seed)]).spawn(2)
+    sim = world_mod.Simulator(scene.lane_graph(), config.sim, scene.crowd_for(chosen))
+    streams = world_mod.make_streams(world_seed)
+    state = sim.reset(scene.route_path(chosen), streams)
+    return World(scene, chosen, sim, state, streams, config.num_slots)
