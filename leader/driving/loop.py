@@ -114,7 +114,70 @@ def planner_for(sim: world_mod.Simulator, config: DriveConfig) -> DrivingPlanner
     return planner
 
 
-class Episode:
+class WorldLoop:
+    """The world side of the closed loop: one route of a scene, stepped with the ego's acceleration.
+
+    It owns the world, its random streams, the collision count and the
+    episode's end; :class:`Episode` adds the belief, the attention and the
+    planner on top, and a reinforcement-learning environment drives it
+    directly, so both see the same world, crowd, collisions and end.
+
+    Randomness: ``SeedSequence([seed, route.seed])`` spawns the world's
+    streams and a second seed (``plan_seed``) for whoever decides.
+    """
+
+    def __init__(self, scene: Scene, route: Route, config: DriveConfig = DriveConfig(), seed: int = 0,
+                 crowd: dict | None = None):
+        self.scene, self.route, self.config = scene, route, config
+        root = np.random.SeedSequence([int(seed), int(route.seed)])
+        world_seed, self.plan_seed = root.spawn(2)
+        self.sim = world_mod.Simulator(scene.lane_graph(), config.sim, crowd or scene.crowd_for(route))
+        self.streams = world_mod.make_streams(world_seed)
+        self.state = self.sim.reset(scene.route_path(route), self.streams)
+        self.start_xy = self.state.ego[[world_mod.EGO_X, world_mod.EGO_Y]].copy()
+        self._in_contact: set[int] = set()
+        self.num_steps = 0
+        self.done = False
+
+    @property
+    def route_length(self) -> float:
+        """Length of the ego's route [m] (as its progress measures it)."""
+        return self.sim.route_length(self.state)
+
+    @property
+    def at_goal(self) -> bool:
+        """The ego is within ``goal_tolerance`` of its route's end."""
+        progress = float(self.state.ego[world_mod.EGO_PROGRESS])
+        return progress >= self.route_length - self.config.goal_tolerance
+
+    def observe(self) -> DrivingObs:
+        return observe(self.state, self.config.sim.ds, self.config.num_slots)
+
+    def advance(self, accel: float) -> tuple[int, float]:
+        """One world step with ego acceleration ``accel`` [m/s^2].
+
+        Returns:
+            The new ego-exo collisions of the step (agents in contact now and
+            not during the step before) and the ego's speed after it [m/s].
+        """
+        if self.done:
+            raise RuntimeError("the episode is over")
+        self.sim.step_inplace(self.state, accel, self.streams)
+        hit_ids = set(int(a) for a in self.state.collision_ids)
+        new = len(hit_ids - self._in_contact)
+        self._in_contact = hit_ids
+        self.num_steps += 1
+        if self.num_steps >= self.config.max_steps or self.at_goal:
+            self.done = True
+        return new, float(self.state.ego[world_mod.EGO_SPEED])
+
+    @property
+    def ego_xy(self) -> np.ndarray:
+        """(2,) the ego's position [m] (a copy)."""
+        return self.state.ego[[world_mod.EGO_X, world_mod.EGO_Y]].copy()
+
+
+class Episode(WorldLoop):
     """One closed-loop episode of a scene's route with one attention.
 
     Randomness: one ``SeedSequence(seed)`` spawns the world's streams and the
@@ -123,28 +186,13 @@ class Episode:
 
     def __init__(self, scene: Scene, route: Route, attention, config: DriveConfig = DriveConfig(), seed: int = 0,
                  crowd: dict | None = None):
-        self.scene, self.route, self.attention, self.config = scene, route, attention, config
-        root = np.random.SeedSequence([int(seed), int(route.seed)])
-        world_seed, plan_seed = root.spawn(2)
-        self.sim = world_mod.Simulator(scene.lane_graph(), config.sim, crowd or scene.crowd_for(route))
-        self.streams = world_mod.make_streams(world_seed)
-        self.plan_rng = np.random.default_rng(plan_seed)
-        self.state = self.sim.reset(scene.route_path(route), self.streams)
+        super().__init__(scene, route, config, seed, crowd)
+        self.attention = attention
+        self.plan_rng = np.random.default_rng(self.plan_seed)
         self.planner = planner_for(self.sim, config)
         self.belief = IntentionBelief(config.sim.max_candidates, config.belief)
         self.attention.reset()
         self.records: list[StepRecord] = []
-        self.start_xy = self.state.ego[[world_mod.EGO_X, world_mod.EGO_Y]].copy()
-        self._in_contact: set[int] = set()
-        self.done = False
-
-    @property
-    def route_length(self) -> float:
-        """Length of the ego's route [m] (as its progress measures it)."""
-        return self.sim.route_length(self.state)
-
-    def observe(self) -> DrivingObs:
-        return observe(self.state, self.config.sim.ds, self.config.num_slots)
 
     def belief_and_attention(self, z: DrivingObs) -> tuple[np.ndarray, np.ndarray]:
         """The belief b (updated with ``z``) and the attention q the planner gets at this decision, (N, M) each."""
@@ -165,19 +213,12 @@ class Episode:
         result = self.planner.plan(z, b, q, self.plan_rng)
         self.belief.predict(z.exo_id, self.planner.predict(z, result.action))
         latency = time.perf_counter() - t0
-        self.sim.step_inplace(self.state, reward_mod.acceleration(result.action), self.streams)
-        hit_ids = set(int(a) for a in self.state.collision_ids)
-        new = len(hit_ids - self._in_contact)
-        self._in_contact = hit_ids
-        v = float(self.state.ego[world_mod.EGO_SPEED])
+        new, v = self.advance(reward_mod.acceleration(result.action))
         reward = reward_mod.reward(v, self.config.sim.ego_v_max, result.action, new > 0)
         rec = StepRecord(t=len(self.records), belief=b, obs=z, q=q, action=int(result.action),
                          value=float(result.value), trials=int(result.trials), latency_s=latency, reward=reward,
-                         collisions=new, ego_xy=self.state.ego[[world_mod.EGO_X, world_mod.EGO_Y]].copy(), speed=v)
+                         collisions=new, ego_xy=self.ego_xy, speed=v)
         self.records.append(rec)
-        progress = float(self.state.ego[world_mod.EGO_PROGRESS])
-        if len(self.records) >= self.config.max_steps or progress >= self.route_length - self.config.goal_tolerance:
-            self.done = True
         return rec
 
     def run(self, progress=None) -> EpisodeMetrics:
