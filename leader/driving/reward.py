@@ -8,6 +8,11 @@ speed after it [m/s] and ``v_max`` its speed limit [m/s]:
 - ``-ACTION_COST`` for ACC or DEC (smooth driving);
 - ``-COLLISION * (v^2 + COLLISION_BASE)`` on a collision.
 
+An environment that lets the ego choose any acceleration ``a`` in
+``[-ACCEL, ACCEL]`` pays the action cost in proportion, ``ACTION_COST *
+|a| / ACCEL`` (:func:`accel_reward`), so ``a = +-ACCEL`` and ``a = 0`` pay
+exactly what ACC / DEC and CUR pay.
+
 The functions are plain Python that numba compiles into its callers
 (``numba.extending.register_jitable``): the closed loop (and any Python
 environment) calls them as they are, the planner's model
@@ -77,6 +82,23 @@ def reward(speed, v_max, action, collided):
         collided: the ego hit an agent during the step.
     """
     r = driving_reward(speed, v_max, action)
+    if collided:
+        r -= collision_penalty(speed)
+    return r
+
+
+@register_jitable
+def accel_reward(speed, v_max, accel, collided):
+    """The reward of one step under a continuous acceleration (``accel_reward(v, v_max, +-ACCEL, c)`` and
+    ``accel_reward(v, v_max, 0, c)`` equal :func:`reward` under ACC / DEC and CUR).
+
+    Args:
+        speed: the ego's speed after the step [m/s].
+        v_max: its speed limit [m/s], > 0.
+        accel: the ego's acceleration during the step [m/s^2], in [-ACCEL, ACCEL].
+        collided: the ego hit an agent during the step.
+    """
+    r = driving_reward(speed, v_max, CUR) - ACTION_COST * (abs(accel) / ACCEL)
     if collided:
         r -= collision_penalty(speed)
     return r
