@@ -18,7 +18,7 @@ $(BIN)/activate:
 
 $(VENV)/.installed: $(BIN)/activate pyproject.toml
 	$(BIN)/pip install -q "$(TORCH)"
-	$(BIN)/pip install -q -e ".[osm,dev,ray]"
+	$(BIN)/pip install -q -e ".[osm,dev,ray,rl]"
 	touch $@
 
 demo: $(VENV)/.installed

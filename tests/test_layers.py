@@ -26,6 +26,7 @@ LAYERS: tuple[tuple[str, ...], ...] = (
     ("leader.observation", "leader.belief", "leader.attention", "leader.metrics"),
     ("leader.driving",),
     ("leader.learning",),
+    ("leader.rl",),
     ("leader.evaluation",),
     ("viz",),
     ("leader_cli", "bench", "maps"),

@@ -1,0 +1,393 @@
+"""The driving task as a Gymnasium environment: ``gymnasium.make("sim2d/Drive-v0", map="magic", route="train-0")``.
+
+It runs the planners' closed loop without a planner: the world, the crowd,
+the collision count and the episode's end are :class:`leader.driving.loop.WorldLoop`'s,
+the reward is :mod:`leader.driving.reward`'s and the observation is built
+from :func:`leader.driving.observe.observe`'s z, so a policy meets exactly
+what the planners meet. ``reset(seed=s)`` on a route gives the world that
+``Episode(scene, route, attention, drive, seed=s)`` gives.
+
+Actions (``actions=``):
+
+- ``"continuous"``: ``Box([-3], [3])``, the ego's acceleration [m/s^2]; the
+  action cost is paid in proportion, ``ACTION_COST * |a| / ACCEL``
+  (:func:`leader.driving.reward.accel_reward`).
+- ``"discrete"``: ``Discrete(3)``, the planners' ACC, CUR, DEC (+3, 0, -3
+  m/s^2) and their reward, float for float.
+
+The episode ends as the closed loop's does: ``terminated`` when the ego is
+within ``goal_tolerance`` of its route's end, ``truncated`` after
+``max_steps`` decisions (:class:`leader.driving.loop.DriveConfig`). A
+collision does not end it (the planners drive on too); it costs the
+paper's collision penalty.
+
+``info`` after a step: ``collisions`` (new ego-exo collisions of the step),
+``speed`` (after the step [m/s]), ``distance`` (driven in the step [m]),
+``ego_xy`` (after the step [m]), ``accel`` [m/s^2] and ``action`` (the
+planners' action it equals or is nearest to: ACC for ``a >= ACCEL / 2``, DEC
+for ``a <= -ACCEL / 2``, else CUR), so :func:`leader.metrics.episode_metrics`
+gives the protocol's metrics from ``reset``'s ``ego_xy`` and the steps'
+``info``. ``reset``'s info: ``map``, ``route``, ``seed`` and ``ego_xy``.
+
+Observation: a flat ``Box(-1, 1, (10 + N * (12 + 7 M),), float32)`` (N = 20
+agent slots, M = 6 intentions: 1,090 values), in the spirit of highway-env's
+Kinematics observation. Positions and velocities are relative to the ego, in
+its frame (x ahead, y to its left); every value is divided by its scale and
+clipped to [-1, 1]. With ``D = distance_scale`` (50 m), ``V = speed_scale``
+(10 m/s), ``S = size_scale`` (5 m), ``R = route_scale`` (200 m) and the
+look-ahead distances ``d_1..d_L`` (5, 10, 20 m; L = 3) of :class:`ObsConfig`:
+
+========================  =====  ==========================================================
+feature                   scale  what
+========================  =====  ==========================================================
+ego[0]                    V      ego speed [m/s]
+ego[1]                    1      ego steering angle / its limit
+ego[2]                    R      route left to drive [m]
+ego[3]                    1      decisions taken / ``max_steps``
+ego[4 + 2l], ego[5 + 2l]  D      the ego's route ``d_l`` ahead of it, x and y [m]
+agent[0]                  1      presence: 1 where the slot holds an agent, else 0 (and the row is 0)
+agent[1], agent[2]        D      position x, y [m]
+agent[3], agent[4]        V      velocity minus the ego's, x and y [m/s]
+agent[5], agent[6]        1      cos and sin of the heading relative to the ego's
+agent[7], agent[8]        S      body length and width [m]
+agent[9..11]              1      type one-hot: car, bike, pedestrian
+path m: [0]               1      the agent's intention m exists (candidate path m is valid)
+path m: [1 + 2l], [2 + 2l] D     the point ``d_l`` ahead of the agent on candidate path m, x and y [m]
+========================  =====  ==========================================================
+
+Agent rows follow the ego row, nearest agent first (ties by id: the
+planners' slots); each agent row ends with its M path blocks of ``1 + 2 L``
+values. Paths end where the simulator's do; a look-ahead beyond a path's end
+is its last point.
+
+Rendering: ``render_mode="rgb_array"`` gives an (H, W, 3) uint8 top-down
+frame around the ego (matplotlib's Agg canvas, no window): lanes grey, the
+route blue, agents' candidate paths thin, cars, bikes and pedestrians in
+their colours, the ego red.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from dataclasses import dataclass
+
+import gymnasium as gym
+import numpy as np
+
+from leader.driving import reward as reward_mod
+from leader.driving.loop import DriveConfig, WorldLoop
+from leader.observation import DrivingObs
+from sim2d import scene as scene_mod
+from sim2d import world as world_mod
+
+ENV_ID = "sim2d/Drive-v0"
+"""The environment's Gymnasium id."""
+
+ACTION_TYPES = ("continuous", "discrete")
+EGO_FEATURES_BASE = 4
+AGENT_FEATURES_BASE = 12
+
+
+@dataclass(frozen=True)
+class ObsConfig:
+    """The observation's scales and look-ahead (the table in :mod:`leader.rl.env` says where each is used).
+
+    Attributes:
+        lookahead: distances ahead along the ego's route and each candidate path [m], increasing.
+        distance_scale: positions are divided by this [m].
+        speed_scale: speeds and relative velocities are divided by this [m/s].
+        size_scale: body lengths and widths are divided by this [m].
+        route_scale: the route left to drive is divided by this [m].
+    """
+
+    lookahead: tuple[float, ...] = (5.0, 10.0, 20.0)
+    distance_scale: float = 50.0
+    speed_scale: float = 10.0
+    size_scale: float = 5.0
+    route_scale: float = 200.0
+
+    def __post_init__(self):
+        look = tuple(float(d) for d in self.lookahead)
+        if not look or min(look) < 0 or any(b <= a for a, b in zip(look, look[1:])):
+            raise ValueError(f"ObsConfig.lookahead must be non-negative and increasing, not {self.lookahead!r}")
+        object.__setattr__(self, "lookahead", look)
+        for name in ("distance_scale", "speed_scale", "size_scale", "route_scale"):
+            if not getattr(self, name) > 0:
+                raise ValueError(f"ObsConfig.{name} must be positive, not {getattr(self, name)!r}")
+
+    def ego_dim(self) -> int:
+        return EGO_FEATURES_BASE + 2 * len(self.lookahead)
+
+    def agent_dim(self, num_intentions: int) -> int:
+        return AGENT_FEATURES_BASE + num_intentions * (1 + 2 * len(self.lookahead))
+
+    def size(self, num_slots: int, num_intentions: int) -> int:
+        """Length of the observation vector."""
+        return self.ego_dim() + num_slots * self.agent_dim(num_intentions)
+
+
+def points_ahead(points: np.ndarray, num_points: np.ndarray, s: np.ndarray, dists: np.ndarray,
+                 ds: float) -> np.ndarray:
+    """Points ``dists`` ahead of arc length ``s`` along fixed-spacing paths.
+
+    Args:
+        points: (..., P, 2) path vertices, ``ds`` apart [m].
+        num_points: (...) vertices in use (paths with fewer than 2 give zeros).
+        s: (...) arc length to start from [m].
+        dists: (L,) distances ahead [m].
+        ds: vertex spacing [m].
+
+    Returns:
+        (..., L, 2) the points [m]; beyond a path's end its last vertex.
+    """
+    n = np.asarray(num_points)[..., None]
+    last = np.maximum(n - 1, 1)
+    f = np.clip((np.asarray(s)[..., None] + dists) / ds, 0.0, last)
+    i0 = np.minimum(np.floor(f).astype(np.int64), last - 1)
+    w = (f - i0)[..., None]
+    p0 = np.take_along_axis(points, i0[..., None].repeat(2, axis=-1), axis=-2)
+    p1 = np.take_along_axis(points, (i0 + 1)[..., None].repeat(2, axis=-1), axis=-2)
+    return np.where((n >= 2)[..., None], (1.0 - w) * p0 + w * p1, 0.0)
+
+
+def features(z: DrivingObs, config: ObsConfig, ds: float, v_max_steer: float, route_left: float,
+             time_share: float, ego_steer: float) -> np.ndarray:
+    """The observation vector of z (the table in :mod:`leader.rl.env`).
+
+    Args:
+        z: the planners' observation.
+        config: scales and look-ahead.
+        ds: vertex spacing of the paths [m].
+        v_max_steer: the ego's steering limit [rad].
+        route_left: route left to drive [m].
+        time_share: decisions taken / the episode's limit.
+        ego_steer: the ego's steering angle [rad].
+
+    Returns:
+        (config.size(N, M),) float32 in [-1, 1].
+    """
+    dist, speed, size = config.distance_scale, config.speed_scale, config.size_scale
+    look = np.asarray(config.lookahead)
+    c, s = math.cos(z.ego_heading), math.sin(z.ego_heading)
+    origin = z.ego_xy
+
+    def to_ego(xy):
+        d = xy - origin
+        return np.stack([c * d[..., 0] + s * d[..., 1], -s * d[..., 0] + c * d[..., 1]], axis=-1)
+
+    route_pts = points_ahead(z.ego_path, np.asarray(len(z.ego_path)), np.asarray(z.ego_s), look, ds)
+    ego = np.concatenate([[z.ego_speed / speed, ego_steer / v_max_steer, route_left / config.route_scale,
+                           time_share], (to_ego(route_pts) / dist).ravel()])
+
+    valid = z.exo_valid
+    n, m = z.path_valid.shape
+    rel_xy = to_ego(z.exo_xy) / dist
+    vel = z.exo_speed[:, None] * np.column_stack([np.cos(z.exo_heading), np.sin(z.exo_heading)])
+    rel_v = vel - z.ego_speed * np.array([c, s])
+    rel_v = np.column_stack([c * rel_v[:, 0] + s * rel_v[:, 1], -s * rel_v[:, 0] + c * rel_v[:, 1]]) / speed
+    dh = z.exo_heading - z.ego_heading
+    one_hot = (z.exo_type[:, None] == np.arange(3)[None, :]).astype(np.float64)
+    path_ok = z.path_valid & valid[:, None]
+    ahead = points_ahead(z.paths, np.where(path_ok, z.path_num_points, 0), z.path_s, look, ds)
+    path_block = np.concatenate([path_ok[..., None].astype(np.float64),
+                                 np.where(path_ok[..., None, None], to_ego(ahead) / dist, 0.0).reshape(n, m, -1)],
+                                axis=-1).reshape(n, -1)
+    agents = np.column_stack([np.ones(n), rel_xy, rel_v, np.cos(dh), np.sin(dh), z.exo_length[:, None] / size,
+                              z.exo_width[:, None] / size, one_hot, path_block])
+    agents = np.where(valid[:, None], agents, 0.0)
+    return np.clip(np.concatenate([ego, agents.ravel()]), -1.0, 1.0).astype(np.float32)
+
+
+def nearest_action(accel: float) -> int:
+    """The planners' action a continuous acceleration [m/s^2] equals or is nearest to (ACC, CUR or DEC)."""
+    if accel >= reward_mod.ACCEL / 2:
+        return reward_mod.ACC
+    if accel <= -reward_mod.ACCEL / 2:
+        return reward_mod.DEC
+    return reward_mod.CUR
+
+
+class DriveEnv(gym.Env):
+    """One scene's routes as a Gymnasium environment (the module docstring gives spaces, reward and info).
+
+    Args:
+        map: a project map's name or a scene file's path (:func:`sim2d.scene.resolve_scene`).
+        route: a route's name, its index within ``split``, or None for a route of ``split`` drawn
+            at every reset (from the environment's generator).
+        split: the routes ``route`` counts in, or draws from: ``train`` or ``test``.
+        actions: ``"continuous"`` or ``"discrete"``.
+        drive: the closed loop's settings (episode length, agent slots, the simulator).
+        obs: the observation's scales and look-ahead.
+        crowd: overrides of the scene's crowd settings, or None for the route's own.
+        render_mode: None or ``"rgb_array"``.
+        render_size: the frame's width and height [px].
+        render_window: the width of the frame's view [m].
+    """
+
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 3}
+
+    def __init__(self, map: str | os.PathLike = "magic", route: str | int | None = None, split: str = "train",
+                 actions: str = "continuous", drive: DriveConfig = DriveConfig(), obs: ObsConfig = ObsConfig(),
+                 crowd: dict | None = None, render_mode: str | None = None, render_size: int = 400,
+                 render_window: float = 80.0):
+        if actions not in ACTION_TYPES:
+            raise ValueError(f"actions must be one of {ACTION_TYPES}, not {actions!r}")
+        if render_mode not in (None, *self.metadata["render_modes"]):
+            raise ValueError(f"render_mode must be None or 'rgb_array', not {render_mode!r}")
+        if not isinstance(drive, DriveConfig) or not isinstance(obs, ObsConfig):
+            raise TypeError("drive must be a DriveConfig and obs an ObsConfig")
+        self.scene = scene_mod.resolve_scene(map)
+        self.split = split
+        self.routes = self.scene.routes_for(split)
+        if not self.routes:
+            raise ValueError(f"scene {self.scene.name!r} has no {split!r} routes")
+        self.fixed_route = None if route is None else self._route(route)
+        self.actions, self.drive, self.obs_config, self.crowd = actions, drive, obs, crowd
+        self.render_mode, self.render_size, self.render_window = render_mode, int(render_size), float(render_window)
+        size = obs.size(drive.num_slots, drive.sim.max_candidates)
+        self.observation_space = gym.spaces.Box(-1.0, 1.0, (size,), np.float32)
+        if actions == "continuous":
+            self.action_space = gym.spaces.Box(-reward_mod.ACCEL, reward_mod.ACCEL, (1,), np.float32)
+        else:
+            self.action_space = gym.spaces.Discrete(reward_mod.NUM_ACTIONS)
+        self.loop: WorldLoop | None = None
+        self._z: DrivingObs | None = None
+        self._lanes = None
+
+    def _route(self, key):
+        if isinstance(key, (int, np.integer)) or (isinstance(key, str) and key.isdigit()):
+            return self.scene.route(int(key), self.split)
+        return self.scene.route(str(key))
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        """A new episode.
+
+        Args:
+            seed: the episode's seed, as ``Episode``'s (also reseeds the environment's generator);
+                None: drawn from the generator.
+            options: ``{"route": name or index}`` drives that route this episode.
+        """
+        super().reset(seed=seed)
+        options = options or {}
+        if "route" in options:
+            route = self._route(options["route"])
+        elif self.fixed_route is not None:
+            route = self.fixed_route
+        else:
+            route = self.routes[int(self.np_random.integers(len(self.routes)))]
+        episode_seed = int(seed) if seed is not None else int(self.np_random.integers(2**31 - 1))
+        self.loop = WorldLoop(self.scene, route, self.drive, seed=episode_seed, crowd=self.crowd)
+        info = dict(map=self.scene.name, route=route.name, seed=episode_seed, ego_xy=self.loop.ego_xy)
+        return self._observe(), info
+
+    def step(self, action):
+        loop = self.loop
+        if loop is None or loop.done:
+            raise RuntimeError("call reset() first: the episode is over" if loop else "call reset() first")
+        if self.actions == "discrete":
+            planner_action = int(action)
+            if not 0 <= planner_action < reward_mod.NUM_ACTIONS:
+                raise ValueError(f"a discrete action is 0, 1 or 2 (ACC, CUR, DEC), not {action!r}")
+            accel = reward_mod.acceleration(planner_action)
+        else:
+            accel = float(np.clip(np.asarray(action, dtype=np.float64).reshape(-1)[0],
+                                  -reward_mod.ACCEL, reward_mod.ACCEL))
+            if not math.isfinite(accel):
+                raise ValueError(f"a continuous action is a finite acceleration, not {action!r}")
+            planner_action = nearest_action(accel)
+        before = loop.ego_xy
+        collisions, speed = loop.advance(accel)
+        v_max = self.drive.sim.ego_v_max
+        if self.actions == "discrete":
+            r = reward_mod.reward(speed, v_max, planner_action, collisions > 0)
+        else:
+            r = reward_mod.accel_reward(speed, v_max, accel, collisions > 0)
+        after = loop.ego_xy
+        info = dict(collisions=collisions, speed=speed, distance=float(np.hypot(*(after - before))), ego_xy=after,
+                    accel=accel, action=planner_action)
+        terminated = loop.done and loop.at_goal
+        truncated = loop.done and not terminated
+        return self._observe(), float(r), bool(terminated), bool(truncated), info
+
+    def _observe(self) -> np.ndarray:
+        loop = self.loop
+        self._z = z = loop.observe()
+        ego = loop.state.ego
+        route_left = loop.route_length - float(ego[world_mod.EGO_PROGRESS])
+        return features(z, self.obs_config, self.drive.sim.ds, self.drive.sim.ego_max_steer, route_left,
+                        loop.num_steps / self.drive.max_steps, float(ego[world_mod.EGO_STEER]))
+
+    def render(self):
+        if self.render_mode != "rgb_array":
+            return None
+        if self.loop is None:
+            raise RuntimeError("call reset() before render()")
+        if self._lanes is None:
+            self._lanes = _lane_lines(self.scene.lane_graph())
+        return _frame(self.loop.state, self._z, self._lanes, self.render_size, self.render_window)
+
+
+def _lane_lines(graph) -> tuple[list[np.ndarray], np.ndarray]:
+    a = graph.arrays
+    lines = [a.points[a.lane_start[i]:a.lane_start[i + 1]] for i in range(a.num_lanes)]
+    return lines, np.asarray(a.width, dtype=np.float64)
+
+
+# Colours of the frame: cars, bikes, pedestrians; the ego.
+_TYPE_COLOURS = ("#4c72b0", "#55a868", "#dd8452")
+_EGO_COLOUR = "#c44e52"
+
+
+def _boxes(xy: np.ndarray, heading: np.ndarray, length: np.ndarray, width: np.ndarray) -> np.ndarray:
+    """(K, 4, 2) corners of oriented boxes [m]."""
+    c, s = np.cos(heading), np.sin(heading)
+    corners = np.array([[0.5, 0.5], [-0.5, 0.5], [-0.5, -0.5], [0.5, -0.5]])
+    lx = corners[None, :, 0] * length[:, None]
+    wy = corners[None, :, 1] * width[:, None]
+    return np.stack([xy[:, None, 0] + c[:, None] * lx - s[:, None] * wy,
+                     xy[:, None, 1] + s[:, None] * lx + c[:, None] * wy], axis=-1)
+
+
+def _frame(state: world_mod.WorldState, z: DrivingObs, lanes, size: int, window: float) -> np.ndarray:
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.collections import LineCollection, PolyCollection
+    from matplotlib.figure import Figure
+
+    dpi = 100
+    fig = Figure(figsize=(size / dpi, size / dpi), dpi=dpi)
+    canvas = FigureCanvasAgg(fig)
+    ax = fig.add_axes((0, 0, 1, 1))
+    fig.patch.set_facecolor("#e9eae0")
+    ax.set_axis_off()
+    ego = state.ego
+    cx, cy = float(ego[world_mod.EGO_X]), float(ego[world_mod.EGO_Y])
+    half = window / 2
+    ax.set_xlim(cx - half, cx + half)
+    ax.set_ylim(cy - half, cy + half)
+    points_per_m = size / window * 72.0 / dpi
+    lines, widths = lanes
+    ax.add_collection(LineCollection(lines, colors="#b9bbb6", linewidths=widths * points_per_m, capstyle="butt",
+                                    zorder=0))
+    ax.plot(*state.route[: state.route_n].T, color="#8da0cb", lw=1.5, zorder=1)
+    ok = z.path_valid & z.exo_valid[:, None]
+    drawn = [z.paths[i, k, : z.path_num_points[i, k]] for i, k in zip(*np.nonzero(ok))]
+    ax.add_collection(LineCollection(drawn, colors="#777777", linewidths=0.5, alpha=0.6, zorder=1))
+    exo = state.exo
+    on = np.flatnonzero(exo.valid)
+    boxes = _boxes(exo.xy[on], exo.heading[on], exo.length[on], exo.width[on])
+    colours = [_TYPE_COLOURS[int(k) % 3] for k in exo.kind[on]]
+    ax.add_collection(PolyCollection(boxes, facecolors=colours, edgecolors="black", linewidths=0.3, zorder=2))
+    ego_box = _boxes(np.array([[cx, cy]]), np.array([ego[world_mod.EGO_HEADING]]),
+                     np.array([ego[world_mod.EGO_LENGTH]]), np.array([ego[world_mod.EGO_WIDTH]]))
+    ax.add_collection(PolyCollection(ego_box, facecolors=_EGO_COLOUR, edgecolors="black", linewidths=0.5, zorder=3))
+    canvas.draw()
+    frame = np.asarray(canvas.buffer_rgba())[..., :3].copy()
+    return frame
+
+
+def register() -> None:
+    """Register :data:`ENV_ID` with Gymnasium (once)."""
+    if ENV_ID not in gym.registry:
+        gym.register(id=ENV_ID, entry_point="leader.rl.env:DriveEnv")
+
