@@ -30,8 +30,6 @@ class CheckpointError(ValueError):
 
 def save_checkpoint(path: str | os.PathLike, tensors: dict[str, object], meta: dict) -> Path:
     """Write tensors (torch tensors, numpy arrays, numbers) and JSON metadata atomically."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
     payload = {}
     for k, v in tensors.items():
         if isinstance(v, torch.Tensor):
@@ -39,6 +37,18 @@ def save_checkpoint(path: str | os.PathLike, tensors: dict[str, object], meta: d
         else:
             payload[k] = torch.as_tensor(np.asarray(v))
     payload["__meta__"] = json.dumps({"format": FORMAT, **meta}, sort_keys=True)
+    return atomic_save(path, payload)
+
+
+def atomic_save(path: str | os.PathLike, payload: dict) -> Path:
+    """``torch.save`` of ``payload`` to a temporary file beside ``path``, renamed into place.
+
+    A kill mid-write leaves the file that was there intact. Keep ``payload`` to
+    what ``torch.load(weights_only=True)`` reads back (tensors, numbers,
+    strings, and lists and dicts of them).
+    """
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
     try:
         with os.fdopen(fd, "wb") as f:
