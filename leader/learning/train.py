@@ -204,27 +204,38 @@ CURVE_COLUMNS = ("episode", "env_steps", "updates", "wall_s", "phase", "actor", 
 CHECKPOINT = "last.pt"
 
 
-def resolve_config(given: dict) -> TrainConfig:
+def resolve_config(given: dict, config_class=None, legacy: dict | None = None):
     """The config of a run from the options given on the command line.
 
     A new run: the defaults with ``given`` applied. ``resume``: the run's saved
-    config, with only the runtime fields (budget, actors, logging) taken from
-    ``given``; any other field given with a different value is an error.
+    config (``out/config.json``), with only the runtime fields (budget, actors,
+    logging) taken from ``given``; any other field given with a different value
+    is an error.
+
+    Args:
+        given: the options typed, by field name.
+        config_class: the run's config dataclass (default :class:`TrainConfig`), with fields
+            ``out``, ``resume`` and optionally ``export``, and a ``runtime`` flag in every field's metadata.
+        legacy: for fields a saved run lacks, what it did (default :data:`LEGACY` for ``TrainConfig``).
     """
+    config_class = config_class or TrainConfig
+    if legacy is None:
+        legacy = LEGACY if config_class is TrainConfig else {}
     if not given.get("resume") or given.get("export"):
-        return TrainConfig(**given)
-    out = Path(given.get("out", TrainConfig.out))
+        return config_class(**given)
+    runtime = tuple(f.name for f in fields(config_class) if f.metadata["runtime"])
+    out = Path(given.get("out", config_class.out))
     path = out / "config.json"
     if not path.is_file():
         raise CheckpointError(path, "no run to resume here (no config.json)")
     saved = json.loads(path.read_text())
-    known = {f.name for f in fields(TrainConfig)}
-    saved = {**LEGACY, **{k: v for k, v in saved.items() if k in known}}
-    clash = {k: (saved[k], v) for k, v in given.items() if k not in RUNTIME_FIELDS and k in saved and saved[k] != v}
+    known = {f.name for f in fields(config_class)}
+    saved = {**legacy, **{k: v for k, v in saved.items() if k in known}}
+    clash = {k: (saved[k], v) for k, v in given.items() if k not in runtime and k in saved and saved[k] != v}
     if clash:
         text = ", ".join(f"{k}: run has {a!r}, given {b!r}" for k, (a, b) in clash.items())
         raise ValueError(f"--resume keeps the run's settings; these differ: {text}")
-    return TrainConfig(**{**saved, **{k: v for k, v in given.items() if k in RUNTIME_FIELDS}})
+    return config_class(**{**saved, **{k: v for k, v in given.items() if k in runtime}})
 
 
 class TrainLog:
