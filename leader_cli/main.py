@@ -7,7 +7,7 @@ import importlib.util
 import sys
 
 # Subcommand modules in leader_cli/commands/, in the order ``leader --help`` lists them.
-COMMANDS = ("maps", "drive", "train", "eval", "viz", "bench")
+COMMANDS = ("maps", "drive", "train", "train_rl", "eval", "viz", "bench")
 
 
 def build_parser() -> argparse.ArgumentParser:

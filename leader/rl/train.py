@@ -1,0 +1,336 @@
+"""``leader train-rl``: the RL baselines trained on the driving environment, with the logs of ``leader train``.
+
+One :class:`leader.rl.env.DriveEnv` per map (continuous actions, a route of
+the split drawn per episode) in one vector environment, and the algorithm's
+learner (:func:`leader.rl.esac.make_esac`). Randomness: ``seed`` seeds the
+networks, the replay sampling and every map's episodes (SB3 gives env i the
+seed ``seed + i``; each later episode's seed comes from that env's
+generator).
+
+Run folder (``--out``), as ``leader train``'s (:class:`leader.learning.train.TrainLog`)::
+
+    last.pt        full checkpoint, written atomically: networks, optimisers, the replay's filled part,
+                   counters (torch.load(weights_only=True) reads it; no code runs on loading)
+    curves.csv     one row per finished episode (the columns of leader train's learning curves)
+    log.jsonl      one line per log interval: counters, losses, steps per second, abort share
+    config.json    the RLConfig of the run
+    tb/            TensorBoard: charts/episodic_return, charts/collision_rate, charts/mean_speed,
+                   charts/episodic_length per episode; losses/*, charts/sps, charts/abort_share, ... per interval
+
+A resumed run (``--resume``) continues the counters, networks, optimisers and
+replay of ``last.pt``; episodes that were running when the run stopped are
+started afresh.
+
+    leader train-rl --algo esac --maps magic,meskel,highway --hours 2 --out runs/esac
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from collections import deque
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from leader.driving.loop import DriveConfig
+from leader.learning import train as leader_train
+from leader.learning.checkpoint import CheckpointError, atomic_save
+from leader.metrics import episode_metrics
+
+ALGOS = ("esac", "smbpo")
+CHECKPOINT = "last.pt"
+FORMAT = "leader-rl-checkpoint-v1"
+REPLAY_FIELDS = ("observations", "next_observations", "actions", "rewards", "dones", "timeouts")
+
+
+def _f(default, help: str, runtime: bool = False):
+    """A config field with its command-line help; ``runtime`` fields may change on --resume."""
+    return field(default=default, metadata={"help": help, "runtime": runtime})
+
+
+@dataclass(frozen=True)
+class RLConfig:
+    """Everything an RL training run takes; each field is a ``leader train-rl`` option."""
+
+    out: str = _f("runs/esac", "run folder: checkpoints, curves, TensorBoard logs", runtime=True)
+    algo: str = _f("esac", "the algorithm: esac (smbpo: not yet)")
+    maps: str = _f("magic,meskel,highway", "comma-separated maps (names or scene files), one environment each")
+    split: str = _f("train", "which routes of the maps: train or test")
+    hours: float = _f(2.0, "wall-clock budget of this invocation [h] (fractions allowed)", runtime=True)
+    total_steps: int = _f(0, "stop once the run has this many environment steps in all (0: no limit)",
+                          runtime=True)
+    max_episode_steps: int = _f(240, "episode length cap [decisions, 3 per second]")
+    seed: int = _f(1, "root seed of the networks, the replay sampling and every episode")
+    n_critics: int = _f(5, "critics in the ensemble (N)")
+    abort_threshold: float = _f(-200.0, "the Leave-No-Trace abort brakes when the ensemble minimum of Q of the "
+                                        "proposed action is below this [reward units]")
+    abort: bool = _f(True, "use the safety abort (off: SAC with N critics)")
+    learning_starts: int = _f(1000, "environment steps of random actions before learning (and the abort)")
+    buffer_size: int = _f(50000, "replay capacity [transitions]; a checkpoint holds its filled part "
+                                 "(about 9 kB per transition)")
+    batch: int = _f(256, "samples per update")
+    lr: float = _f(3e-4, "Adam learning rate of the actor, the critics and the entropy coefficient")
+    gamma: float = _f(0.99, "discount per decision")
+    hidden: int = _f(256, "width of the two hidden layers of the actor and of each critic")
+    updates_per_step: int = _f(1, "gradient updates per vector-environment step")
+    threads: int = _f(1, "torch threads", runtime=True)
+    checkpoint_minutes: float = _f(5.0, "minutes between checkpoints (and one at the end)", runtime=True)
+    checkpoint_steps: int = _f(0, "also checkpoint every this many environment steps (0: off)", runtime=True)
+    log_seconds: float = _f(10.0, "seconds between progress lines, log.jsonl rows and TensorBoard losses",
+                            runtime=True)
+    resume: bool = _f(False, "continue the run in --out from its last checkpoint", runtime=True)
+    quiet: bool = _f(False, "no progress lines", runtime=True)
+
+    def __post_init__(self):
+        if self.algo not in ALGOS:
+            raise ValueError(f"algo must be one of {', '.join(ALGOS)}, not {self.algo!r}")
+        if self.algo == "smbpo":
+            raise ValueError("algo smbpo: not yet (only esac is built)")
+        if not self.map_list:
+            raise ValueError("maps: give at least one map")
+        for name in ("max_episode_steps", "n_critics", "buffer_size", "batch", "updates_per_step", "threads"):
+            if getattr(self, name) < 1:
+                raise ValueError(f"{name} must be at least 1, not {getattr(self, name)!r}")
+        if self.n_critics < 2:
+            raise ValueError(f"n_critics must be at least 2 (an ensemble), not {self.n_critics}")
+        if not (self.hours > 0 and 0 < self.gamma < 1 and self.lr > 0):
+            raise ValueError("hours and lr must be positive and gamma in (0, 1)")
+
+    @property
+    def map_list(self) -> list[str]:
+        return [m.strip() for m in self.maps.split(",") if m.strip()]
+
+
+def resolve_config(given: dict) -> RLConfig:
+    """The config of a run from the options typed (``--resume``: the run's own, runtime fields aside)."""
+    return leader_train.resolve_config(given, RLConfig, legacy={})
+
+
+def make_vec_env(config: RLConfig):
+    """One continuous-action :class:`DriveEnv` per map, in SB3's in-process vector environment."""
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    from leader.rl.env import DriveEnv
+
+    drive = DriveConfig(max_steps=config.max_episode_steps)
+    return DummyVecEnv([lambda m=m: DriveEnv(map=m, split=config.split, drive=drive) for m in config.map_list])
+
+
+def make_model(config: RLConfig, env):
+    """The run's learner on ``env``, freshly initialised from ``config.seed``."""
+    from leader.rl.esac import make_esac
+
+    return make_esac(env, n_critics=config.n_critics, abort_threshold=config.abort_threshold if config.abort else None,
+                     hidden=config.hidden, learning_rate=config.lr, buffer_size=config.buffer_size,
+                     batch_size=config.batch, gamma=config.gamma, learning_starts=config.learning_starts,
+                     gradient_steps=config.updates_per_step, seed=config.seed, verbose=0)
+
+
+def save_state(path: Path, model, counters: dict, config: RLConfig) -> Path:
+    """Write the learner's whole state and the counters to ``path`` atomically."""
+    policy, buffer = model.policy, model.replay_buffer
+    filled = buffer.buffer_size if buffer.full else buffer.pos
+    payload = {
+        "format": FORMAT,
+        "meta": json.dumps(dict(counters=counters, config=asdict(config), replay_pos=int(buffer.pos),
+                                replay_full=bool(buffer.full), num_timesteps=int(model.num_timesteps),
+                                n_updates=int(model._n_updates), episode_num=int(model._episode_num),
+                                aborts=policy.num_aborts, decisions=policy.num_decisions)),
+        "policy": policy.state_dict(),
+        "actor_optimizer": policy.actor.optimizer.state_dict(),
+        "critic_optimizer": policy.critic.optimizer.state_dict(),
+        "log_ent_coef": model.log_ent_coef.detach().clone(),
+        "ent_coef_optimizer": model.ent_coef_optimizer.state_dict(),
+        "replay": {k: torch.from_numpy(np.ascontiguousarray(getattr(buffer, k)[:filled])) for k in REPLAY_FIELDS},
+    }
+    return atomic_save(path, payload)
+
+
+def load_state(path: Path, model) -> dict:
+    """Restore a learner built by :func:`make_model` from :func:`save_state`'s file; returns the metadata."""
+    if not path.is_file():
+        raise CheckpointError(path, "no such file")
+    try:
+        payload = torch.load(path, map_location="cpu", weights_only=True)
+    except Exception as exc:  # torch raises many types for broken files
+        raise CheckpointError(path, f"cannot be read as a checkpoint ({type(exc).__name__}: {exc})") from None
+    if not isinstance(payload, dict) or payload.get("format") != FORMAT:
+        raise CheckpointError(path, f"not a {FORMAT} file")
+    meta = json.loads(payload["meta"])
+    policy, buffer = model.policy, model.replay_buffer
+    policy.load_state_dict(payload["policy"])
+    policy.actor.optimizer.load_state_dict(payload["actor_optimizer"])
+    policy.critic.optimizer.load_state_dict(payload["critic_optimizer"])
+    with torch.no_grad():
+        model.log_ent_coef.copy_(payload["log_ent_coef"])
+    model.ent_coef_optimizer.load_state_dict(payload["ent_coef_optimizer"])
+    for k in REPLAY_FIELDS:
+        saved = payload["replay"][k].numpy()
+        getattr(buffer, k)[: len(saved)] = saved
+    buffer.pos, buffer.full = meta["replay_pos"], meta["replay_full"]
+    model.num_timesteps, model._n_updates, model._episode_num = (meta["num_timesteps"], meta["n_updates"],
+                                                                 meta["episode_num"])
+    policy.num_aborts, policy.num_decisions = meta["aborts"], meta["decisions"]
+    return meta
+
+
+class RLTrainer:
+    """A run: the vector environment, the learner, the logs; :meth:`run` trains until the budget is spent."""
+
+    def __init__(self, config: RLConfig, print_fn=print):
+        self.config, self.print_fn = config, print_fn
+        torch.set_num_threads(config.threads)
+        self.out = Path(config.out)
+        self.out.mkdir(parents=True, exist_ok=True)
+        self.env = make_vec_env(config)
+        self.model = make_model(config, self.env)
+        self.counters = dict(env_steps=0, episodes=0, updates=0, train_seconds=0.0)
+        if config.resume:
+            self.counters.update(load_state(self.out / CHECKPOINT, self.model)["counters"])
+        else:
+            (self.out / "config.json").write_text(json.dumps(asdict(config), indent=1))
+        self.log_files = leader_train.TrainLog(self.out, self.counters["episodes"], self.counters["env_steps"],
+                                               config.resume)
+        self.recent: deque = deque(maxlen=20)
+        self._episodes: list[dict] = []
+
+    # The callback's hooks (stable_baselines3 calls them from its rollout loop).
+
+    def start(self) -> None:
+        self.start_time = time.perf_counter()
+        self.start_seconds = self.counters["train_seconds"]
+        self.deadline = self.start_time + self.config.hours * 3600.0
+        self.last_checkpoint = self.last_log = self.start_time
+        self.last_checkpoint_steps = self.log_steps = self.model.num_timesteps
+        self.log_updates = self.model._n_updates
+        self.log_aborts = (self.model.policy.num_aborts, self.model.policy.num_decisions)
+        self._episodes = [self._new_episode(info) for info in self.env.reset_infos]
+
+    @staticmethod
+    def _new_episode(reset_info: dict) -> dict:
+        return dict(info=reset_info, positions=[reset_info["ego_xy"]], actions=[], rewards=[], speeds=[],
+                    collisions=[])
+
+    def on_step(self, rewards, dones, infos) -> bool:
+        """Record the vector step; False stops training (budget spent)."""
+        self._sync_counters()
+        for i, (r, done, info) in enumerate(zip(rewards, dones, infos)):
+            ep = self._episodes[i]
+            ep["rewards"].append(float(r))
+            for key, name in (("actions", "action"), ("speeds", "speed"), ("collisions", "collisions"),
+                              ("positions", "ego_xy")):
+                ep[key].append(info[name])
+            if done:
+                self._finish(i, ep)
+                self._episodes[i] = self._new_episode(self.env.reset_infos[i])
+        now = time.perf_counter()
+        if now - self.last_log >= self.config.log_seconds:
+            self.log(now)
+        total = self.config.total_steps
+        return now < self.deadline and not (total and self.model.num_timesteps >= total)
+
+    def on_rollout_end(self) -> None:
+        """Checkpoint when due (the step's transitions are in the replay by now)."""
+        config, now = self.config, time.perf_counter()
+        steps = self.model.num_timesteps
+        if (now - self.last_checkpoint >= config.checkpoint_minutes * 60.0
+                or (config.checkpoint_steps and steps - self.last_checkpoint_steps >= config.checkpoint_steps)):
+            self.checkpoint()
+
+    def _sync_counters(self) -> None:
+        self.counters.update(env_steps=int(self.model.num_timesteps), updates=int(self.model._n_updates),
+                             train_seconds=self.start_seconds + time.perf_counter() - self.start_time)
+
+    def _finish(self, i: int, ep: dict) -> None:
+        metrics = episode_metrics(actions=ep["actions"], rewards=ep["rewards"], speeds=ep["speeds"],
+                                  positions=ep["positions"], collisions=ep["collisions"],
+                                  latencies=[0.0] * len(ep["actions"])).to_dict()
+        self.counters["episodes"] += 1
+        c, info = self.counters, ep["info"]
+        row = dict(episode=c["episodes"], env_steps=c["env_steps"], updates=c["updates"],
+                   wall_s=round(c["train_seconds"], 1),
+                   phase="warmup" if c["env_steps"] < self.config.learning_starts else "learned", actor=i,
+                   actor_episode=None, map=info["map"], route=info["route"], seed=info["seed"], version=c["updates"],
+                   **metrics)
+        self.recent.append(row)
+        self.log_files.episode(row)
+
+    def log(self, now: float | None = None) -> None:
+        """A log.jsonl row and TensorBoard scalars since the last one, and a progress line unless quiet."""
+        now = time.perf_counter() if now is None else now
+        self._sync_counters()
+        c, policy = self.counters, self.model.policy
+        dt = max(now - self.last_log, 1e-9)
+        values = self.model.logger.name_to_value
+        decisions = policy.num_decisions - self.log_aborts[1]
+        recent = list(self.recent)
+
+        def mean(key):
+            return float(np.mean([r[key] for r in recent])) if recent else None
+
+        row = dict(env_steps=c["env_steps"], episodes=c["episodes"], updates=c["updates"],
+                   wall_s=round(c["train_seconds"], 1), buffer=self.model.replay_buffer.size(),
+                   sps=(c["env_steps"] - self.log_steps) / dt, updates_per_second=(c["updates"] - self.log_updates) / dt,
+                   critic_loss=values.get("train/critic_loss"), actor_loss=values.get("train/actor_loss"),
+                   ent_coef=values.get("train/ent_coef"), recent_reward=mean("reward"),
+                   recent_collision_rate=mean("collisions_per_1000_steps"), recent_mean_speed=mean("mean_speed"),
+                   abort_share=(policy.num_aborts - self.log_aborts[0]) / decisions if decisions else None)
+        self.log_files.interval(row)
+        for key, tag in (("actor_loss", "losses/actor_loss"), ("ent_coef", "losses/ent_coef"),
+                         ("abort_share", "charts/abort_share")):
+            if row[key] is not None:
+                self.log_files.writer.add_scalar(tag, row[key], c["env_steps"])
+        if not self.config.quiet:
+            def fmt(v):
+                return "-" if v is None else format(v, ".3g")
+            self.print_fn(f"[{row['wall_s'] / 60:6.1f} min] steps {row['env_steps']:>7} eps {row['episodes']:>5} "
+                          f"upd {row['updates']:>7} Lc {fmt(row['critic_loss'])} La {fmt(row['actor_loss'])} "
+                          f"R {fmt(row['recent_reward'])} col/1k {fmt(row['recent_collision_rate'])} "
+                          f"v {fmt(row['recent_mean_speed'])} abort {fmt(row['abort_share'])} sps {row['sps']:.1f}")
+        self.last_log, self.log_steps, self.log_updates = now, c["env_steps"], c["updates"]
+        self.log_aborts = (policy.num_aborts, policy.num_decisions)
+
+    def checkpoint(self) -> Path:
+        self._sync_counters()
+        path = save_state(self.out / CHECKPOINT, self.model, self.counters, self.config)
+        self.last_checkpoint, self.last_checkpoint_steps = time.perf_counter(), self.model.num_timesteps
+        return path
+
+    def run(self) -> dict:
+        """Train until the wall-clock budget or ``total_steps``; checkpoint at the end; the final counters."""
+        from stable_baselines3.common.callbacks import BaseCallback
+
+        trainer = self
+
+        class Hooks(BaseCallback):
+            def _on_training_start(self) -> None:
+                trainer.start()
+
+            def _on_step(self) -> bool:
+                return trainer.on_step(self.locals["rewards"], self.locals["dones"], self.locals["infos"])
+
+            def _on_rollout_end(self) -> None:
+                trainer.on_rollout_end()
+
+        total = self.config.total_steps
+        budget = total - self.model.num_timesteps if total else 10**12
+        try:
+            if budget > 0:
+                self.model.learn(total_timesteps=budget, callback=Hooks(), reset_num_timesteps=False,
+                                 log_interval=None, progress_bar=False)
+            else:
+                self.start()
+            self.log()
+            self.checkpoint()
+        finally:
+            self.log_files.close()
+            self.env.close()
+        return dict(self.counters)
+
+
+def train(config: RLConfig, print_fn=print) -> dict:
+    """Run (or resume) RL training; returns the final counters."""
+    return RLTrainer(config, print_fn).run()

@@ -1,0 +1,90 @@
+"""ESAC: the ensemble's pessimistic value, the safety abort, and a tiny run that trains, checkpoints and resumes."""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+
+import numpy as np
+import pytest
+import torch
+
+from leader.driving.loop import DriveConfig
+from leader.rl import esac
+from leader.rl import train as rl_train
+from leader.rl.env import DriveEnv
+from leader_cli import main as cli
+
+TINY = rl_train.RLConfig(maps="straight", total_steps=160, learning_starts=40, batch=16, hidden=16, n_critics=3,
+                         buffer_size=400, max_episode_steps=30, quiet=True, log_seconds=0.0)
+
+
+def small_env():
+    return DriveEnv(map="straight", drive=DriveConfig(max_steps=20),
+                    crowd={"num_cars": 4, "num_bikes": 0, "num_pedestrians": 2})
+
+
+@pytest.mark.parametrize("threshold", [1e9, -1e9])
+def test_the_abort_brakes_below_its_threshold_and_only_then(threshold):
+    env = small_env()
+    model = esac.make_esac(env, n_critics=3, abort_threshold=threshold, hidden=16, seed=0, learning_starts=0)
+    obs, _ = env.reset(seed=1)
+    policy = model.policy
+    with torch.no_grad():
+        o = torch.as_tensor(obs)[None]
+        proposed = policy.actor(o, deterministic=True)
+        q = torch.cat(policy.critic(o, proposed), dim=1)
+        assert policy.pessimistic_value(o, proposed).item() == q.min().item()
+    action, _ = model.predict(obs, deterministic=True)
+    if threshold > 0:
+        assert action.tolist() == [-3.0] and policy.num_aborts == 1
+    else:
+        assert action.tolist() == pytest.approx((3.0 * proposed[0]).tolist()) and policy.num_aborts == 0
+    assert policy.num_decisions == 1
+
+
+def test_the_abort_brakes_while_training_too():
+    env = small_env()
+    model = esac.make_esac(env, n_critics=2, abort_threshold=1e9, hidden=16, seed=0, learning_starts=10,
+                           batch_size=8, buffer_size=100)
+    model.learn(total_timesteps=30)
+    actions = model.replay_buffer.actions[:30, 0, 0]
+    assert np.all(actions[11:] == -1.0)  # scaled: full braking once the policy acts
+    assert not np.all(actions[:10] == -1.0)  # random warm-up
+
+
+def test_a_tiny_run_trains_checkpoints_and_resumes(tmp_path):
+    out = tmp_path / "run"
+    config = dataclasses.replace(TINY, out=str(out))
+    counters = rl_train.train(config)
+    assert counters["env_steps"] == 160 and counters["updates"] > 100 and counters["episodes"] >= 4
+    assert (out / "last.pt").is_file() and (out / "config.json").is_file() and any((out / "tb").iterdir())
+
+    # What a resumed run starts from is what was saved: counters, networks, optimisers, replay.
+    saved = rl_train.RLTrainer(rl_train.resolve_config(dict(out=str(out), resume=True, quiet=True)))
+    assert saved.counters == counters
+    assert saved.model.num_timesteps == 160 and saved.model._n_updates == counters["updates"]
+    fresh = rl_train.make_model(config, rl_train.make_vec_env(config))
+    changed = [not torch.equal(a, b) for a, b in zip(saved.model.policy.state_dict().values(),
+                                                      fresh.policy.state_dict().values())]
+    assert any(changed)  # trained, and loaded as trained
+    assert saved.model.replay_buffer.size() == 159  # the step that hit the budget is not stored
+    saved.log_files.close()
+    saved.env.close()
+
+    more = rl_train.train(rl_train.resolve_config(dict(out=str(out), resume=True, total_steps=220, quiet=True)))
+    assert more["env_steps"] == 220 and more["updates"] > counters["updates"]
+    assert more["episodes"] >= counters["episodes"]
+    with open(out / "curves.csv", newline="") as f:
+        rows = list(csv.DictReader(f))
+    assert [int(r["episode"]) for r in rows] == list(range(1, more["episodes"] + 1))
+    assert {r["map"] for r in rows} == {"straight"}
+
+
+def test_the_command_refuses_what_is_not_built(capsys, tmp_path):
+    assert cli.main(["train-rl", "--algo", "smbpo", "--out", str(tmp_path / "x")]) == 2
+    assert "not yet" in capsys.readouterr().err
+    with pytest.raises(ValueError, match="ensemble"):
+        esac.make_esac(small_env(), n_critics=1)
+    with pytest.raises(ValueError, match="n_critics"):
+        rl_train.RLConfig(n_critics=1)
