@@ -26,6 +26,7 @@ LAYERS: tuple[tuple[str, ...], ...] = (
     ("leader.observation", "leader.belief", "leader.attention", "leader.metrics"),
     ("leader.driving",),
     ("leader.learning",),
+    ("leader.rl",),
     ("leader.evaluation",),
     ("leader.api",),  # the notebook surface over all of leader
     ("viz",),
