@@ -2,10 +2,21 @@
 
 Independent per agent: a discrete distribution over the agent's candidate
 paths. Each step, every intention predicts the agent's next pose; the observed
-pose weighs each intention by a Gaussian likelihood in heading error times one
-in position error, each floored so that no intention dies of one bad step
-(the reference LEADER code: sigma 5 deg and 0.1 m, floor 0.001). When an
-agent's set of candidate paths changes, its belief restarts.
+pose weighs each intention by a Gaussian likelihood in position error times
+one in heading error, each floored so that no intention dies of one bad step.
+Before each update a small share of the belief goes back to where it started
+(``mix``), so a belief can recover from a wrong turn. A belief starts, and
+restarts whenever the agent's set of candidate paths changes, at the crowd's
+natural distribution over the candidates (``natural_prior``; the observation
+carries it), which is where an agent's next intention is drawn from.
+
+The settings were fitted to the simulator on the training routes
+(``leader eval --diagnose belief-fit --split train``, ``docs/results.md``):
+the one-step errors of the true intention are heavy-tailed (cars: median
+0.03 m, 99th percentile 0.46 m), so a narrow position width (0.05 m) with a
+high floor (0.2) scores far better than the reference LEADER code's 5 deg /
+0.1 m / 0.001 floor with a uniform start, which made the belief
+over-confident (log-loss 0.31 against 0.12 on the same replayed steps).
 
 Beliefs are keyed by the agent's stable id, so agents entering and leaving the
 set of the 20 nearest keep their own belief and never swap rows.
@@ -21,7 +32,10 @@ import numpy as np
 
 @dataclass(frozen=True)
 class BeliefConfig:
-    """Likelihood of the intention update.
+    """Likelihood of the intention update (defaults fitted on the training routes; see the module).
+
+    ``REFERENCE_BELIEF`` is the reference LEADER code's setting, which the
+    project used before the fit.
 
     Attributes:
         sigma_heading: standard deviation of the heading error [rad].
@@ -38,13 +52,13 @@ class BeliefConfig:
             observations makes it certain.
     """
 
-    sigma_heading: float = math.radians(5.0)
-    sigma_position: float = 0.1
-    floor: float = 0.001
+    sigma_heading: float = math.radians(20.0)
+    sigma_position: float = 0.05
+    floor: float = 0.2
     min_prob: float = 1e-4
     forget_after: int = 30
-    natural_prior: bool = False
-    mix: float = 0.0
+    natural_prior: bool = True
+    mix: float = 0.02
 
     def __post_init__(self):
         if not (self.sigma_heading > 0 and self.sigma_position > 0):
@@ -57,6 +71,11 @@ class BeliefConfig:
             raise ValueError("forget_after must be at least 1")
         if not 0.0 <= self.mix < 1.0:
             raise ValueError("mix must lie in [0, 1)")
+
+
+REFERENCE_BELIEF = BeliefConfig(sigma_heading=math.radians(5.0), sigma_position=0.1, floor=0.001,
+                                natural_prior=False, mix=0.0)
+"""The reference LEADER code's likelihood (sigma 5 deg and 0.1 m, floor 0.001), uniform start, no mixing."""
 
 
 def likelihood(predicted: np.ndarray, observed: np.ndarray, config: BeliefConfig) -> np.ndarray:

@@ -100,7 +100,7 @@ def test_the_natural_prior_starts_and_restarts_a_belief():
     # A new candidate set (version 5) restarts at its own prior.
     np.testing.assert_allclose(on.update([1], [5], ok, np.zeros((1, 3)), prior=np.array([[0.3, 0.7, 0.0]]))[0],
                                [0.3, 0.7, 0])
-    off = IntentionBelief(3, BeliefConfig())
+    off = IntentionBelief(3, BeliefConfig(natural_prior=False))
     np.testing.assert_allclose(off.update([1], [0], ok, np.zeros((1, 3)), prior=prior)[0], [0.5, 0.5, 0])
 
 
