@@ -29,14 +29,12 @@ import os
 import numpy as np
 
 from leader import attention as attention_mod
-from leader.driving.loop import DriveConfig, Episode
-from leader.driving.observe import observe
+from leader.driving.loop import DriveConfig, Episode, WorldLoop
 from leader.metrics import EpisodeMetrics
-from leader.observation import DrivingObs
 from sim2d import world as world_mod
 from sim2d.scene import Route, Scene, resolve_scene
 
-__all__ = ["load_scene", "planners", "route_of", "drive_config", "episode", "run_episode", "world", "World"]
+__all__ = ["World", "drive_config", "episode", "load_scene", "planners", "route_of", "run_episode", "world"]
 
 
 def load_scene(name_or_path: str | os.PathLike) -> Scene:
@@ -104,55 +102,35 @@ def run_episode(scene: Scene | str, planner: str = "uniform", route: int | str =
     return episode(scene, planner, route, split, seed, steps, trials, time_per_move, checkpoint).run()
 
 
-@dataclasses.dataclass(eq=False)
-class World:
+class World(WorldLoop):
     """The simulator on one route, stepped with your own ego accelerations (no planner).
 
-    Attributes:
-        scene: the scene.
-        route: the ego's route.
-        sim: the simulator (:class:`sim2d.world.Simulator`).
-        state: the world state, changed in place by :meth:`step`.
-        streams: the world's random streams.
-        num_slots: agents :meth:`observe` reports.
+    The closed loop's world side (:class:`leader.driving.loop.WorldLoop`:
+    ``scene``, ``route``, ``sim``, ``state``, ``streams``, ``done``, the
+    collisions of each step through :meth:`advance`), with a step that
+    returns the state.
     """
-
-    scene: Scene
-    route: Route
-    sim: world_mod.Simulator
-    state: world_mod.WorldState
-    streams: object
-    num_slots: int = 20
 
     def step(self, ego_accel: float) -> world_mod.WorldState:
         """One control step (1/3 s) with the ego accelerating at ``ego_accel`` [m/s^2]; the new state."""
         if not np.isfinite(ego_accel):
             raise ValueError(f"ego_accel must be finite [m/s^2], not {ego_accel!r}")
-        self.sim.step_inplace(self.state, float(ego_accel), self.streams)
+        self.advance(float(ego_accel))
         return self.state
-
-    @property
-    def ego_xy(self) -> np.ndarray:
-        """(2,) the ego's position [m]."""
-        return self.state.ego[[world_mod.EGO_X, world_mod.EGO_Y]].copy()
 
     @property
     def ego_speed(self) -> float:
         """The ego's speed [m/s]."""
         return float(self.state.ego[world_mod.EGO_SPEED])
 
-    def observe(self) -> DrivingObs:
-        """What the planner would see now: the ego and the nearest agents with their candidate paths."""
-        return observe(self.state, self.sim.config.ds, self.num_slots)
 
+def world(scene: Scene | str, route: int | str = 0, split: str = "train", seed: int = 1,
+          steps: int | None = None) -> World:
+    """The world of ``scene``'s route, seeded as :func:`episode` seeds it, to step yourself.
 
-def world(scene: Scene | str, route: int | str = 0, split: str = "train", seed: int = 1) -> World:
-    """The world of ``scene``'s route, seeded as :func:`episode` seeds it, to step yourself."""
+    It ends (``done``; a further step raises) at the route's goal or after
+    ``steps`` steps (default: ``DriveConfig``'s ``max_steps``).
+    """
     scene = scene if isinstance(scene, Scene) else load_scene(scene)
-    chosen = route_of(scene, route, split)
-    config = DriveConfig()
-    world_seed, _ = np.random.SeedSequence([int(seed), int(chosen.seed)]).spawn(2)
-    sim = world_mod.Simulator(scene.lane_graph(), config.sim, scene.crowd_for(chosen))
-    streams = world_mod.make_streams(world_seed)
-    state = sim.reset(scene.route_path(chosen), streams)
-    return World(scene, chosen, sim, state, streams, config.num_slots)
+    config = DriveConfig() if steps is None else DriveConfig(max_steps=int(steps))
+    return World(scene, route_of(scene, route, split), config, seed)
