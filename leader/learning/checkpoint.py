@@ -66,11 +66,11 @@ def atomic_save(path: str | os.PathLike, payload: dict) -> Path:
     return path
 
 
-def load_checkpoint(path: str | os.PathLike) -> tuple[dict[str, torch.Tensor], dict]:
-    """Read a checkpoint: (tensors, metadata).
+def read_payload(path: Path) -> dict:
+    """The dict a checkpoint file holds (tensors only: ``weights_only``).
 
     Raises:
-        CheckpointError: missing, truncated or corrupt file, or not a checkpoint of this project.
+        CheckpointError: a missing file, or one torch cannot read, or one that holds no dict.
     """
     path = Path(path)
     if not path.is_file():
@@ -79,7 +79,20 @@ def load_checkpoint(path: str | os.PathLike) -> tuple[dict[str, torch.Tensor], d
         payload = torch.load(path, map_location="cpu", weights_only=True)
     except Exception as exc:  # torch raises many types for broken files
         raise CheckpointError(path, f"cannot be read as a checkpoint ({type(exc).__name__}: {exc})") from None
-    if not isinstance(payload, dict) or "__meta__" not in payload:
+    if not isinstance(payload, dict):
+        raise CheckpointError(path, "not a checkpoint (no dict of tensors)")
+    return payload
+
+
+def load_checkpoint(path: str | os.PathLike) -> tuple[dict[str, torch.Tensor], dict]:
+    """Read a checkpoint: (tensors, metadata).
+
+    Raises:
+        CheckpointError: missing, truncated or corrupt file, or not a checkpoint of this project.
+    """
+    path = Path(path)
+    payload = read_payload(path)
+    if "__meta__" not in payload:
         raise CheckpointError(path, "not a LEADER checkpoint (no metadata)")
     try:
         meta = json.loads(payload.pop("__meta__"))

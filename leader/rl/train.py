@@ -37,7 +37,7 @@ import torch
 
 from leader.driving.loop import DriveConfig
 from leader.learning import train as leader_train
-from leader.learning.checkpoint import CheckpointError, atomic_save
+from leader.learning.checkpoint import CheckpointError, atomic_save, read_payload
 from leader.metrics import episode_metrics
 
 ALGOS = ("esac", "smbpo")
@@ -151,13 +151,8 @@ def save_state(path: Path, model, counters: dict, config: RLConfig) -> Path:
 
 def load_state(path: Path, model) -> dict:
     """Restore a learner built by :func:`make_model` from :func:`save_state`'s file; returns the metadata."""
-    if not path.is_file():
-        raise CheckpointError(path, "no such file")
-    try:
-        payload = torch.load(path, map_location="cpu", weights_only=True)
-    except Exception as exc:  # torch raises many types for broken files
-        raise CheckpointError(path, f"cannot be read as a checkpoint ({type(exc).__name__}: {exc})") from None
-    if not isinstance(payload, dict) or payload.get("format") != FORMAT:
+    payload = read_payload(path)
+    if payload.get("format") != FORMAT:
         raise CheckpointError(path, f"not a {FORMAT} file")
     meta = json.loads(payload["meta"])
     policy, buffer = model.policy, model.replay_buffer
