@@ -180,7 +180,7 @@ def markdown(rows: list[dict], title: str = "Results") -> str:
     steps = sorted({int(r["max_steps"]) for r in rows if "max_steps" in r})
     trials = sorted({int(r["trials"]) for r in rows if "trials" in r})
     out = [f"## {title}", ""]
-    out.append(f"Held-out runs per planner over {len(maps)} map(s) ({', '.join(maps)}); episodes of at most "
+    out.append(f"Runs per planner over {len(maps)} map(s) ({', '.join(maps)}); episodes of at most "
                f"{'/'.join(map(str, steps))} decisions, {'/'.join(map(str, trials))} IS-DESPOT trials per "
                "decision for every planner. Mean ± two standard deviations of the mean (2 SEM).")
     counts = {p: stats[ALL, p]["episodes"] for p in planners}

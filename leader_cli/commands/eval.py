@@ -231,7 +231,8 @@ def run(args) -> int:
             name, folder, title = "summit", out / "summit", "Generalisation: the real OpenStreetMap maps"
             crowd = {}
         else:
-            name, folder, title = "main", out, "Held-out routes of the project maps"
+            routes = "Held-out routes" if args.split == "test" else "Training routes"
+            name, folder, title = "main", out, f"{routes} of the project maps"
             crowd = {}
         if args.table_only:
             rows = protocol.RunLog(folder / protocol.RUNS_FILE).read()
