@@ -86,5 +86,10 @@ def make_esac(env, *, n_critics: int = 5, abort_threshold: float | None = DEFAUL
     """
     if n_critics < 2:
         raise ValueError(f"ESAC needs an ensemble: n_critics must be at least 2, not {n_critics}")
-    policy_kwargs = dict(n_critics=int(n_critics), abort_threshold=abort_threshold, net_arch=[hidden, hidden])
-    return SAC(ESACPolicy, env, policy_kwargs=policy_kwargs, device="cpu", **sac_kwargs)
+    return SAC(ESACPolicy, env, policy_kwargs=policy_kwargs(n_critics, abort_threshold, hidden), device="cpu",
+               **sac_kwargs)
+
+
+def policy_kwargs(n_critics: int, abort_threshold: float | None, hidden: int) -> dict:
+    """:class:`ESACPolicy`'s options beyond the spaces: N critics, the abort's threshold, two hidden layers."""
+    return dict(n_critics=int(n_critics), abort_threshold=abort_threshold, net_arch=[int(hidden), int(hidden)])

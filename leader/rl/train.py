@@ -2,7 +2,7 @@
 
 One :class:`leader.rl.env.DriveEnv` per map (continuous actions, a route of
 the split drawn per episode) in one vector environment, and the algorithm's
-learner (:func:`leader.rl.esac.make_esac`). Randomness: ``seed`` seeds the
+learner (:func:`leader.rl.esac.make_esac`, :func:`leader.rl.smbpo.make_smbpo`). Randomness: ``seed`` seeds the
 networks, the replay sampling and every map's episodes (SB3 gives env i the
 seed ``seed + i``; each later episode's seed comes from that env's
 generator).
@@ -22,6 +22,7 @@ replay of ``last.pt``; episodes that were running when the run stopped are
 started afresh.
 
     leader train-rl --algo esac --maps magic,meskel,highway --hours 2 --out runs/esac
+    leader train-rl --algo smbpo --maps magic,meskel,highway --hours 2 --out runs/smbpo
 """
 
 from __future__ import annotations
@@ -43,6 +44,8 @@ from leader.metrics import episode_metrics
 ALGOS = ("esac", "smbpo")
 CHECKPOINT = "last.pt"
 FORMAT = "leader-rl-checkpoint-v1"
+SMBPO_LOSSES = ("model_nll", "unsafe_loss", "penalty_c", "imagined_unsafe_share")
+"""What SMBPO logs beyond SAC (log.jsonl columns and TensorBoard ``losses/`` tags, where present)."""
 REPLAY_FIELDS = ("observations", "next_observations", "actions", "rewards", "dones", "timeouts")
 
 
@@ -56,7 +59,7 @@ class RLConfig:
     """Everything an RL training run takes; each field is a ``leader train-rl`` option."""
 
     out: str = _f("runs/esac", "run folder: checkpoints, curves, TensorBoard logs", runtime=True)
-    algo: str = _f("esac", "the algorithm: esac (smbpo: not yet)")
+    algo: str = _f("esac", "the algorithm: esac or smbpo")
     maps: str = _f("magic,meskel,highway", "comma-separated maps (names or scene files), one environment each")
     split: str = _f("train", "which routes of the maps: train or test")
     hours: float = _f(2.0, "wall-clock budget of this invocation [h] (fractions allowed)", runtime=True)
@@ -64,7 +67,7 @@ class RLConfig:
                           runtime=True)
     max_episode_steps: int = _f(240, "episode length cap [decisions, 3 per second]")
     seed: int = _f(1, "root seed of the networks, the replay sampling and every episode")
-    n_critics: int = _f(5, "critics in the ensemble (N)")
+    n_critics: int = _f(5, "esac: critics in the ensemble (N); smbpo has SAC's two")
     abort_threshold: float = _f(-200.0, "the Leave-No-Trace abort brakes when the ensemble minimum of Q of the "
                                         "proposed action is below this [reward units]")
     abort: bool = _f(True, "use the safety abort (off: SAC with N critics)")
@@ -76,6 +79,13 @@ class RLConfig:
     gamma: float = _f(0.99, "discount per decision")
     hidden: int = _f(256, "width of the two hidden layers of the actor and of each critic")
     updates_per_step: int = _f(1, "gradient updates per vector-environment step")
+    horizon: int = _f(10, "smbpo: imagined rollout horizon H [decisions]")
+    ensemble: int = _f(5, "smbpo: probabilistic dynamics models in the ensemble")
+    real_ratio: float = _f(0.1, "smbpo: share of real transitions in each SAC batch (the rest imagined)")
+    model_period: int = _f(250, "smbpo: environment steps between fits of the dynamics and collision models")
+    model_updates: int = _f(200, "smbpo: gradient steps per model fit")
+    model_hidden: int = _f(200, "smbpo: width of the models' two hidden layers")
+    rollout_batch: int = _f(32, "smbpo: imagined rollouts started per vector-environment step")
     threads: int = _f(1, "torch threads", runtime=True)
     checkpoint_minutes: float = _f(5.0, "minutes between checkpoints (and one at the end)", runtime=True)
     checkpoint_steps: int = _f(0, "also checkpoint every this many environment steps (0: off)", runtime=True)
@@ -87,8 +97,6 @@ class RLConfig:
     def __post_init__(self):
         if self.algo not in ALGOS:
             raise ValueError(f"algo must be one of {', '.join(ALGOS)}, not {self.algo!r}")
-        if self.algo == "smbpo":
-            raise ValueError("algo smbpo: not yet (only esac is built)")
         if not self.map_list:
             raise ValueError("maps: give at least one map")
         for name in ("max_episode_steps", "n_critics", "buffer_size", "batch", "updates_per_step", "threads"):
@@ -102,6 +110,14 @@ class RLConfig:
     @property
     def map_list(self) -> list[str]:
         return [m.strip() for m in self.maps.split(",") if m.strip()]
+
+    def smbpo(self):
+        """The :class:`leader.rl.smbpo.SMBPOConfig` of these options."""
+        from leader.rl.smbpo import SMBPOConfig
+
+        return SMBPOConfig(horizon=self.horizon, ensemble_size=self.ensemble, real_ratio=self.real_ratio,
+                           model_period=self.model_period, model_updates=self.model_updates,
+                           model_hidden=self.model_hidden, rollout_batch=self.rollout_batch)
 
 
 def resolve_config(given: dict) -> RLConfig:
@@ -121,12 +137,28 @@ def make_vec_env(config: RLConfig):
 
 def make_model(config: RLConfig, env):
     """The run's learner on ``env``, freshly initialised from ``config.seed``."""
+    sac = dict(hidden=config.hidden, learning_rate=config.lr, buffer_size=config.buffer_size, batch_size=config.batch,
+               gamma=config.gamma, learning_starts=config.learning_starts, gradient_steps=config.updates_per_step,
+               seed=config.seed, verbose=0)
+    if config.algo == "smbpo":
+        from leader.rl.smbpo import make_smbpo
+
+        return make_smbpo(env, smbpo=config.smbpo(), **sac)
     from leader.rl.esac import make_esac
 
     return make_esac(env, n_critics=config.n_critics, abort_threshold=config.abort_threshold if config.abort else None,
-                     hidden=config.hidden, learning_rate=config.lr, buffer_size=config.buffer_size,
-                     batch_size=config.batch, gamma=config.gamma, learning_starts=config.learning_starts,
-                     gradient_steps=config.updates_per_step, seed=config.seed, verbose=0)
+                     **sac)
+
+
+def policy_kwargs(config: RLConfig) -> dict:
+    """The options of the run's policy (:class:`leader.rl.esac.ESACPolicy`) beyond its spaces."""
+    if config.algo == "smbpo":
+        from leader.rl import smbpo
+
+        return smbpo.policy_kwargs(config.hidden)
+    from leader.rl import esac
+
+    return esac.policy_kwargs(config.n_critics, config.abort_threshold if config.abort else None, config.hidden)
 
 
 def save_state(path: Path, model, counters: dict, config: RLConfig) -> Path:
@@ -146,6 +178,8 @@ def save_state(path: Path, model, counters: dict, config: RLConfig) -> Path:
         "ent_coef_optimizer": model.ent_coef_optimizer.state_dict(),
         "replay": {k: torch.from_numpy(np.ascontiguousarray(getattr(buffer, k)[:filled])) for k in REPLAY_FIELDS},
     }
+    if hasattr(model, "extra_state"):  # what a learner keeps beyond SAC's (SMBPO's models)
+        payload["extra"] = model.extra_state()
     return atomic_save(path, payload)
 
 
@@ -174,6 +208,10 @@ def load_state(path: Path, model) -> dict:
     model.num_timesteps, model._n_updates, model._episode_num = (meta["num_timesteps"], meta["n_updates"],
                                                                  meta["episode_num"])
     policy.num_aborts, policy.num_decisions = meta["aborts"], meta["decisions"]
+    if hasattr(model, "load_extra_state"):
+        if "extra" not in payload:
+            raise CheckpointError(path, f"holds no {type(model).__name__} models (a checkpoint of another algorithm?)")
+        model.load_extra_state(payload["extra"])
     return meta
 
 
@@ -279,9 +317,13 @@ class RLTrainer:
                    recent_collision_rate=mean("collisions_per_1000_steps"), recent_mean_speed=mean("mean_speed"),
                    abort_share=(policy.num_aborts - self.log_aborts[0]) / decisions if decisions else None)
         self.log_files.interval(row)
+        for key in SMBPO_LOSSES:
+            if values.get(f"train/{key}") is not None:
+                row[key] = values[f"train/{key}"]
         for key, tag in (("actor_loss", "losses/actor_loss"), ("ent_coef", "losses/ent_coef"),
-                         ("abort_share", "charts/abort_share")):
-            if row[key] is not None:
+                         ("abort_share", "charts/abort_share"),
+                         *((key, f"losses/{key}") for key in SMBPO_LOSSES)):
+            if row.get(key) is not None:
                 self.log_files.writer.add_scalar(tag, row[key], c["env_steps"])
         if not self.config.quiet:
             def fmt(v):

@@ -1,4 +1,4 @@
-"""``leader train-rl``: the RL baselines (ESAC) on the Gymnasium environment over sim2d.
+"""``leader train-rl``: the RL baselines (ESAC, SMBPO) on the Gymnasium environment over sim2d.
 
 The options are the fields of :class:`leader.rl.train.RLConfig`; the logic
 lives in :mod:`leader.rl.train`. Needs the ``rl`` extra.
@@ -25,7 +25,7 @@ def register(subparsers) -> None:
     from leader.rl.train import __doc__ as doc
     from leader.rl.train import RLConfig
 
-    p = subparsers.add_parser("train-rl", help="train an RL baseline (ESAC) on the driving environment",
+    p = subparsers.add_parser("train-rl", help="train an RL baseline (ESAC or SMBPO) on the driving environment",
                               description=doc.splitlines()[0])
     # Defaults suppressed: only what was typed overrides a resumed run's settings.
     flags.add_fields(p, RLConfig, suppress=True)

@@ -82,8 +82,8 @@ def test_a_tiny_run_trains_checkpoints_and_resumes(tmp_path):
 
 
 def test_the_command_refuses_what_is_not_built(capsys, tmp_path):
-    assert cli.main(["train-rl", "--algo", "smbpo", "--out", str(tmp_path / "x")]) == 2
-    assert "not yet" in capsys.readouterr().err
+    assert cli.main(["train-rl", "--algo", "ppo", "--out", str(tmp_path / "x")]) == 2
+    assert "algo must be one of esac, smbpo" in capsys.readouterr().err
     with pytest.raises(ValueError, match="ensemble"):
         esac.make_esac(small_env(), n_critics=1)
     with pytest.raises(ValueError, match="n_critics"):
