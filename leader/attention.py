@@ -16,6 +16,8 @@ ones. The IS-DESPOT planner samples start states from ``q`` and corrects with
 The planners by name: :data:`PLANNERS` is the one registry of the attentions
 that the command line, the evaluation, the tables and the browser view offer
 (their names, labels and constructors); :func:`make_attention` makes one.
+The registry also names the RL baselines (ESAC, SMBPO): policies that drive
+instead of attending, which only the evaluation runs (``policy`` entries).
 """
 
 from __future__ import annotations
@@ -225,6 +227,11 @@ class PlannerSpec:
         episode: ``"module:attribute"`` of the closed-loop episode class the planner needs, where
             it is not the plain :class:`leader.driving.loop.Episode` (the true-intention ceiling
             replaces the belief, so it needs its own); None: the plain one.
+        policy: not an attention but a driving policy (an RL baseline): the entry point makes a
+            policy of a trained checkpoint (``checkpoint`` required) that acts on the Gymnasium
+            environment's observation. :func:`make_attention` never builds one, the names and
+            help of the commands other than ``leader eval`` leave it out, and the view does not
+            offer it; the evaluation drives it on the same worlds (``leader.evaluation.protocol``).
     """
 
     name: str
@@ -233,6 +240,7 @@ class PlannerSpec:
     evaluation_only: bool = False
     in_view: bool = True
     episode: str | None = None
+    policy: bool = False
 
     def __post_init__(self):
         for field, point in (("entry_point", self.entry_point), ("episode", self.episode)):
@@ -241,7 +249,7 @@ class PlannerSpec:
             module, sep, attribute = point.partition(":")
             if not (module and sep and attribute):
                 raise ValueError(f"planner {self.name!r}: {field} must be 'module:attribute', not {point!r}")
-        if self.in_view and self.evaluation_only:
+        if self.in_view and (self.evaluation_only or self.policy):
             raise ValueError(f"planner {self.name!r}: an evaluation-only planner is not offered by the view")
 
     def constructor(self) -> Callable:
@@ -268,13 +276,19 @@ PLANNERS: tuple[PlannerSpec, ...] = (
     PlannerSpec("leader", "LEADER", "leader.learning.shipped:load_learned_attention"),
     PlannerSpec("oracle", "Oracle (true intentions: a ceiling)", "leader.evaluation.oracle:OracleAttention",
                 evaluation_only=True, in_view=False, episode="leader.evaluation.oracle:OracleEpisode"),
+    PlannerSpec("esac", "ESAC (RL)", "leader.rl.policy:load_esac", in_view=False, policy=True),
+    PlannerSpec("smbpo", "SMBPO (RL)", "leader.rl.policy:load_smbpo", in_view=False, policy=True),
 )
 """Every planner, in the order that choices and tables list them."""
 
 
+def _offered(spec: PlannerSpec, evaluation: bool) -> bool:
+    return evaluation or not (spec.evaluation_only or spec.policy)
+
+
 def planner_names(evaluation: bool = False) -> tuple[str, ...]:
-    """The names of :data:`PLANNERS`, in order; the evaluation-only ones only with ``evaluation``."""
-    return tuple(p.name for p in PLANNERS if evaluation or not p.evaluation_only)
+    """The names of :data:`PLANNERS`, in order; the evaluation-only ones and the policies only with ``evaluation``."""
+    return tuple(p.name for p in PLANNERS if _offered(p, evaluation))
 
 
 def planner(name: str) -> PlannerSpec:
@@ -291,7 +305,7 @@ def planner(name: str) -> PlannerSpec:
 
 def planner_help(evaluation: bool = False) -> str:
     """``name (label), ...`` for help texts (the evaluation-only planners only with ``evaluation``)."""
-    return ", ".join(f"{p.name} ({p.label})" for p in PLANNERS if evaluation or not p.evaluation_only)
+    return ", ".join(f"{p.name} ({p.label})" for p in PLANNERS if _offered(p, evaluation))
 
 
 def make_attention(name: str, seed: int = 0, checkpoint=None, evaluation: bool = False) -> Attention:
@@ -305,10 +319,15 @@ def make_attention(name: str, seed: int = 0, checkpoint=None, evaluation: bool =
             evaluation-only planner.
 
     Raises:
-        ValueError: no planner has that name, or it is evaluation-only and ``evaluation`` is not set.
+        ValueError: no planner has that name, it is evaluation-only and ``evaluation`` is not set, or it
+            is a driving policy (an RL baseline), not an attention.
         leader.learning.checkpoint.CheckpointError: a learned attention's weights do not load.
     """
     spec = planner(name)
+    if spec.policy:
+        raise ValueError(f"planner {name!r} ({spec.label}) is a driving policy, not an attention: IS-DESPOT cannot "
+                         f"plan with it; evaluate it with leader eval --planners ...,{name} --rl-checkpoint "
+                         f"{name}=RUN/last.pt")
     if spec.evaluation_only and not evaluation:
         raise ValueError(f"planner {name!r} ({spec.label}) is for evaluation only: run it with leader eval")
     return spec.constructor()(seed=seed, checkpoint=checkpoint)

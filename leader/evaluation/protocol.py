@@ -109,6 +109,8 @@ class ProtocolConfig:
             fields), as sorted (name, value) pairs.
         seed_base: run ``k`` has seed ``seed_base + k``.
         checkpoint: the LEADER checkpoint, or None for the shipped one.
+        rl_checkpoints: (planner, checkpoint) of every RL policy planner listed (``esac``, ``smbpo``:
+            ``leader train-rl`` checkpoints or run folders), sorted by planner.
         split: which routes of each scene (``test``: the held-out ones).
         name: the set's name in the log (``main``, ``stress``, ``summit``).
     """
@@ -120,6 +122,7 @@ class ProtocolConfig:
     crowd: tuple[tuple[str, float], ...] = ()
     seed_base: int = SEED_BASE
     checkpoint: str | None = None
+    rl_checkpoints: tuple[tuple[str, str], ...] = ()
     split: str = "test"
     name: str = "main"
 
@@ -132,6 +135,15 @@ class ProtocolConfig:
             attention.planner(p)  # an unknown name fails here
         if len(set(self.planners)) != len(self.planners):
             raise ValueError("a planner is listed twice")
+        given = dict(self.rl_checkpoints)
+        for name in given:
+            if not attention.planner(name).policy:
+                raise ValueError(f"--rl-checkpoint {name}=...: {name} is not an RL policy planner "
+                                 f"(those are {', '.join(p.name for p in attention.PLANNERS if p.policy)})")
+        for p in self.planners:
+            if attention.planner(p).policy and p not in given:
+                raise ValueError(f"planner {p} drives a trained policy: give its checkpoint with "
+                                 f"--rl-checkpoint {p}=RUN/last.pt")
         if self.runs < 1 or self.steps < 1 or self.trials < 1:
             raise ValueError("runs, steps and trials must be at least 1")
         if self.seed_base < 0:
@@ -143,8 +155,15 @@ class ProtocolConfig:
 
     def settings(self) -> dict:
         """What a run's result depends on besides its key; must match on resume."""
-        return dict(steps=self.steps, trials=self.trials, crowd=dict(self.crowd), seed_base=self.seed_base,
-                    checkpoint=self.checkpoint, split=self.split)
+        settings = dict(steps=self.steps, trials=self.trials, crowd=dict(self.crowd), seed_base=self.seed_base,
+                        checkpoint=self.checkpoint, split=self.split)
+        if self.rl_checkpoints:  # only then, so that the logs of attention planners read as before
+            settings["rl_checkpoints"] = dict(self.rl_checkpoints)
+        return settings
+
+    def checkpoint_of(self, planner: str) -> str | None:
+        """The checkpoint a planner's jobs load: its RL checkpoint for a policy, else LEADER's."""
+        return dict(self.rl_checkpoints).get(planner, self.checkpoint)
 
 
 def crowd_pairs(overrides: dict | None) -> tuple[tuple[str, float], ...]:
@@ -188,7 +207,7 @@ def make_jobs(config: ProtocolConfig, scenes: list[SceneRef]) -> list[Job]:
         for planner in config.planners:
             jobs.append(Job(planner=planner, scene=scene, route=route, run=k, seed=config.seed_base + k,
                             steps=config.steps, trials=config.trials, crowd=config.crowd,
-                            checkpoint=config.checkpoint, set_name=config.name))
+                            checkpoint=config.checkpoint_of(planner), set_name=config.name))
     return jobs
 
 
@@ -199,7 +218,11 @@ _WARM: set = set()
 
 
 def job_episode(job: Job, steps: int):
-    """The episode a job drives, capped at ``steps`` decisions (the same seed, route and crowd every time)."""
+    """The episode a job drives, capped at ``steps`` decisions (the same seed, route and crowd every time).
+
+    An RL policy planner (``esac``, ``smbpo``) drives :class:`leader.rl.policy.PolicyEpisode`: the
+    same world through the Gymnasium environment, scored with the same metrics.
+    """
     from leader.attention import make_attention, planner
     from leader.driving.loop import DriveConfig, Episode
 
@@ -207,9 +230,23 @@ def job_episode(job: Job, steps: int):
     route = scene.route(job.route)
     crowd = {**scene.crowd_for(route), **dict(job.crowd)} if job.crowd else None
     config = DriveConfig(max_steps=steps).with_trials(job.trials)
+    spec = planner(job.planner)
+    if spec.policy:
+        from leader.rl.policy import PolicyEpisode
+
+        policy = _rl_policy(job.planner, job.checkpoint)
+        return PolicyEpisode(scene, route, policy, config, seed=job.seed, crowd=crowd)
     attention = make_attention(job.planner, seed=job.seed, checkpoint=job.checkpoint, evaluation=True)
     episode = planner(job.planner).episode_class() or Episode
     return episode(scene, route, attention, config, seed=job.seed, crowd=crowd)
+
+
+@lru_cache(maxsize=4)
+def _rl_policy(name: str, checkpoint: str):
+    # One policy per process and checkpoint: it acts deterministically and keeps no state between episodes.
+    from leader.attention import planner
+
+    return planner(name).constructor()(seed=0, checkpoint=checkpoint)
 
 
 @lru_cache(maxsize=None)
@@ -221,7 +258,7 @@ def _file_digest(path: str, mtime_ns: int) -> str:
 
 
 def checkpoint_digest(checkpoint: str | None) -> str:
-    """The first 16 hex digits of the SHA-256 of the checkpoint LEADER plans with (None: the shipped one)."""
+    """The first 16 hex digits of the SHA-256 of a checkpoint file or run folder's (None: LEADER's shipped one)."""
     from leader.learning.shipped import SHIPPED
 
     path = Path(checkpoint) if checkpoint else SHIPPED
@@ -233,11 +270,14 @@ def checkpoint_digest(checkpoint: str | None) -> str:
 def run_job(job: Job) -> dict:
     """Drive one episode; its log line (key, seed, settings, metrics, wall time).
 
-    LEADER's lines also name the checkpoint by its digest, so that runs of two
-    checkpoints are never mixed up unnoticed.
+    LEADER's lines and the RL policies' also name the checkpoint by its digest,
+    so that runs of two checkpoints are never mixed up unnoticed.
     """
+    from leader.attention import planner
+
     extra = {}
-    if job.planner == "leader":
+    learned = job.planner == "leader" or planner(job.planner).policy
+    if learned:
         import torch
 
         torch.set_num_threads(1)
@@ -248,7 +288,7 @@ def run_job(job: Job) -> dict:
     t0 = time.perf_counter()
     metrics = job_episode(job, job.steps).run()
     wall = time.perf_counter() - t0
-    if job.planner == "leader":
+    if learned:
         extra["checkpoint_sha256"] = checkpoint_digest(job.checkpoint)
     return dict(set=job.set_name, planner=job.planner, map=job.scene.key, route=job.route, run=job.run,
                 seed=job.seed, max_steps=job.steps, trials=job.trials, **metrics.to_dict(),

@@ -199,6 +199,15 @@ def features(z: DrivingObs, config: ObsConfig, ds: float, v_max_steer: float, ro
     return np.clip(np.concatenate([ego, agents.ravel()]), -1.0, 1.0).astype(np.float32)
 
 
+def spaces(drive: DriveConfig, obs: ObsConfig, actions: str) -> tuple[gym.spaces.Box, gym.spaces.Space]:
+    """The observation and action spaces of :class:`DriveEnv` with these settings (the module docstring)."""
+    size = obs.size(drive.num_slots, drive.sim.max_candidates)
+    observation = gym.spaces.Box(-1.0, 1.0, (size,), np.float32)
+    if actions == "continuous":
+        return observation, gym.spaces.Box(-reward_mod.ACCEL, reward_mod.ACCEL, (1,), np.float32)
+    return observation, gym.spaces.Discrete(reward_mod.NUM_ACTIONS)
+
+
 def nearest_action(accel: float) -> int:
     """The planners' action a continuous acceleration [m/s^2] equals or is nearest to (ACC, CUR or DEC)."""
     if accel >= reward_mod.ACCEL / 2:
@@ -212,7 +221,8 @@ class DriveEnv(gym.Env):
     """One scene's routes as a Gymnasium environment (the module docstring gives spaces, reward and info).
 
     Args:
-        map: a project map's name or a scene file's path (:func:`sim2d.scene.resolve_scene`).
+        map: a project map's name or a scene file's path (:func:`sim2d.scene.resolve_scene`), or a
+            loaded :class:`sim2d.scene.Scene`.
         route: a route's name, its index within ``split``, or None for a route of ``split`` drawn
             at every reset (from the environment's generator).
         split: the routes ``route`` counts in, or draws from: ``train`` or ``test``.
@@ -227,17 +237,17 @@ class DriveEnv(gym.Env):
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 3}
 
-    def __init__(self, map: str | os.PathLike = "magic", route: str | int | None = None, split: str = "train",
-                 actions: str = "continuous", drive: DriveConfig = DriveConfig(), obs: ObsConfig = ObsConfig(),
-                 crowd: dict | None = None, render_mode: str | None = None, render_size: int = 400,
-                 render_window: float = 80.0):
+    def __init__(self, map: str | os.PathLike | scene_mod.Scene = "magic", route: str | int | None = None,
+                 split: str = "train", actions: str = "continuous", drive: DriveConfig = DriveConfig(),
+                 obs: ObsConfig = ObsConfig(), crowd: dict | None = None, render_mode: str | None = None,
+                 render_size: int = 400, render_window: float = 80.0):
         if actions not in ACTION_TYPES:
             raise ValueError(f"actions must be one of {ACTION_TYPES}, not {actions!r}")
         if render_mode not in (None, *self.metadata["render_modes"]):
             raise ValueError(f"render_mode must be None or 'rgb_array', not {render_mode!r}")
         if not isinstance(drive, DriveConfig) or not isinstance(obs, ObsConfig):
             raise TypeError("drive must be a DriveConfig and obs an ObsConfig")
-        self.scene = scene_mod.resolve_scene(map)
+        self.scene = map if isinstance(map, scene_mod.Scene) else scene_mod.resolve_scene(map)
         self.split = split
         self.routes = self.scene.routes_for(split)
         if not self.routes:
@@ -245,12 +255,7 @@ class DriveEnv(gym.Env):
         self.fixed_route = None if route is None else self._route(route)
         self.actions, self.drive, self.obs_config, self.crowd = actions, drive, obs, crowd
         self.render_mode, self.render_size, self.render_window = render_mode, int(render_size), float(render_window)
-        size = obs.size(drive.num_slots, drive.sim.max_candidates)
-        self.observation_space = gym.spaces.Box(-1.0, 1.0, (size,), np.float32)
-        if actions == "continuous":
-            self.action_space = gym.spaces.Box(-reward_mod.ACCEL, reward_mod.ACCEL, (1,), np.float32)
-        else:
-            self.action_space = gym.spaces.Discrete(reward_mod.NUM_ACTIONS)
+        self.observation_space, self.action_space = spaces(drive, obs, actions)
         self.loop: WorldLoop | None = None
         self._z: DrivingObs | None = None
         self._lanes = None

@@ -12,6 +12,8 @@
     leader eval --diagnose belief-fit --split train --runs 24 --steps 80 --out results/NAME  # OUT/belief_fit.json
     leader eval --diagnose collisions --planners oracle,uniform --runs 60 --out results/NAME  # OUT/collisions.json
     leader eval --planners leader --mix 0.3 --runs 60 --out results/NAME              # LEADER with q = 0.7 q_G + 0.3 b
+    leader eval --planners uniform,ttc,leader,esac,smbpo --rl-checkpoint esac=runs/esac,smbpo=runs/smbpo \
+        --runs 400 --out results/NAME                                                 # with the RL baselines
 
 Running the same command again resumes: finished runs are skipped.
 """
@@ -63,6 +65,9 @@ def add_arguments(p) -> None:
                                                          "(default ~/.cache/leader-py/summit)")
     flags.add_field(p, config, "seed_base", "run k has seed SEED_BASE + k")
     flags.add_field(p, config, "checkpoint", "LEADER checkpoint (default: the shipped one)")
+    p.add_argument("--rl-checkpoint", default=None, metavar="NAME=PATH,...",
+                   help="the trained policy of each RL planner listed (esac, smbpo): a leader train-rl checkpoint "
+                        "or run folder, e.g. esac=runs/esac/last.pt,smbpo=runs/smbpo")
     p.add_argument("--mix", type=float, default=None,
                    help="LEADER's belief share in q, q = (1 - MIX) q_G + MIX b, instead of its checkpoint's own "
                         "(0 for checkpoints without one): evaluates OUT/leader-mix-MIX.pt, a copy of the "
@@ -120,6 +125,12 @@ def _diagnose(args) -> int:
         if args.every < 1:
             raise ValueError("--every must be at least 1")
         planners = planners_of(args)
+        from leader import attention
+
+        policies = [p for p in planners if attention.planner(p).policy]
+        if policies:
+            raise ValueError(f"--diagnose looks inside the planners' attention; {', '.join(policies)} drive "
+                             "without one")
         config = protocol.ProtocolConfig(planners=planners, runs=args.runs, steps=args.steps, trials=args.trials,
                                          seed_base=args.seed_base, checkpoint=args.checkpoint, split=args.split)
         jobs = protocol.make_jobs(config, protocol.project_scenes([m.strip() for m in args.maps.split(",")]))
@@ -159,6 +170,19 @@ def _diagnose(args) -> int:
         return 0
     print(diagnostics.write_json(out, dict(settings=settings, planners=result)))
     return 0
+
+
+def rl_checkpoints_of(args) -> tuple[tuple[str, str], ...]:
+    """``--rl-checkpoint NAME=PATH,...`` as sorted (name, path) pairs."""
+    pairs = {}
+    for item in filter(None, (s.strip() for s in (args.rl_checkpoint or "").split(","))):
+        name, sep, path = item.partition("=")
+        if not (sep and name.strip() and path.strip()):
+            raise ValueError(f"--rl-checkpoint wants NAME=PATH, not {item!r}")
+        if name.strip() in pairs:
+            raise ValueError(f"--rl-checkpoint names {name.strip()} twice")
+        pairs[name.strip()] = path.strip()
+    return tuple(sorted(pairs.items()))
 
 
 def _parse_crowd(text: str | None) -> dict:
@@ -240,7 +264,8 @@ def run(args) -> int:
         config = protocol.ProtocolConfig(
             planners=planners_of(args),
             runs=args.runs, steps=args.steps, trials=args.trials, crowd=protocol.crowd_pairs(crowd),
-            seed_base=args.seed_base, checkpoint=args.checkpoint, split=args.split, name=name)
+            seed_base=args.seed_base, checkpoint=args.checkpoint, rl_checkpoints=rl_checkpoints_of(args),
+            split=args.split, name=name)
         if args.summit:
             from leader.evaluation import summit
 

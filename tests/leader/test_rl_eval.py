@@ -1,0 +1,86 @@
+"""The RL baselines in the evaluation protocol: a tiny ESAC checkpoint gets rows in ``leader eval``, equal to a
+direct DriveEnv rollout of the same policy on the same seeds; the policies are never attentions."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+import torch
+
+from leader import attention
+from leader.driving.loop import DriveConfig
+from leader.evaluation import protocol
+from leader.metrics import episode_metrics
+from leader.rl import train as rl_train
+from leader.rl.env import DriveEnv
+from leader_cli import main as cli
+
+STEPS = 8
+
+
+@pytest.fixture(scope="module")
+def esac_run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("esac") / "run"
+    rl_train.train(rl_train.RLConfig(out=str(out), maps="straight", total_steps=60, learning_starts=20, batch=16,
+                                     hidden=16, n_critics=2, buffer_size=100, max_episode_steps=30, quiet=True))
+    return out
+
+
+def direct_rollout(checkpoint, route: str, seed: int) -> dict:
+    """The policy of a run, loaded as training left it, driving DriveEnv by hand."""
+    config = rl_train.resolve_config(dict(out=str(checkpoint.parent), resume=True))
+    model = rl_train.make_model(config, rl_train.make_vec_env(config))
+    rl_train.load_state(checkpoint, model)
+    env = DriveEnv(map="straight", route=route, split="test", drive=DriveConfig(max_steps=STEPS))
+    obs, info = env.reset(seed=seed)
+    actions, rewards, speeds, positions, collisions = [], [], [], [info["ego_xy"]], []
+    done = False
+    while not done:
+        with torch.no_grad():
+            action, _ = model.policy.predict(obs, deterministic=True)
+        obs, r, terminated, truncated, info = env.step(action)
+        actions.append(info["action"]), rewards.append(r), speeds.append(info["speed"])
+        positions.append(info["ego_xy"]), collisions.append(info["collisions"])
+        done = terminated or truncated
+    return episode_metrics(actions, rewards, speeds, positions, collisions, [0.0] * len(actions)).to_dict()
+
+
+def test_an_esac_checkpoint_gets_rows_equal_to_a_direct_rollout(esac_run, tmp_path):
+    checkpoint = esac_run / "last.pt"
+    out = tmp_path / "eval"
+    args = ["eval", "--planners", "uniform,esac", "--rl-checkpoint", f"esac={checkpoint}", "--runs", "2",
+            "--steps", str(STEPS), "--trials", "5", "--workers", "0", "--maps", "straight", "--out", str(out),
+            "--no-progress"]
+    assert cli.main(args) == 0
+    rows = protocol.RunLog(out / "runs.jsonl").read()
+    assert sorted(r["planner"] for r in rows) == ["esac", "esac", "uniform", "uniform"]
+    assert "ESAC" in (out / "table.md").read_text()
+    assert json.loads((out / "config.json").read_text())["rl_checkpoints"] == {"esac": str(checkpoint)}
+    uniform = {r["run"]: r for r in rows if r["planner"] == "uniform"}
+    for row in (r for r in rows if r["planner"] == "esac"):
+        assert (row["route"], row["seed"]) == (uniform[row["run"]]["route"], uniform[row["run"]]["seed"])
+        assert row["checkpoint_sha256"] == protocol.checkpoint_digest(str(checkpoint))
+        want = direct_rollout(checkpoint, row["route"], row["seed"])
+        got = {k: row[k] for k in want if not k.startswith("latency")}
+        assert got == {k: v for k, v in want.items() if not k.startswith("latency")}
+    # Run again: resumed, nothing to do.
+    assert cli.main(args) == 0 and len(protocol.RunLog(out / "runs.jsonl").read()) == 4
+
+
+def test_rl_policies_are_never_attentions_and_need_their_checkpoint(esac_run, tmp_path):
+    assert "esac" not in attention.planner_names() and "smbpo" in attention.planner_names(evaluation=True)
+    for name in ("esac", "smbpo"):
+        with pytest.raises(ValueError, match="driving policy, not an attention"):
+            attention.make_attention(name, evaluation=True)
+    with pytest.raises(ValueError, match="--rl-checkpoint esac="):
+        protocol.ProtocolConfig(planners=("uniform", "esac"))
+    with pytest.raises(ValueError, match="not an RL policy planner"):
+        protocol.ProtocolConfig(planners=("uniform",), rl_checkpoints=(("ttc", "x.pt"),))
+    from leader.learning.checkpoint import CheckpointError
+    from leader.rl.policy import load_smbpo
+
+    with pytest.raises(CheckpointError, match="trained with --algo esac, not smbpo"):
+        load_smbpo(checkpoint=esac_run)
+    assert cli.main(["eval", "--planners", "esac", "--rl-checkpoint", f"esac={esac_run}", "--diagnose", "attention",
+                     "--runs", "1", "--out", str(tmp_path / "d"), "--no-progress"]) == 2
