@@ -69,14 +69,7 @@ def load_policy(algo: str, checkpoint: str | os.PathLike | None) -> RLPolicy:
         raise CheckpointError(Path(f"<{algo}>"), f"the {algo} planner drives a trained policy: give its "
                                                  f"checkpoint (leader eval --rl-checkpoint {algo}=RUN/last.pt)")
     path = checkpoint_file(checkpoint)
-    if not path.is_file():
-        raise CheckpointError(path, "no such file")
-    try:
-        payload = torch.load(path, map_location="cpu", weights_only=True)
-    except Exception as exc:  # torch raises many types for broken files
-        raise CheckpointError(path, f"cannot be read as a checkpoint ({type(exc).__name__}: {exc})") from None
-    if not isinstance(payload, dict) or payload.get("format") != train_mod.FORMAT:
-        raise CheckpointError(path, f"not a {train_mod.FORMAT} file")
+    payload = train_mod.read_checkpoint(path)
     config = train_mod.RLConfig(**{**json.loads(payload["meta"])["config"], "resume": False})
     if config.algo != algo:
         raise CheckpointError(path, f"was trained with --algo {config.algo}, not {algo}")

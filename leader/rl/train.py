@@ -183,8 +183,12 @@ def save_state(path: Path, model, counters: dict, config: RLConfig) -> Path:
     return atomic_save(path, payload)
 
 
-def load_state(path: Path, model) -> dict:
-    """Restore a learner built by :func:`make_model` from :func:`save_state`'s file; returns the metadata."""
+def read_checkpoint(path: Path) -> dict:
+    """:func:`save_state`'s payload from ``path`` (no code runs on loading).
+
+    Raises:
+        CheckpointError: no such file, unreadable, or not of this format.
+    """
     if not path.is_file():
         raise CheckpointError(path, "no such file")
     try:
@@ -193,6 +197,12 @@ def load_state(path: Path, model) -> dict:
         raise CheckpointError(path, f"cannot be read as a checkpoint ({type(exc).__name__}: {exc})") from None
     if not isinstance(payload, dict) or payload.get("format") != FORMAT:
         raise CheckpointError(path, f"not a {FORMAT} file")
+    return payload
+
+
+def load_state(path: Path, model) -> dict:
+    """Restore a learner built by :func:`make_model` from :func:`save_state`'s file; returns the metadata."""
+    payload = read_checkpoint(path)
     meta = json.loads(payload["meta"])
     policy, buffer = model.policy, model.replay_buffer
     policy.load_state_dict(payload["policy"])

@@ -116,3 +116,12 @@ def test_a_tiny_run_trains_checkpoints_and_resumes(tmp_path):
 
     more = rl_train.train(rl_train.resolve_config(dict(out=str(out), resume=True, total_steps=160, quiet=True)))
     assert more["env_steps"] == 160 and more["updates"] > counters["updates"]
+
+    # The evaluation's planner smbpo drives this run's policy.
+    from leader.rl.env import DriveEnv
+    from leader.rl.policy import load_smbpo
+
+    policy = load_smbpo(checkpoint=out)
+    obs, _ = DriveEnv(map="straight").reset(seed=0)
+    action = policy.act(obs)
+    assert action.shape == (1,) and -3.0 <= float(action[0]) <= 3.0
