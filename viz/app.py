@@ -464,8 +464,15 @@ class VizApp:
         self.session.seek(int(self.time_slider.value))
 
 
-def serve_forever(app: VizApp) -> None:
-    """Run until Ctrl-C or SIGTERM, then shut the session and the server down (saving a recording)."""
+def serve_forever(app: VizApp, ready: str | None = None) -> None:
+    """Start the session, run until Ctrl-C or SIGTERM, then shut the session and the server down (saving a recording).
+
+    Args:
+        app: the view, its server already up.
+        ready: printed once the signals are ours, so that a Ctrl-C at any
+            time after it, even while the session is still starting, stops
+            the view cleanly.
+    """
 
     def interrupt(signum, _frame):
         raise KeyboardInterrupt
@@ -474,6 +481,9 @@ def serve_forever(app: VizApp) -> None:
     signal.signal(signal.SIGINT, interrupt)
     signal.signal(signal.SIGTERM, interrupt)
     try:
+        if ready:
+            print(ready, flush=True)
+        app.start()
         while True:
             time.sleep(1.0)
     except KeyboardInterrupt:

@@ -86,7 +86,5 @@ def run(args) -> int:
     except (MapError, OSError, ValueError, KeyError) as exc:
         print(f"leader viz: {exc}", file=sys.stderr)
         return 2
-    print(f"leader viz: open {app.url} in a browser (Ctrl-C stops)", flush=True)
-    app.start()
-    serve_forever(app)
+    serve_forever(app, ready=f"leader viz: open {app.url} in a browser (Ctrl-C stops)")
     return 0
