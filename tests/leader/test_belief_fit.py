@@ -1,5 +1,7 @@
-"""Fitting the belief: a fork it cannot see yet, widths recovered from known noise, the natural prior, mixing."""
+"""Fitting the belief: a fork it cannot see yet, widths recovered from known noise, the natural prior, mixing,
+and the fit command."""
 
+import json
 import math
 
 import numpy as np
@@ -123,3 +125,23 @@ def test_mixing_bounds_the_belief_and_lets_it_recover():
     assert plain[20][1] < 2e-4 and mixed[20][1] == pytest.approx(mixed[10][1], rel=1e-6) and mixed[20][1] > 2e-4
     # One step of the other intention: the mixed belief has turned, the plain one is still torn.
     assert mixed[-1][1] > 0.8 and plain[-1][1] < 0.05
+
+
+def test_the_fit_command_writes_the_grid_and_picks_its_best(tmp_path, capsys, monkeypatch):
+    from leader.evaluation import belief_fit
+    from leader_cli.commands import eval as eval_cmd
+
+    grid = dict(floor=(0.001, 0.2), mix=(0.0, 0.02))
+    monkeypatch.setattr(belief_fit, "FIT_GRID", grid)
+    rc = eval_cmd.main(["--diagnose", "belief-fit", "--split", "train", "--runs", "1", "--steps", "6", "--trials", "5",
+                        "--maps", "magic", "--no-progress", "--out", str(tmp_path)])
+    assert rc == 0
+    saved = json.loads((tmp_path / "belief_fit.json").read_text())
+    (report,) = saved["planners"]
+    assert report["episodes"] == 1 and report["steps"] == 6 and len(report["grid"]) == 4
+    best = min(report["grid"], key=lambda r: r["log_loss"])
+    assert (report["best"]["floor"], report["best"]["mix"]) == (best["floor"], best["mix"])
+    assert report["best_scores"]["log_loss"] == pytest.approx(best["log_loss"])
+    assert report["base"] == dict(vars(BeliefConfig()))
+    assert set(report["residuals"]) <= {"car", "bike", "pedestrian"}
+    assert '"best_scores"' in capsys.readouterr().out
