@@ -85,3 +85,14 @@ def write_crossing(path: Path, arm: float = CROSSING_ARM) -> Path:
     """An OSM file of a four-way crossing with arms ``arm`` metres long (two ways crossing at node 5)."""
     nodes = {1: (-arm, 0.0), 2: (arm, 0.0), 3: (0.0, -arm), 4: (0.0, arm), 5: (0.0, 0.0)}
     return write_osm(path, nodes, [([1, 5, 2], CROSSING_TAGS), ([3, 5, 4], CROSSING_TAGS)])
+
+
+@pytest.fixture
+def one_thread():
+    """Torch on one thread for the test: small networks run fastest so, and a shared machine's other threads only slow them."""
+    import torch
+
+    before = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(before)

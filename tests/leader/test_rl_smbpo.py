@@ -36,15 +36,6 @@ def test_the_penalty_and_the_absorbing_value_by_hand():
     assert target[:, 0].tolist() == [6.0, 1.0, -5.0, -2.5]
 
 
-@pytest.fixture
-def one_thread():
-    # Small networks: more threads only contend on a busy machine.
-    before = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(before)
-
-
 def test_the_ensemble_fits_a_known_linear_system(one_thread):
     rng = np.random.default_rng(0)
     d, a, n = 3, 1, 2000

@@ -9,7 +9,6 @@ against it with the learner's generator step, must then move to q*.
 """
 
 import numpy as np
-import pytest
 import torch
 
 from leader.learning.learner import Learner, LearnerConfig
@@ -65,15 +64,6 @@ def critic_value(learner: Learner, b, z, q) -> np.ndarray:
 
 def distance_to_best(q: np.ndarray) -> float:
     return float(np.sqrt(((q - Q_STAR) ** 2).sum(axis=(1, 2))).mean())
-
-
-@pytest.fixture
-def one_thread():
-    """Small networks run fastest on one thread (and a shared machine's other threads only slow them)."""
-    before = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(before)
 
 
 def test_critic_recovers_q_differences_and_generator_moves_to_the_best_q(one_thread):
