@@ -64,7 +64,7 @@ search over a dense velocity grid).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numba
 import numpy as np
