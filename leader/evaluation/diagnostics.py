@@ -273,8 +273,39 @@ def critic_summary(replanned: np.ndarray, valued: np.ndarray) -> dict:
         out[f"leader_minus_{name}"] = dict(
             planner_mean=float(dp.mean()), critic_mean=float(dc.mean()),
             planner_sd=float(dp.std()), critic_sd=float(dc.std()), correlation=corr(dp, dc),
-            sign_agreement=float(np.mean(np.sign(dp) == np.sign(dc))))
+            sign_agreement=float(np.mean(np.sign(dp) == np.sign(dc))),
+            **difference_ceiling(replanned[:, 0, :] - replanned[:, k, :]))
     return out
+
+
+def difference_ceiling(diff: np.ndarray) -> dict:
+    """How much of a q-difference of V-hat any critic could predict: signal against search noise.
+
+    ``diff`` is decisions x replans: V-hat(q_a) - V-hat(q_b) of one decision,
+    each replan with its own random stream (shared by the two q's, as in the
+    learner's counterfactual groups). A critic predicts at best the expected
+    difference E[diff | decision]; one realisation adds the search's noise to
+    it. With ``noise_var`` the mean variance between one decision's replans
+    and ``signal_var`` the variance of the per-decision means less the noise
+    left in a mean of R replans, the best critic's correlation with one
+    realisation is sqrt(signal / (signal + noise)) (``ceiling_single``: what
+    the learner's critic check measures against) and with a mean of R replans
+    sqrt(signal / (signal + noise / R)) (``ceiling_mean``). None with fewer
+    than two replans.
+    """
+    diff = np.asarray(diff, np.float64)
+    if diff.ndim != 2:
+        raise ValueError(f"diff must be decisions x replans, not of shape {diff.shape}")
+    n, r = diff.shape
+    if r < 2 or n < 2:
+        return dict(noise_var=None, signal_var=None, ceiling_single=None, ceiling_mean=None)
+    noise = float(diff.var(axis=1, ddof=1).mean())
+    signal = max(float(diff.mean(axis=1).var(ddof=1)) - noise / r, 0.0)
+
+    def ceiling(rest):
+        return float(np.sqrt(signal / (signal + rest))) if signal + rest > 0 else None
+
+    return dict(noise_var=noise, signal_var=signal, ceiling_single=ceiling(noise), ceiling_mean=ceiling(noise / r))
 
 
 def write_json(path: Path, payload: dict) -> Path:

@@ -456,27 +456,47 @@ class Trainer:
         return {k[len(prefix):]: v.numpy() for k, v in tensors.items() if k.startswith(prefix)} or None
 
     def run(self) -> dict:
-        """Train until the time or step budget is spent; the final counters."""
+        """Train until the time or step budget is spent; the final counters.
+
+        Ctrl-C (SIGINT) stops the run as its budget would: the learner's state
+        goes to a last checkpoint where one may be taken now (always with actor
+        processes; with the in-process backend only between episodes, else the
+        previous checkpoint stands), the decisions still in flight are dropped
+        (they were never counted), and the counters come back with
+        ``interrupted`` set. ``--resume`` goes on from that checkpoint.
+        """
         try:
-            while True:
-                self.submit()
-                if not any(self.in_flight):
-                    break
-                self.poll()
-                self.learn()
-                now = time.perf_counter()
-                if now - self.last_log >= self.config.log_seconds:
-                    self.log()
-                if self._checkpoint_due(now) and self._at_boundary():
+            try:
+                self._loop()
+            except KeyboardInterrupt:
+                self.log()
+                saved = self._at_boundary()
+                if saved:
                     self.checkpoint()
-                    self.last_checkpoint, self.last_checkpoint_steps = now, self.counters["env_steps"]
-            self.log()
-            if self._at_boundary():
-                self.checkpoint()
+                self.print_fn(f"interrupted: {'checkpoint written to' if saved else 'the last checkpoint stands in'} "
+                              f"{self.out / 'last.pt'}; continue with --resume")
+                return dict(self.counters, interrupted=True)
         finally:
             self.backend.close()
             self.log_files.close()
         return dict(self.counters)
+
+    def _loop(self) -> None:
+        while True:
+            self.submit()
+            if not any(self.in_flight):
+                break
+            self.poll()
+            self.learn()
+            now = time.perf_counter()
+            if now - self.last_log >= self.config.log_seconds:
+                self.log()
+            if self._checkpoint_due(now) and self._at_boundary():
+                self.checkpoint()
+                self.last_checkpoint, self.last_checkpoint_steps = now, self.counters["env_steps"]
+        self.log()
+        if self._at_boundary():
+            self.checkpoint()
 
     def _stopping(self) -> bool:
         total = self.config.total_steps

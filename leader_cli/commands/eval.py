@@ -141,7 +141,8 @@ def _diagnose(args) -> int:
             bar = tqdm(total=len(jobs), desc=f"diagnose {args.diagnose}")
         tick = (lambda job: bar.update(1)) if bar is not None else None
         if args.diagnose == "critic":
-            result = [diagnostics.critic_check(jobs, args.checkpoint, every=args.every, progress=tick)["summary"]]
+            checked = diagnostics.critic_check(jobs, args.checkpoint, every=args.every, progress=tick)
+            result = [checked["summary"]]
         elif args.diagnose == "belief":
             result = [t.summary() for t in belief_check.belief_check(jobs, tick).values()]
         elif args.diagnose == "belief-fit":
@@ -165,6 +166,12 @@ def _diagnose(args) -> int:
                     every=args.every, split=args.split)
     if args.diagnose == "belief":
         print(belief_check.plot_reliability(result, out.with_suffix(".png")))
+    if args.diagnose == "critic":
+        import numpy as np
+
+        # the raw values beside the summary: decisions x attentions (x replans for the planner)
+        np.savez_compressed(out.with_suffix(".npz"), planner=checked["planner"], critic=checked["critic"])
+        print(out.with_suffix(".npz"))
     if args.diagnose == "collisions":
         print(diagnostics.write_json(out, collisions.payload(tallies, settings)))
         return 0

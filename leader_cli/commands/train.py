@@ -41,11 +41,11 @@ def run(args) -> int:
         note = None if config.export else first_run_note()
         if note:
             print(f"leader train: {note}, before the first progress line ...", file=sys.stderr, flush=True)
-        train(config, print_fn=lambda s: print(s, file=sys.stderr, flush=True))
+        result = train(config, print_fn=lambda s: print(s, file=sys.stderr, flush=True))
     except (CheckpointError, ValueError) as exc:
         print(f"leader train: {exc}", file=sys.stderr)
         return 2
-    return 0
+    return 130 if isinstance(result, dict) and result.get("interrupted") else 0
 
 
 def _absolute_scene_paths(maps: str) -> str:

@@ -70,6 +70,25 @@ def test_critic_summary_of_a_perfect_and_of_a_blind_critic():
     assert blind["level_correlation"] is None and blind["level_r2"] < 0.1
 
 
+def test_difference_ceiling_recovers_known_signal_and_noise():
+    rng = np.random.default_rng(1)
+    signal = rng.normal(scale=2.0, size=(4000, 1))          # var 4: what a critic could predict
+    diff = signal + rng.normal(scale=3.0, size=(4000, 4))   # var 9 of search noise per realisation
+    out = dg.difference_ceiling(diff)
+    assert out["noise_var"] == pytest.approx(9.0, rel=0.05)
+    assert out["signal_var"] == pytest.approx(4.0, rel=0.1)
+    assert out["ceiling_single"] == pytest.approx(np.sqrt(4 / 13), abs=0.02)
+    assert out["ceiling_mean"] == pytest.approx(np.sqrt(4 / (4 + 9 / 4)), abs=0.02)
+    # the best critic (the expected difference) reaches the single-realisation ceiling, and no more
+    best = np.corrcoef(signal[:, 0], diff[:, 0])[0, 1]
+    assert best == pytest.approx(out["ceiling_single"], abs=0.03)
+    # pure noise: nothing to predict
+    assert dg.difference_ceiling(rng.normal(size=(4000, 3)))["ceiling_single"] < 0.1
+    assert dg.difference_ceiling(diff[:, :1])["ceiling_single"] is None
+    with pytest.raises(ValueError, match="decisions x replans"):
+        dg.difference_ceiling(diff[:, 0])
+
+
 def test_diagnose_command_writes_its_file_and_names_bad_input(tmp_path, capsys):
     from leader_cli.commands import eval as eval_cmd
 

@@ -161,6 +161,32 @@ def test_kill_and_resume_repeats_the_uninterrupted_run(tmp_path):
     assert curves(whole) == curves(killed)
 
 
+@pytest.mark.slow
+def test_ctrl_c_checkpoints_and_resumes(tmp_path):
+    """SIGINT to a running ``leader train`` with an actor process: it stops with exit status 130,
+    writes a checkpoint at least as far as the last one, leaves no process behind, and resumes."""
+    run = tmp_path / "run"
+    args = tiny_args(out=run, backend="process", total_steps=400, checkpoint_steps=20)
+    proc = subprocess.Popen([*train_command(), *args], stderr=subprocess.PIPE, text=True)
+    ckpt = run / "last.pt"
+    deadline = time.time() + 300
+    while not ckpt.exists() and proc.poll() is None and time.time() < deadline:
+        time.sleep(0.05)
+    assert proc.poll() is None, "the run finished before it could be interrupted"
+    _, before = load_checkpoint(ckpt)
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 130, err[-2000:]
+    assert "interrupted: checkpoint written to" in err and "--resume" in err
+    _, after = load_checkpoint(ckpt)
+    assert 0 < before["counters"]["env_steps"] <= after["counters"]["env_steps"] < 400
+    assert "interrupted" not in after["counters"]
+    subprocess.run([*train_command(), *args, "--resume", "--total-steps", str(after["counters"]["env_steps"] + 10)],
+                   check=True, timeout=300)
+    _, resumed = load_checkpoint(ckpt)
+    assert resumed["counters"]["env_steps"] >= after["counters"]["env_steps"] + 10
+
+
 def test_resume_of_a_corrupt_checkpoint_is_a_clear_error(tmp_path):
     run = tmp_path / "run"
     train_mod.train(train_mod.TrainConfig(**TINY, total_steps=20, out=str(run)))
