@@ -152,10 +152,12 @@ def main(argv=None) -> int:
     if unknown:
         p.error(f"--peers: only {', '.join(HIGHWAY_ENVS)} are set up, not {', '.join(unknown)}")
 
-    # highway-env's v0 ids are the peers; Gymnasium's note that newer versions exist is noise here.
-    warnings.filterwarnings("ignore", message=".*is out of date.*")
     import gymnasium
     import highway_env
+
+    # highway-env's v0 ids are the peers; Gymnasium's note that newer versions exist is noise here
+    # (set after the import: Gymnasium's logger sets its own filter on import).
+    warnings.filterwarnings("ignore", message=".*is out of date")
 
     emit(bench="machine", load_average=[round(x, 2) for x in os.getloadavg()], cpus=os.cpu_count(),
          python=platform.python_version(), gymnasium=gymnasium.__version__,

@@ -26,6 +26,7 @@ from leader.driving.observe import observe
 from leader.driving.planner import LEADER_PLANNER, DrivingPlanner
 from leader.metrics import EpisodeMetrics, episode_metrics
 from leader.observation import DrivingObs
+from sim2d import crowd as crowd_mod
 from sim2d import world as world_mod
 from sim2d.scene import Route, Scene
 
@@ -114,6 +115,11 @@ def planner_for(sim: world_mod.Simulator, config: DriveConfig) -> DrivingPlanner
     return planner
 
 
+def crowd_config(crowd) -> crowd_mod.CrowdConfig:
+    """A crowd as :class:`sim2d.crowd.CrowdConfig` (a scene's crowd table or one already)."""
+    return crowd if isinstance(crowd, crowd_mod.CrowdConfig) else crowd_mod.CrowdConfig.from_table(crowd)
+
+
 class WorldLoop:
     """The world side of the closed loop: one route of a scene, stepped with the ego's acceleration.
 
@@ -124,14 +130,25 @@ class WorldLoop:
 
     Randomness: ``SeedSequence([seed, route.seed])`` spawns the world's
     streams and a second seed (``plan_seed``) for whoever decides.
+
+    ``sim``: a :class:`sim2d.world.Simulator` to reuse, built on the scene's
+    lane graph with ``config.sim`` and this episode's crowd (a simulator keeps
+    no episode state, and building its map arrays takes tens of ms, which an
+    environment that resets often saves); None builds one.
     """
 
     def __init__(self, scene: Scene, route: Route, config: DriveConfig = DriveConfig(), seed: int = 0,
-                 crowd: dict | None = None):
+                 crowd: dict | None = None, sim: world_mod.Simulator | None = None):
         self.scene, self.route, self.config = scene, route, config
         root = np.random.SeedSequence([int(seed), int(route.seed)])
         world_seed, self.plan_seed = root.spawn(2)
-        self.sim = world_mod.Simulator(scene.lane_graph(), config.sim, crowd or scene.crowd_for(route))
+        table = crowd or scene.crowd_for(route)
+        if sim is None:
+            sim = world_mod.Simulator(scene.lane_graph(), config.sim, table)
+        elif sim.graph is not scene.lane_graph() or sim.config != config.sim or sim.crowd != crowd_config(table):
+            raise ValueError(f"WorldLoop: the simulator given was built for another map, settings or crowd than "
+                             f"route {route.name!r} of scene {scene.name!r} with these settings")
+        self.sim = sim
         self.streams = world_mod.make_streams(world_seed)
         self.state = self.sim.reset(scene.route_path(route), self.streams)
         self.start_xy = self.state.ego[[world_mod.EGO_X, world_mod.EGO_Y]].copy()

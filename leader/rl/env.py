@@ -2,10 +2,16 @@
 
 It runs the planners' closed loop without a planner: the world, the crowd,
 the collision count and the episode's end are :class:`leader.driving.loop.WorldLoop`'s,
-the reward is :mod:`leader.driving.reward`'s and the observation is built
-from :func:`leader.driving.observe.observe`'s z, so a policy meets exactly
+the reward is :mod:`leader.driving.reward`'s and the observation encodes
+:func:`leader.driving.observe.observe`'s z, so a policy meets exactly
 what the planners meet. ``reset(seed=s)`` on a route gives the world that
 ``Episode(scene, route, attention, drive, seed=s)`` gives.
+
+Speed: the observation is computed in one compiled pass over the world's
+arrays (:func:`state_features`, held to the bit by a test against
+:func:`features` of z, its NumPy twin), and the environment keeps one
+simulator per crowd across episodes (its map arrays take ~35 ms to build), so
+a step costs little more than the world's own step (``bench/gym.py``).
 
 Actions (``actions=``):
 
@@ -73,11 +79,14 @@ import os
 from dataclasses import dataclass
 
 import gymnasium as gym
+import numba
 import numpy as np
 
 from leader.driving import reward as reward_mod
-from leader.driving.loop import DriveConfig, WorldLoop
+from leader.driving.loop import DriveConfig, WorldLoop, crowd_config
 from leader.observation import DrivingObs
+from sim2d import observe as sim_observe
+from sim2d import paths as paths_mod
 from sim2d import scene as scene_mod
 from sim2d import world as world_mod
 
@@ -199,6 +208,125 @@ def features(z: DrivingObs, config: ObsConfig, ds: float, v_max_steer: float, ro
     return np.clip(np.concatenate([ego, agents.ravel()]), -1.0, 1.0).astype(np.float32)
 
 
+@numba.njit(cache=True, nogil=True)
+def _point_ahead(points, n, s, d, ds):
+    # One point of points_ahead, in its operations and their order.
+    if n < 2:
+        return 0.0, 0.0
+    last = max(n - 1, 1)
+    f = (s + d) / ds
+    if f < 0.0:
+        f = 0.0
+    elif f > last:
+        f = float(last)
+    i0 = min(int(math.floor(f)), last - 1)
+    w = f - i0
+    return ((1.0 - w) * points[i0, 0] + w * points[i0 + 1, 0], (1.0 - w) * points[i0, 1] + w * points[i0 + 1, 1])
+
+
+@numba.njit(cache=True, nogil=True)
+def _put(out, i, v):
+    # Clipped to [-1, 1] as np.clip (NaN stays NaN), stored as float32.
+    if v < -1.0:
+        v = -1.0
+    elif v > 1.0:
+        v = 1.0
+    out[i] = v
+
+
+@numba.njit(cache=True, nogil=True)
+def _features(ego, route, route_n, xy, speed, length, width, kind, cand_points, cand_n, sel, cos_h, sin_h, cos_dh,
+              sin_dh, c, s, ego_steer, route_left, time_share, num_slots, look, ds, dist, vscale, size, steer_scale,
+              route_scale, out):
+    ox, oy = ego[world_mod.EGO_X], ego[world_mod.EGO_Y]
+    ego_speed = ego[world_mod.EGO_SPEED]
+    num_look = look.shape[0]
+    m = cand_n.shape[1]
+    _put(out, 0, ego_speed / vscale)
+    _put(out, 1, ego_steer / steer_scale)
+    _put(out, 2, route_left / route_scale)
+    _put(out, 3, time_share)
+    for l in range(num_look):
+        px, py = _point_ahead(route, route_n, ego[world_mod.EGO_PROGRESS], look[l], ds)
+        dx, dy = px - ox, py - oy
+        _put(out, 4 + 2 * l, (c * dx + s * dy) / dist)
+        _put(out, 5 + 2 * l, (-s * dx + c * dy) / dist)
+    base = 4 + 2 * num_look
+    row = 12 + m * (1 + 2 * num_look)
+    out[base:base + num_slots * row] = 0.0
+    for j in range(sel.shape[0]):
+        a = sel[j]
+        usable = False
+        for k in range(m):
+            usable = usable or cand_n[a, k] >= 2
+        if not usable:  # no candidate path: the planners' z leaves the agent out, so does the observation
+            continue
+        o = base + j * row
+        x, y = xy[a, 0], xy[a, 1]
+        dx, dy = x - ox, y - oy
+        out[o] = 1.0
+        _put(out, o + 1, (c * dx + s * dy) / dist)
+        _put(out, o + 2, (-s * dx + c * dy) / dist)
+        rvx = speed[a] * cos_h[j] - ego_speed * c
+        rvy = speed[a] * sin_h[j] - ego_speed * s
+        _put(out, o + 3, (c * rvx + s * rvy) / vscale)
+        _put(out, o + 4, (-s * rvx + c * rvy) / vscale)
+        _put(out, o + 5, cos_dh[j])
+        _put(out, o + 6, sin_dh[j])
+        _put(out, o + 7, length[a] / size)
+        _put(out, o + 8, width[a] / size)
+        if 0 <= kind[a] < 3:
+            out[o + 9 + kind[a]] = 1.0
+        for k in range(m):
+            n = cand_n[a, k]
+            if n < 2:
+                continue
+            q = o + 12 + k * (1 + 2 * num_look)
+            out[q] = 1.0
+            path = cand_points[a, k]
+            sk, _ = paths_mod.path_project(path, n, ds, x, y, 0.0, 0.0, (n - 1) * ds)
+            for l in range(num_look):
+                px, py = _point_ahead(path, n, sk, look[l], ds)
+                dx, dy = px - ox, py - oy
+                _put(out, q + 1 + 2 * l, (c * dx + s * dy) / dist)
+                _put(out, q + 2 + 2 * l, (-s * dx + c * dy) / dist)
+
+
+def state_features(state: world_mod.WorldState, config: ObsConfig, ds: float, v_max_steer: float, route_left: float,
+                   time_share: float, num_slots: int) -> np.ndarray:
+    """:func:`features` of the z that :func:`leader.driving.observe.observe` makes of ``state``, value for value.
+
+    The same numbers, without building z: the agents' slots are sim2d's
+    (:func:`sim2d.observe.nearest`), the cosines and sines are NumPy's as in
+    :func:`features`, and the rest is one compiled pass over the world's
+    arrays (a test holds the two to the same float32 bits).
+
+    Args:
+        state: the world state.
+        config, ds, v_max_steer, route_left, time_share: as :func:`features`.
+        num_slots: N, the agent slots.
+
+    Returns:
+        (config.size(N, M),) float32 in [-1, 1].
+    """
+    exo, ego = state.exo, state.ego
+    if num_slots < 1:
+        raise ValueError(f"state_features: num_slots must be at least 1, not {num_slots!r}")
+    sel = sim_observe.nearest(state, num_slots).astype(np.int64)
+    heading = exo.heading[sel]
+    ego_heading = float(ego[world_mod.EGO_HEADING])
+    dh = heading - ego_heading
+    m = exo.cand_n.shape[1]
+    out = np.empty(config.size(num_slots, m), dtype=np.float32)
+    _features(ego, state.route, int(state.route_n), exo.xy, exo.speed, exo.length, exo.width, exo.kind,
+              exo.cand_points, exo.cand_n, sel, np.cos(heading), np.sin(heading), np.cos(dh), np.sin(dh),
+              math.cos(ego_heading), math.sin(ego_heading), float(ego[world_mod.EGO_STEER]), float(route_left),
+              float(time_share), int(num_slots), np.asarray(config.lookahead, dtype=np.float64), float(ds),
+              config.distance_scale, config.speed_scale, config.size_scale, float(v_max_steer), config.route_scale,
+              out)
+    return out
+
+
 def spaces(drive: DriveConfig, obs: ObsConfig, actions: str) -> tuple[gym.spaces.Box, gym.spaces.Space]:
     """The observation and action spaces of :class:`DriveEnv` with these settings (the module docstring)."""
     size = obs.size(drive.num_slots, drive.sim.max_candidates)
@@ -257,8 +385,8 @@ class DriveEnv(gym.Env):
         self.render_mode, self.render_size, self.render_window = render_mode, int(render_size), float(render_window)
         self.observation_space, self.action_space = spaces(drive, obs, actions)
         self.loop: WorldLoop | None = None
-        self._z: DrivingObs | None = None
         self._lanes = None
+        self._sims: dict = {}  # one simulator per crowd, reused by every episode (WorldLoop's ``sim``)
 
     def _route(self, key):
         if isinstance(key, (int, np.integer)) or (isinstance(key, str) and key.isdigit()):
@@ -282,7 +410,10 @@ class DriveEnv(gym.Env):
         else:
             route = self.routes[int(self.np_random.integers(len(self.routes)))]
         episode_seed = int(seed) if seed is not None else int(self.np_random.integers(2**31 - 1))
-        self.loop = WorldLoop(self.scene, route, self.drive, seed=episode_seed, crowd=self.crowd)
+        crowd = crowd_config(self.crowd or self.scene.crowd_for(route))
+        sim = self._sims.get(crowd)
+        self.loop = WorldLoop(self.scene, route, self.drive, seed=episode_seed, crowd=self.crowd, sim=sim)
+        self._sims[crowd] = self.loop.sim
         info = dict(map=self.scene.name, route=route.name, seed=episode_seed, ego_xy=self.loop.ego_xy)
         return self._observe(), info
 
@@ -317,11 +448,15 @@ class DriveEnv(gym.Env):
 
     def _observe(self) -> np.ndarray:
         loop = self.loop
-        self._z = z = loop.observe()
-        ego = loop.state.ego
-        route_left = loop.route_length - float(ego[world_mod.EGO_PROGRESS])
-        return features(z, self.obs_config, self.drive.sim.ds, self.drive.sim.ego_max_steer, route_left,
-                        loop.num_steps / self.drive.max_steps, float(ego[world_mod.EGO_STEER]))
+        route_left = loop.route_length - float(loop.state.ego[world_mod.EGO_PROGRESS])
+        return state_features(loop.state, self.obs_config, self.drive.sim.ds, self.drive.sim.ego_max_steer,
+                              route_left, loop.num_steps / self.drive.max_steps, self.drive.num_slots)
+
+    def observation_z(self) -> DrivingObs:
+        """The planners' observation z of the current state (what the observation vector encodes)."""
+        if self.loop is None:
+            raise RuntimeError("call reset() first")
+        return self.loop.observe()
 
     def render(self):
         if self.render_mode != "rgb_array":
@@ -330,7 +465,7 @@ class DriveEnv(gym.Env):
             raise RuntimeError("call reset() before render()")
         if self._lanes is None:
             self._lanes = _lane_lines(self.scene.lane_graph())
-        return _frame(self.loop.state, self._z, self._lanes, self.render_size, self.render_window)
+        return _frame(self.loop.state, self.observation_z(), self._lanes, self.render_size, self.render_window)
 
 
 def _lane_lines(graph) -> tuple[list[np.ndarray], np.ndarray]:

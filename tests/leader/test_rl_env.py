@@ -16,7 +16,7 @@ from gymnasium.utils.env_checker import check_env
 import leader.rl  # noqa: F401  (registers the environment)
 from leader.attention import UniformAttention
 from leader.driving import reward
-from leader.driving.loop import DriveConfig, Episode
+from leader.driving.loop import DriveConfig, Episode, WorldLoop
 from leader.metrics import episode_metrics
 from leader.observation import BIKE
 from leader.rl import env as env_mod
@@ -122,6 +122,48 @@ def test_features_of_a_hand_made_observation():
     np.testing.assert_allclose(agent[12:19], [1, 0.4, 0.1, 0.4, 0.2, 0.4, 0.4], atol=1e-6)
     np.testing.assert_array_equal(agent[19:], 0)  # intention 2 does not exist
     np.testing.assert_array_equal(empty, 0)
+
+
+@pytest.mark.parametrize("map_name", ["straight", "magic"])
+def test_the_compiled_observation_is_the_numpy_features_of_z_bit_for_bit(map_name):
+    # The environment builds its observation in one compiled pass over the world's arrays; features(z) of the
+    # planners' z is its NumPy twin, and the two agree to the bit on every state of a random drive.
+    env = make(map=map_name, crowd=None, route=None).unwrapped
+    rng = np.random.default_rng(3)
+    sim = env.drive.sim
+    checked = 0
+    for seed in (0, 1):
+        obs, _ = env.reset(seed=seed)
+        done = False
+        while not done:
+            loop = env.loop
+            ego = loop.state.ego
+            route_left = loop.route_length - float(ego[env_mod.world_mod.EGO_PROGRESS])
+            want = env_mod.features(env.observation_z(), env.obs_config, sim.ds, sim.ego_max_steer, route_left,
+                                    loop.num_steps / env.drive.max_steps, float(ego[env_mod.world_mod.EGO_STEER]))
+            assert obs.tobytes() == want.tobytes()
+            checked += int(want[env.obs_config.ego_dim()] == 1.0)  # the nearest slot holds an agent
+            obs, _, terminated, truncated, _ = env.step(rng.uniform(-3, 3, 1).astype(np.float32))
+            done = terminated or truncated
+    assert checked > 20
+
+
+def test_an_environment_reuses_its_simulator_and_drives_the_fresh_world():
+    env = make().unwrapped
+    env.reset(seed=4)
+    sim = env.loop.sim
+    route = env.loop.route
+    env.reset(seed=5)
+    assert env.loop.sim is sim  # built once: the map arrays take tens of ms
+    fresh = WorldLoop(env.scene, route, env.drive, seed=5, crowd=SMALL)
+    for t in range(30):
+        accel = float(np.float32(3.0 * math.sin(t)))
+        env.step(np.array([accel], np.float32))
+        fresh.advance(accel)
+        assert env.loop.state.ego.tobytes() == fresh.state.ego.tobytes()
+        assert np.array_equal(env.loop.state.exo.xy, fresh.state.exo.xy, equal_nan=True)
+    with pytest.raises(ValueError, match="simulator given was built for another"):
+        WorldLoop(env.scene, route, env.drive, seed=5, crowd=ONE_CAR, sim=sim)
 
 
 def test_vector_environments_run_sync_and_async():
