@@ -30,6 +30,7 @@ from __future__ import annotations
 
 import torch
 from stable_baselines3 import SAC
+from stable_baselines3.common.logger import Logger
 from stable_baselines3.sac.policies import SACPolicy
 
 DEFAULT_ABORT_THRESHOLD = -200.0
@@ -86,8 +87,21 @@ def make_esac(env, *, n_critics: int = 5, abort_threshold: float | None = DEFAUL
     """
     if n_critics < 2:
         raise ValueError(f"ESAC needs an ensemble: n_critics must be at least 2, not {n_critics}")
-    return SAC(ESACPolicy, env, policy_kwargs=policy_kwargs(n_critics, abort_threshold, hidden), device="cpu",
-               **sac_kwargs)
+    model = SAC(ESACPolicy, env, policy_kwargs=policy_kwargs(n_critics, abort_threshold, hidden), device="cpu",
+                **sac_kwargs)
+    model.set_logger(silent_logger())
+    return model
+
+
+def silent_logger() -> Logger:
+    """An SB3 logger that keeps the values recorded (``logger.name_to_value``) and writes nothing anywhere.
+
+    Without a logger of its own, every ``learn()`` without a TensorBoard folder
+    makes SB3 create a ``SB3-<date>`` folder in the system's temporary folder;
+    a run writes its logs itself (:mod:`leader.rl.train`), so the learners get
+    this one (:func:`make_esac`, :func:`leader.rl.smbpo.make_smbpo`).
+    """
+    return Logger(folder=None, output_formats=[])
 
 
 def policy_kwargs(n_critics: int, abort_threshold: float | None, hidden: int) -> dict:

@@ -576,7 +576,9 @@ def make_smbpo(env, *, smbpo: SMBPOConfig = SMBPOConfig(), hidden: int = 256, **
         sac_kwargs: passed to :class:`stable_baselines3.SAC` (``learning_rate``, ``buffer_size``, ``batch_size``,
             ``gamma``, ``learning_starts``, ``gradient_steps``, ``seed``, ...).
     """
-    return SMBPO(ESACPolicy, env, smbpo=smbpo, policy_kwargs=policy_kwargs(hidden), device="cpu", **sac_kwargs)
+    model = SMBPO(ESACPolicy, env, smbpo=smbpo, policy_kwargs=policy_kwargs(hidden), device="cpu", **sac_kwargs)
+    model.set_logger(esac.silent_logger())
+    return model
 
 
 def policy_kwargs(hidden: int) -> dict:

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import csv
 import dataclasses
+import tempfile
 
 import numpy as np
 import pytest
@@ -88,3 +89,16 @@ def test_the_command_refuses_what_is_not_built(capsys, tmp_path):
         esac.make_esac(small_env(), n_critics=1)
     with pytest.raises(ValueError, match="n_critics"):
         rl_train.RLConfig(n_critics=1)
+
+
+@pytest.mark.parametrize("algo", rl_train.ALGOS)
+def test_a_learner_writes_no_sb3_folder_in_the_temporary_folder(algo, tmp_path, monkeypatch):
+    # SB3's default logger makes gettempdir()/SB3-<date> at every learn() without a TensorBoard folder.
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp_path))
+    monkeypatch.delenv("SB3_LOGDIR", raising=False)
+    config = dataclasses.replace(TINY, algo=algo, total_steps=30, learning_starts=10, buffer_size=100,
+                                 model_period=10, model_updates=2, rollout_batch=4, horizon=2)
+    model = rl_train.make_model(config, rl_train.make_vec_env(config))
+    model.learn(total_timesteps=30)
+    assert model.logger.name_to_value.get("train/critic_loss") is not None  # values still recorded
+    assert not list(tmp_path.glob("SB3-*"))
