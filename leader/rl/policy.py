@@ -13,7 +13,6 @@ ESAC's safety abort acts as in training, since it is part of the method.
 
 from __future__ import annotations
 
-import json
 import os
 import time
 from pathlib import Path
@@ -58,25 +57,40 @@ def checkpoint_file(checkpoint: str | os.PathLike) -> Path:
 
 
 def load_policy(algo: str, checkpoint: str | os.PathLike | None) -> RLPolicy:
-    """The policy of a ``leader train-rl --algo ALGO`` checkpoint (a file or a run folder).
+    """The policy of a ``leader train-rl --algo ALGO`` run: its checkpoint, its folder, or its exported policy.
+
+    An exported file (``leader train-rl --out RUN --export FILE``) loads as the
+    run's checkpoint does and acts alike: it holds the networks acting reads
+    (:func:`leader.rl.train.policy_networks`); the critics' targets, which it
+    leaves out, keep their initial values and are never read.
 
     Raises:
-        leader.learning.checkpoint.CheckpointError: no checkpoint given, unreadable, or one of another algorithm.
+        leader.learning.checkpoint.CheckpointError: no checkpoint given, unreadable, one of another algorithm,
+            or one whose networks do not fit its own settings.
     """
     from leader.rl.esac import ESACPolicy
 
     if checkpoint is None:
         raise CheckpointError(Path(f"<{algo}>"), f"the {algo} planner drives a trained policy: give its "
-                                                 f"checkpoint (leader eval --rl-checkpoint {algo}=RUN/last.pt)")
+                                                 f"checkpoint (leader eval --rl-checkpoint {algo}=RUN/last.pt "
+                                                 f"or an exported FILE)")
     path = checkpoint_file(checkpoint)
-    payload = train_mod.read_checkpoint(path)
-    config = train_mod.RLConfig(**{**json.loads(payload["meta"])["config"], "resume": False})
+    state, meta = train_mod.read_policy(path)
+    config = train_mod.saved_config(path, meta)
     if config.algo != algo:
         raise CheckpointError(path, f"was trained with --algo {config.algo}, not {algo}")
     drive = DriveConfig(max_steps=config.max_episode_steps)
     spaces = env_mod.spaces(drive, env_mod.ObsConfig(), "continuous")
     policy = ESACPolicy(*spaces, lr_schedule=lambda _: 0.0, **train_mod.policy_kwargs(config))
-    policy.load_state_dict(payload["policy"])
+    try:
+        missing, unexpected = policy.load_state_dict(state, strict=False)
+    except RuntimeError as exc:  # a tensor of another shape
+        raise CheckpointError(path, f"its networks do not fit its run's settings ({exc})") from None
+    needed = tuple(f"{name}." for name in train_mod.policy_networks(config))
+    missing = [k for k in missing if k.startswith(needed)]
+    if missing or unexpected:
+        raise CheckpointError(path, f"its policy does not fit its run's settings: missing {missing[:3]}, "
+                                    f"unexpected {list(unexpected)[:3]}")
     policy.set_training_mode(False)
     return RLPolicy(algo, path, policy, drive)
 

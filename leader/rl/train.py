@@ -21,8 +21,15 @@ A resumed run (``--resume``) continues the counters, networks, optimisers and
 replay of ``last.pt``; episodes that were running when the run stopped are
 started afresh.
 
+``--export FILE`` writes what evaluation needs of ``last.pt`` and nothing else
+(:func:`export_policy`: the actor, for ESAC with its abort the ensemble's
+critics, and the metadata; :data:`POLICY_FORMAT`), a few MB instead of the
+replay's hundreds; ``leader eval --rl-checkpoint esac=FILE`` and
+:func:`leader.rl.policy.load_policy` read either file.
+
     leader train-rl --algo esac --maps magic,meskel,highway --hours 2 --out runs/esac
     leader train-rl --algo smbpo --maps magic,meskel,highway --hours 2 --out runs/smbpo
+    leader train-rl --out runs/esac --export esac.pt
 """
 
 from __future__ import annotations
@@ -30,7 +37,7 @@ from __future__ import annotations
 import json
 import time
 from collections import deque
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
 
 import numpy as np
@@ -44,6 +51,9 @@ from leader.metrics import episode_metrics
 ALGOS = ("esac", "smbpo")
 CHECKPOINT = "last.pt"
 FORMAT = "leader-rl-checkpoint-v1"
+POLICY_FORMAT = "leader-rl-policy-v1"
+"""An exported policy (:func:`export_policy`): the networks evaluation uses and the run's metadata."""
+EXPORTED_META = ("counters", "config", "num_timesteps", "n_updates", "episode_num", "aborts", "decisions")
 SMBPO_LOSSES = ("model_nll", "unsafe_loss", "penalty_c", "imagined_unsafe_share")
 """What SMBPO logs beyond SAC (log.jsonl columns and TensorBoard ``losses/`` tags, where present)."""
 REPLAY_FIELDS = ("observations", "next_observations", "actions", "rewards", "dones", "timeouts")
@@ -92,6 +102,8 @@ class RLConfig:
     log_seconds: float = _f(10.0, "seconds between progress lines, log.jsonl rows and TensorBoard losses",
                             runtime=True)
     resume: bool = _f(False, "continue the run in --out from its last checkpoint", runtime=True)
+    export: str | None = _f(None, "write the policy of --out's last checkpoint (the actor and, for the abort, "
+                                  "the critics; no replay, no optimisers) to this file and exit", runtime=True)
     quiet: bool = _f(False, "no progress lines", runtime=True)
 
     def __post_init__(self):
@@ -193,6 +205,75 @@ def read_checkpoint(path: Path) -> dict:
     if payload.get("format") != FORMAT:
         raise CheckpointError(path, f"not a {FORMAT} file")
     return payload
+
+
+def read_policy(path: Path) -> tuple[dict, dict]:
+    """The policy weights and the metadata of a run's checkpoint or of an exported policy.
+
+    Returns:
+        (state dict of the policy's networks in the file, metadata with the run's ``config``).
+
+    Raises:
+        CheckpointError: no such file, unreadable, of neither format, or without a policy or its config.
+    """
+    payload = read_payload(path)
+    if payload.get("format") not in (FORMAT, POLICY_FORMAT):
+        raise CheckpointError(path, f"not a {FORMAT} or {POLICY_FORMAT} file (leader train-rl writes them)")
+    return _policy_parts(path, payload)
+
+
+def _policy_parts(path: Path, payload: dict) -> tuple[dict, dict]:
+    try:
+        meta = json.loads(payload["meta"])
+        state, config = payload["policy"], meta["config"]
+    except (KeyError, TypeError, ValueError) as exc:
+        raise CheckpointError(path, f"holds no policy or no run config ({type(exc).__name__}: {exc})") from None
+    if not isinstance(state, dict) or not isinstance(config, dict):
+        raise CheckpointError(path, "its policy or its run config is not a table")
+    return state, meta
+
+
+def policy_networks(config: RLConfig) -> tuple[str, ...]:
+    """The policy's networks that acting needs: the actor, and the critics where the abort reads them."""
+    return ("actor", "critic") if policy_kwargs(config)["abort_threshold"] is not None else ("actor",)
+
+
+def saved_config(path: Path, meta: dict) -> RLConfig:
+    """The :class:`RLConfig` a checkpoint's metadata holds (as a finished run: not resuming, not exporting)."""
+    known = {f.name for f in fields(RLConfig)}
+    try:
+        return RLConfig(**{**{k: v for k, v in meta["config"].items() if k in known}, "resume": False,
+                           "export": None})
+    except (TypeError, ValueError) as exc:
+        raise CheckpointError(path, f"its run config is not valid ({exc})") from None
+
+
+def export_policy(src: str | Path, dst: str | Path) -> Path:
+    """Write the networks evaluation needs of a run's checkpoint, and its metadata, to ``dst`` atomically.
+
+    The file (:data:`POLICY_FORMAT`) holds the actor, for a policy with the
+    safety abort the critics it reads (not their targets), and the run's
+    config and counters; no optimiser, no replay, no SMBPO models.
+
+    Args:
+        src: the run folder or its checkpoint file.
+        dst: the file to write (not ``src`` itself).
+
+    Raises:
+        CheckpointError: ``src`` is not a readable full checkpoint, or ``dst`` is ``src``.
+    """
+    src = Path(src)
+    if src.is_dir():
+        src = src / CHECKPOINT
+    dst = Path(dst)
+    if dst.exists() and src.exists() and dst.resolve() == src.resolve():
+        raise CheckpointError(dst, "is the checkpoint being exported: give another file")
+    state, meta = _policy_parts(src, read_checkpoint(src))
+    keep = tuple(f"{name}." for name in policy_networks(saved_config(src, meta)))
+    small = {k: meta[k] for k in EXPORTED_META if k in meta}
+    small["exported_from"] = str(src)
+    return atomic_save(dst, {"format": POLICY_FORMAT, "meta": json.dumps(small),
+                             "policy": {k: v.clone() for k, v in state.items() if k.startswith(keep)}})
 
 
 def load_state(path: Path, model) -> dict:
@@ -379,5 +460,9 @@ class RLTrainer:
 
 
 def train(config: RLConfig, print_fn=print) -> dict:
-    """Run (or resume) RL training; returns the final counters."""
+    """Run (or resume) RL training, or with ``export`` write the run's policy; returns the final counters."""
+    if config.export:
+        path = export_policy(config.out, config.export)
+        print_fn(f"exported {Path(config.out) / CHECKPOINT} -> {path} ({path.stat().st_size / 1e6:.2f} MB)")
+        return {}
     return RLTrainer(config, print_fn).run()

@@ -66,8 +66,9 @@ def add_arguments(p) -> None:
     flags.add_field(p, config, "seed_base", "run k has seed SEED_BASE + k")
     flags.add_field(p, config, "checkpoint", "LEADER checkpoint (default: the shipped one)")
     p.add_argument("--rl-checkpoint", default=None, metavar="NAME=PATH,...",
-                   help="the trained policy of each RL planner listed (esac, smbpo): a leader train-rl checkpoint "
-                        "or run folder, e.g. esac=runs/esac/last.pt,smbpo=runs/smbpo")
+                   help="the trained policy of each RL planner listed (esac, smbpo): a leader train-rl checkpoint, "
+                        "run folder or exported policy (train-rl --export), e.g. esac=runs/esac/last.pt,"
+                        "smbpo=runs/smbpo")
     p.add_argument("--mix", type=float, default=None,
                    help="LEADER's belief share in q, q = (1 - MIX) q_G + MIX b, instead of its checkpoint's own "
                         "(0 for checkpoints without one): evaluates OUT/leader-mix-MIX.pt, a copy of the "

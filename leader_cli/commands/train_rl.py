@@ -52,5 +52,6 @@ def run(args) -> int:
     except (CheckpointError, ValueError) as exc:
         print(f"leader train-rl: {exc}", file=sys.stderr)
         return 2
-    print(counters)
+    if not config.export:  # an export prints its own line
+        print(counters)
     return 0

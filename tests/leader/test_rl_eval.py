@@ -84,3 +84,61 @@ def test_rl_policies_are_never_attentions_and_need_their_checkpoint(esac_run, tm
         load_smbpo(checkpoint=esac_run)
     assert cli.main(["eval", "--planners", "esac", "--rl-checkpoint", f"esac={esac_run}", "--diagnose", "attention",
                      "--runs", "1", "--out", str(tmp_path / "d"), "--no-progress"]) == 2
+
+
+def test_an_exported_policy_is_small_and_acts_as_the_run(esac_run, tmp_path, capsys):
+    small = tmp_path / "esac.pt"
+    assert cli.main(["train-rl", "--out", str(esac_run), "--export", str(small)]) == 0
+    assert "exported" in capsys.readouterr().err
+    payload = torch.load(small, weights_only=True)
+    assert payload["format"] == rl_train.POLICY_FORMAT and set(payload) == {"format", "meta", "policy"}
+    assert {k.split(".")[0] for k in payload["policy"]} == {"actor", "critic"}  # the abort's critics, no targets
+    assert json.loads(payload["meta"])["counters"]["env_steps"] == 60
+    assert small.stat().st_size < (esac_run / "last.pt").stat().st_size / 3
+
+    from leader.rl.policy import load_esac
+
+    run, exported = load_esac(checkpoint=esac_run), load_esac(checkpoint=small)
+    env = DriveEnv(map="straight", split="test", drive=DriveConfig(max_steps=STEPS))
+    obs, _ = env.reset(seed=3)
+    for _ in range(STEPS):
+        a = run.act(obs)
+        assert a.tobytes() == exported.act(obs).tobytes()
+        o = torch.as_tensor(obs)[None]
+        with torch.no_grad():
+            assert torch.equal(run.policy.pessimistic_value(o, o[:, :1]), exported.policy.pessimistic_value(o, o[:, :1]))
+        obs, *_ = env.step(a)
+    assert run.policy.num_aborts == exported.policy.num_aborts
+
+    out = tmp_path / "eval"
+    assert cli.main(["eval", "--planners", "esac", "--rl-checkpoint", f"esac={small}", "--runs", "1", "--steps",
+                     str(STEPS), "--workers", "0", "--maps", "straight", "--out", str(out), "--no-progress"]) == 0
+    row, = protocol.RunLog(out / "runs.jsonl").read()
+    want = direct_rollout(esac_run / "last.pt", row["route"], row["seed"])
+    assert {k: row[k] for k in want if not k.startswith("latency")} == {
+        k: v for k, v in want.items() if not k.startswith("latency")}
+
+
+def test_bad_policy_files_are_named_with_the_reason(esac_run, tmp_path):
+    from leader.learning.checkpoint import CheckpointError
+    from leader.rl.policy import load_esac
+
+    junk = tmp_path / "junk.pt"
+    junk.write_bytes(b"not a checkpoint")
+    with pytest.raises(CheckpointError, match="junk.pt: cannot be read"):
+        load_esac(checkpoint=junk)
+    with pytest.raises(CheckpointError, match=r"leader.pt: not a leader-rl-checkpoint-v1 or leader-rl-policy-v1"):
+        load_esac(checkpoint=rl_train.Path(attention.__file__).parent / "learning" / "data" / "leader.pt")
+    small = tmp_path / "esac.pt"
+    rl_train.export_policy(esac_run, small)
+    payload = torch.load(small, weights_only=True)
+    payload["policy"] = {k: v for k, v in payload["policy"].items() if not k.startswith("critic.")}
+    torch.save(payload, tmp_path / "no_critics.pt")
+    with pytest.raises(CheckpointError, match="no_critics.pt: its policy does not fit .* missing"):
+        load_esac(checkpoint=tmp_path / "no_critics.pt")
+    with pytest.raises(CheckpointError, match="not a leader-rl-checkpoint-v1 file"):
+        rl_train.export_policy(small, tmp_path / "again.pt")  # exports come from a run's checkpoint
+    with pytest.raises(CheckpointError, match="is the checkpoint being exported"):
+        rl_train.export_policy(esac_run, esac_run / "last.pt")
+    with pytest.raises(CheckpointError, match="nowhere.pt: no such file"):
+        load_esac(checkpoint=tmp_path / "nowhere.pt")
