@@ -14,8 +14,12 @@
 
 Every row carries ``vs_intersection``: its steps (or updates) per second over
 highway-env ``intersection-v0``'s single-process steps per second in the same
-run. Timing is wall clock, so a loaded machine reads slower; the first line
-(``bench=machine``) gives the load average and the versions.
+run (wall clock), and single-process rows also ``vs_intersection_cpu``, the
+same ratio per CPU-second of the process. Wall-clock rates read slower on a
+loaded machine; ``sps_cpu`` (steps per CPU-second of the process, one thread:
+steps per second per core) much less so. Vector rows are wall clock only (the
+async copies run in child processes). The first line (``bench=machine``)
+gives the load average and the versions.
 
     python bench/gym.py                                # about 2-3 minutes
     python bench/gym.py --seconds 1 --maps magic --parts env
@@ -74,21 +78,23 @@ def time_single(name: str, seconds: float, seed: int) -> dict:
     env.reset(seed=seed)
     steps = episodes = 0
 
-    def run(budget: float) -> tuple[int, float]:
+    def run(budget: float) -> tuple[int, float, float]:
         nonlocal episodes
-        n, t0 = 0, time.perf_counter()
+        n, t0, c0 = 0, time.perf_counter(), time.process_time()
         while time.perf_counter() - t0 < budget:
             _, _, terminated, truncated, _ = env.step(env.action_space.sample())
             n += 1
             if terminated or truncated:
                 episodes += 1
                 env.reset()
-        return n, time.perf_counter() - t0
+        return n, time.perf_counter() - t0, time.process_time() - c0
 
     run(min(1.0, seconds / 4))  # warm caches (numba, highway-env's road) outside the timing
-    steps, wall = run(seconds)
+    episodes = 0
+    steps, wall, cpu = run(seconds)
     env.close()
-    return dict(steps=steps, wall_s=round(wall, 3), sps=steps / wall, episodes=episodes)
+    return dict(steps=steps, wall_s=round(wall, 3), sps=steps / wall, cpu_s=round(cpu, 3), sps_cpu=steps / cpu,
+                episodes=episodes)
 
 
 def time_vector(name: str, mode: str, num_envs: int, seconds: float, seed: int) -> dict:
@@ -124,13 +130,13 @@ def time_sac(seconds: float, seed: int, n_critics: int, fill: int) -> dict:
                            learning_starts=fill, buffer_size=max(fill, 1000), seed=seed, verbose=0)
     model.learn(total_timesteps=fill)  # random actions only: learning starts after the fill
     model.train(gradient_steps=5, batch_size=256)  # first-call overheads outside the timing
-    updates, t0 = 0, time.perf_counter()
+    updates, t0, c0 = 0, time.perf_counter(), time.process_time()
     while time.perf_counter() - t0 < seconds:
         model.train(gradient_steps=10, batch_size=256)
         updates += 10
-    wall = time.perf_counter() - t0
-    return dict(updates=updates, wall_s=round(wall, 3), updates_per_s=updates / wall, batch=256, fill=fill,
-                n_critics=n_critics, torch_threads=1)
+    wall, cpu = time.perf_counter() - t0, time.process_time() - c0
+    return dict(updates=updates, wall_s=round(wall, 3), updates_per_s=updates / wall, cpu_s=round(cpu, 3),
+                updates_per_cpu_s=updates / cpu, batch=256, fill=fill, n_critics=n_critics, torch_threads=1)
 
 
 def main(argv=None) -> int:
@@ -163,13 +169,14 @@ def main(argv=None) -> int:
          python=platform.python_version(), gymnasium=gymnasium.__version__,
          highway_env=getattr(highway_env, "__version__", "?"))
     reference = time_single(REFERENCE, args.seconds, args.seed)
-    base = reference["sps"]
+    base, base_cpu = reference["sps"], reference["sps_cpu"]
     names = peers + maps
     for name in names:
         result = reference if name == REFERENCE else None
         if "env" in parts or name == REFERENCE:
             result = result or time_single(name, args.seconds, args.seed)
-            emit(bench="env", env=name, mode="single", num_envs=1, **result, vs_intersection=result["sps"] / base)
+            emit(bench="env", env=name, mode="single", num_envs=1, **result, vs_intersection=result["sps"] / base,
+                 vs_intersection_cpu=result["sps_cpu"] / base_cpu)
     if "vector" in parts:
         for name in names:
             for mode in ("sync", "async"):

@@ -85,7 +85,6 @@ import numpy as np
 from leader.driving import reward as reward_mod
 from leader.driving.loop import DriveConfig, WorldLoop, crowd_config
 from leader.observation import DrivingObs
-from sim2d import observe as sim_observe
 from sim2d import paths as paths_mod
 from sim2d import scene as scene_mod
 from sim2d import world as world_mod
@@ -292,14 +291,25 @@ def _features(ego, route, route_n, xy, speed, length, width, kind, cand_points, 
                 _put(out, q + 2 + 2 * l, (-s * dx + c * dy) / dist)
 
 
+@numba.njit(cache=True, nogil=True)
+def _nearest(ego_x, ego_y, xy, valid, agent_id, num_slots):
+    # sim2d.observe.nearest compiled: nearest first, ties by id (np.lexsort's order: a stable sort by id,
+    # then a stable sort by distance), the distances by the same np.hypot.
+    slots = np.flatnonzero(valid)
+    d = np.hypot(xy[slots, 0] - ego_x, xy[slots, 1] - ego_y)
+    by_id = np.argsort(agent_id[slots], kind="mergesort")
+    order = by_id[np.argsort(d[by_id], kind="mergesort")]
+    return slots[order[:num_slots]]
+
+
 def state_features(state: world_mod.WorldState, config: ObsConfig, ds: float, v_max_steer: float, route_left: float,
                    time_share: float, num_slots: int) -> np.ndarray:
     """:func:`features` of the z that :func:`leader.driving.observe.observe` makes of ``state``, value for value.
 
     The same numbers, without building z: the agents' slots are sim2d's
-    (:func:`sim2d.observe.nearest`), the cosines and sines are NumPy's as in
-    :func:`features`, and the rest is one compiled pass over the world's
-    arrays (a test holds the two to the same float32 bits).
+    (:func:`sim2d.observe.nearest`, compiled), the cosines and sines are
+    NumPy's as in :func:`features`, and the rest is one compiled pass over the
+    world's arrays (a test holds the two to the same float32 bits).
 
     Args:
         state: the world state.
@@ -312,7 +322,8 @@ def state_features(state: world_mod.WorldState, config: ObsConfig, ds: float, v_
     exo, ego = state.exo, state.ego
     if num_slots < 1:
         raise ValueError(f"state_features: num_slots must be at least 1, not {num_slots!r}")
-    sel = sim_observe.nearest(state, num_slots).astype(np.int64)
+    sel = _nearest(float(ego[world_mod.EGO_X]), float(ego[world_mod.EGO_Y]), exo.xy, exo.valid, exo.agent_id,
+                   int(num_slots))
     heading = exo.heading[sel]
     ego_heading = float(ego[world_mod.EGO_HEADING])
     dh = heading - ego_heading
