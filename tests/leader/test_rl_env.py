@@ -6,6 +6,7 @@ import dataclasses
 import math
 import subprocess
 import sys
+import types
 import warnings
 
 import gymnasium as gym
@@ -20,6 +21,7 @@ from leader.driving.loop import DriveConfig, Episode, WorldLoop
 from leader.metrics import episode_metrics
 from leader.observation import BIKE
 from leader.rl import env as env_mod
+from sim2d import observe as sim_observe
 from sim2d.scene import project_scene
 
 from conftest import ROOT
@@ -146,6 +148,19 @@ def test_the_compiled_observation_is_the_numpy_features_of_z_bit_for_bit(map_nam
             obs, _, terminated, truncated, _ = env.step(rng.uniform(-3, 3, 1).astype(np.float32))
             done = terminated or truncated
     assert checked > 20
+
+
+def test_the_compiled_nearest_slots_are_sim2ds_ties_by_id():
+    # Slots 0-5: two pairs at equal distances with their ids against slot order, one invalid slot, one far.
+    xy = np.array([[3.0, 4.0], [-4.0, 3.0], [0.0, 1.0], [1.0, 0.0], [0.5, 0.5], [30.0, 0.0]])
+    valid = np.array([True, True, True, True, False, True])
+    agent_id = np.array([9, 2, 7, 5, 1, 3], dtype=np.int64)
+    got = env_mod._nearest(0.0, 0.0, xy, valid, agent_id, 4)
+    assert got.tolist() == [3, 2, 1, 0]
+    state = types.SimpleNamespace(exo=types.SimpleNamespace(xy=xy, valid=valid, agent_id=agent_id),
+                                  ego=np.zeros(8))
+    assert sim_observe.nearest(state, 4).tolist() == got.tolist()
+    assert env_mod._nearest(0.0, 0.0, xy, valid, agent_id, 20).tolist() == sim_observe.nearest(state, 20).tolist()
 
 
 def test_an_environment_reuses_its_simulator_and_drives_the_fresh_world():
