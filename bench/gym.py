@@ -21,7 +21,7 @@ steps per second per core) much less so. Vector rows are wall clock only (the
 async copies run in child processes). The first line (``bench=machine``)
 gives the load average and the versions.
 
-    python bench/gym.py                                # about 2-3 minutes
+    python bench/gym.py                                # about 2 minutes
     python bench/gym.py --seconds 1 --maps magic --parts env
 """
 
@@ -146,6 +146,9 @@ def main(argv=None) -> int:
     p.add_argument("--peers", default=",".join(HIGHWAY_ENVS),
                    help=f"highway-env ids beside them ({REFERENCE} is always run: the ratios' reference)")
     p.add_argument("--parts", default="env,vector,sac", help="any of env, vector, sac")
+    p.add_argument("--reference-seconds", type=float, default=10.0,
+                   help=f"timed seconds of {REFERENCE} alone (every ratio's denominator: its episodes are short, "
+                        "so a longer timing steadies it)")
     p.add_argument("--fill", type=int, default=300, help="random-action steps in the replay before SAC updates")
     p.add_argument("--seed", type=int, default=0)
     args = p.parse_args(argv)
@@ -168,7 +171,7 @@ def main(argv=None) -> int:
     emit(bench="machine", load_average=[round(x, 2) for x in os.getloadavg()], cpus=os.cpu_count(),
          python=platform.python_version(), gymnasium=gymnasium.__version__,
          highway_env=getattr(highway_env, "__version__", "?"))
-    reference = time_single(REFERENCE, args.seconds, args.seed)
+    reference = time_single(REFERENCE, max(args.seconds, args.reference_seconds), args.seed)
     base, base_cpu = reference["sps"], reference["sps_cpu"]
     names = peers + maps
     for name in names:
