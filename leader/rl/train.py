@@ -23,8 +23,9 @@ started afresh.
 
 ``--export FILE`` writes what evaluation needs of ``last.pt`` and nothing else
 (:func:`export_policy`: the actor, for ESAC with its abort the ensemble's
-critics, and the metadata; :data:`POLICY_FORMAT`), a few MB instead of the
-replay's hundreds; ``leader eval --rl-checkpoint esac=FILE`` and
+critics, and the metadata; :data:`POLICY_FORMAT`): megabytes (8.3 for an
+ESAC run with the default networks) instead of the replay's hundreds;
+``leader eval --rl-checkpoint esac=FILE`` and
 :func:`leader.rl.policy.load_policy` read either file.
 
     leader train-rl --algo esac --maps magic,meskel,highway --hours 2 --out runs/esac
@@ -240,10 +241,11 @@ def policy_networks(config: RLConfig) -> tuple[str, ...]:
 
 def saved_config(path: Path, meta: dict) -> RLConfig:
     """The :class:`RLConfig` a checkpoint's metadata holds (as a finished run: not resuming, not exporting)."""
-    known = {f.name for f in fields(RLConfig)}
+    unknown = sorted(set(meta["config"]) - {f.name for f in fields(RLConfig)})
+    if unknown:
+        raise CheckpointError(path, f"its run config has settings this version does not know: {', '.join(unknown)}")
     try:
-        return RLConfig(**{**{k: v for k, v in meta["config"].items() if k in known}, "resume": False,
-                           "export": None})
+        return RLConfig(**{**meta["config"], "resume": False, "export": None})
     except (TypeError, ValueError) as exc:
         raise CheckpointError(path, f"its run config is not valid ({exc})") from None
 

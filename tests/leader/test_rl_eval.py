@@ -136,6 +136,11 @@ def test_bad_policy_files_are_named_with_the_reason(esac_run, tmp_path):
     torch.save(payload, tmp_path / "no_critics.pt")
     with pytest.raises(CheckpointError, match="no_critics.pt: its policy does not fit .* missing"):
         load_esac(checkpoint=tmp_path / "no_critics.pt")
+    meta = json.loads(payload["meta"])
+    payload["meta"] = json.dumps({**meta, "config": {**meta["config"], "warp_drive": True}})
+    torch.save(payload, tmp_path / "newer.pt")
+    with pytest.raises(CheckpointError, match="newer.pt: its run config has settings .* not know: warp_drive"):
+        load_esac(checkpoint=tmp_path / "newer.pt")
     with pytest.raises(CheckpointError, match="not a leader-rl-checkpoint-v1 file"):
         rl_train.export_policy(small, tmp_path / "again.pt")  # exports come from a run's checkpoint
     with pytest.raises(CheckpointError, match="is the checkpoint being exported"):
