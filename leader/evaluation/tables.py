@@ -188,10 +188,12 @@ def markdown(rows: list[dict], title: str = "Results") -> str:
         out.append("")
         out.append("Unequal run counts (a partial protocol): " + ", ".join(f"{label(p)} {n}" for p, n in
                                                                            counts.items()) + ".")
-    digests = sorted({r["checkpoint_sha256"] for r in rows if r.get("checkpoint_sha256")})
-    if digests:
+    for planner in sorted({r["planner"] for r in rows if r.get("checkpoint_sha256")}):
+        digests = sorted({r["checkpoint_sha256"] for r in rows
+                          if r["planner"] == planner and r.get("checkpoint_sha256")})
         out.append("")
-        out.append("LEADER checkpoint (SHA-256, first 16 hex digits): " + ", ".join(f"`{d}`" for d in digests)
+        out.append(f"{label(planner)} checkpoint (SHA-256, first 16 hex digits): "
+                   + ", ".join(f"`{d}`" for d in digests)
                    + (" -- more than one: these runs mix checkpoints." if len(digests) > 1 else "."))
     out += ["", "### All maps", "", _table(stats, [ALL], planners, with_map=False), ""]
     if "oracle" in planners:

@@ -313,7 +313,7 @@ class UnsafeClassifier(nn.Module):
             optimizer.zero_grad()
             loss.backward()
             optimizer.step()
-            losses.append(float(loss))
+            losses.append(float(loss.detach()))
         return losses
 
 

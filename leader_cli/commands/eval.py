@@ -171,6 +171,7 @@ def _diagnose(args) -> int:
         import numpy as np
 
         # the raw values beside the summary: decisions x attentions (x replans for the planner)
+        out.parent.mkdir(parents=True, exist_ok=True)
         np.savez_compressed(out.with_suffix(".npz"), planner=checked["planner"], critic=checked["critic"])
         print(out.with_suffix(".npz"))
     if args.diagnose == "collisions":

@@ -89,6 +89,19 @@ def test_difference_ceiling_recovers_known_signal_and_noise():
         dg.difference_ceiling(diff[:, 0])
 
 
+def test_diagnose_critic_writes_its_summary_and_raw_values(tmp_path):
+    from leader_cli.commands import eval as eval_cmd
+
+    out = tmp_path / "new" / "folder"
+    rc = eval_cmd.main(["--diagnose", "critic", "--runs", "1", "--steps", "4", "--every", "2", "--trials", "5",
+                        "--maps", "straight", "--no-progress", "--out", str(out)])
+    assert rc == 0
+    summary = json.loads((out / "critic_check.json").read_text())["planners"][0]
+    raw = np.load(out / "critic_check.npz")
+    assert raw["planner"].shape == (summary["decisions"], 3, 3) and raw["critic"].shape == (summary["decisions"], 3)
+    assert set(summary["leader_minus_ttc"]) >= {"correlation", "noise_var", "signal_var", "ceiling_single"}
+
+
 def test_diagnose_command_writes_its_file_and_names_bad_input(tmp_path, capsys):
     from leader_cli.commands import eval as eval_cmd
 
