@@ -78,6 +78,9 @@ class ActorSpec:
         counterfactual_every: plan the alternatives at every this many decisions of an episode (0: never).
         alternatives: which of :data:`ALTERNATIVES`, in this order.
         holdout_every: hold out every this many counterfactual groups of an episode (0: none).
+        holdout_replans: searches per q of a held-out group: the real plan's stream and this many
+            minus one streams of their own, shared by the group's q's; the group's values are the
+            means (1: the one search; more: the critic check reads less search noise).
     """
 
     maps: tuple[str, ...]
@@ -89,6 +92,7 @@ class ActorSpec:
     counterfactual_every: int = 0
     alternatives: tuple[str, ...] = ("uniform", "generator", "ttc", "resample")
     holdout_every: int = 0
+    holdout_replans: int = 1
 
     def __post_init__(self):
         unknown = [a for a in self.alternatives if a not in ALTERNATIVES]
@@ -96,6 +100,8 @@ class ActorSpec:
             raise ValueError(f"unknown counterfactual q {unknown}: choose from {', '.join(ALTERNATIVES)}")
         if self.counterfactual_every < 0 or self.holdout_every < 0:
             raise ValueError("counterfactual_every and holdout_every must be non-negative")
+        if self.holdout_replans < 1:
+            raise ValueError(f"holdout_replans must be at least 1, not {self.holdout_replans}")
 
 
 @dataclass
@@ -194,6 +200,7 @@ class PlannerActor:
         # Drawn after the draws above, which stay what they were before counterfactual decisions existed.
         self._holdout_offset = int(rng.integers(max(self.spec.holdout_every, 1)))
         self._cf_noise = torch.Generator().manual_seed(int(rng.integers(2**31 - 1)))
+        self._replan_seed = int(rng.integers(2**31 - 1))
         config = dataclasses.replace(DriveConfig().with_trials(self.spec.trials),
                                      max_steps=self.spec.max_episode_steps)
         self.attention = _ActorAttention(self.learned, warmup)
@@ -257,7 +264,11 @@ class PlannerActor:
                 cf_seconds += time.perf_counter() - t1
             if alts and holdout > 0 and (t // every) % holdout == self._holdout_offset:
                 group = len({r["group"] for r in heldout})
-                heldout += [dict(r, group=group, real=k == 0) for k, r in enumerate([row, *alts])]
+                t1 = time.perf_counter()
+                rows_held = self._replanned_means(ep.planner, rec, t, [row, *alts])
+                plans += (self.spec.holdout_replans - 1) * len(rows_held)
+                cf_seconds += time.perf_counter() - t1
+                heldout += [dict(r, group=group, real=k == 0) for k, r in enumerate(rows_held)]
             else:
                 rows.append(row)
                 counterfactual += alts
@@ -271,6 +282,21 @@ class PlannerActor:
                            counterfactual=_stack(counterfactual, FIELDS),
                            heldout=_stack(heldout, FIELDS + GROUP_FIELDS), plans=plans,
                            counterfactual_seconds=cf_seconds)
+
+    def _replanned_means(self, planner, rec, t: int, rows: list[dict]) -> list[dict]:
+        """A held-out group's rows with each value the mean over ``holdout_replans`` searches.
+
+        Search r = 0 is the one the row has (the real plan's stream); r >= 1 draw from
+        SeedSequence([episode's replan seed, t, r]), the same stream for every q of the group,
+        so the group's differences stay paired by stream as with one search. The episode's
+        own generator is not touched.
+        """
+        extra = self.spec.holdout_replans - 1
+        if extra == 0:
+            return rows
+        streams = [np.random.SeedSequence([self._replan_seed, t, r]) for r in range(1, extra + 1)]
+        return [dict(r, value=(r["value"] + sum(planner.plan(rec.obs, rec.belief, r["q"], np.random.default_rng(s)).value
+                                                for s in streams)) / (extra + 1)) for r in rows]
 
     def _warm_start_target(self, rec) -> np.ndarray:
         """DESPOT-TTC's q at a warm-up episode's step (the warm start's target); zeros after warm-up."""

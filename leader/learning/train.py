@@ -19,7 +19,9 @@ noise, ...): extra critic samples at the real sample's state, in a buffer of
 their own that each critic update draws as many rows from as from the
 on-policy buffer (the generator and the warm start learn from the on-policy
 states only). Every
-``holdout_every``-th group of those is held out; every ``check_every``
+``holdout_every``-th group of those is held out, each of its q's planned
+``holdout_replans`` times (the mean is what the check reads: one search's
+noise alone would cap any critic's correlation with it); every ``check_every``
 updates the critic is checked on the newest ``check_groups`` of them
 (:mod:`leader.learning.critic_check`: correlation and sign agreement of its
 q-differences with the planner's, and its loss there), and with
@@ -115,6 +117,9 @@ class TrainConfig:
     counterfactual_buffer: int = _f(20000, "capacity of the counterfactual samples' buffer [samples]")
     holdout_every: int = _f(10, "hold out every this many counterfactual decisions of an episode for the critic "
                                 "check (never trained on; 0: none)")
+    holdout_replans: int = _f(3, "searches per q of a held-out decision, the check reading their mean (the "
+                                 "real plan's stream and streams of their own, shared by the decision's q's): "
+                                 "one search's noise caps any critic's correlation below the gate's 0.5")
     check_every: int = _f(100, "learner updates between critic checks on the held-out decisions")
     check_groups: int = _f(500, "held-out decisions the critic check reads: room for this many with every "
                                 "alternative planned, the newest kept")
@@ -159,6 +164,8 @@ class TrainConfig:
         if unknown or (self.counterfactual_every and not self.alternatives):
             raise ValueError(f"counterfactual_q must name one or more of {', '.join(actors_mod.ALTERNATIVES)}, "
                              f"not {self.counterfactual_q!r}")
+        if self.holdout_replans < 1:
+            raise ValueError(f"holdout_replans must be at least 1, not {self.holdout_replans}")
         if self.gate_generator and not (self.counterfactual_every and self.holdout_every):
             raise ValueError("gate_generator needs held-out counterfactual decisions: counterfactual_every and "
                              "holdout_every above 0 (or --no-gate-generator)")
@@ -190,7 +197,7 @@ class TrainConfig:
                              value_scale=self.value_scale, warm_start=self.warm_start)
 
 
-LEGACY = dict(mix=0.0, warm_start="none", counterfactual_every=0, gate_generator=False)
+LEGACY = dict(mix=0.0, warm_start="none", counterfactual_every=0, gate_generator=False, holdout_replans=1)
 """For each field that runs saved before it existed lack: what those runs did. A resumed run's
 config.json takes its missing fields from here (the other fields of an old run are all saved, or,
 like holdout_every, do nothing without one of these), so an old run resumes doing what it did."""
@@ -398,7 +405,8 @@ class Trainer:
         spec = actors_mod.ActorSpec(maps=config.map_names, split=config.split, trials=config.trials,
                                     max_episode_steps=config.max_episode_steps, net=net, seed=config.seed,
                                     counterfactual_every=config.counterfactual_every,
-                                    alternatives=config.alternatives, holdout_every=config.holdout_every)
+                                    alternatives=config.alternatives, holdout_every=config.holdout_every,
+                                    holdout_replans=config.holdout_replans)
         self.deterministic = config.actor_backend == "inprocess"
         self.backend = actors_mod.make_actors(config.actor_backend, spec, config.actors,
                                               self.counters["actor_episodes"], config.ray_address)

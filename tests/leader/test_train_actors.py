@@ -157,3 +157,45 @@ def test_counterfactual_samples_share_the_real_state_and_leave_the_episode_alone
 
 
 SPEC_12 = actors_mod.ActorSpec(maps=("straight",), split="train", trials=5, max_episode_steps=12, net=NET, seed=5)
+
+
+def test_held_out_groups_planned_several_times_read_the_mean_and_leave_the_rest_alone():
+    import dataclasses
+
+    w = weights()
+    one = actors_mod.PlannerActor(CF_SPEC, 0).run(num_steps=12, warmup=False, weights=w, version=0)
+    spec3 = dataclasses.replace(CF_SPEC, holdout_replans=3)
+    actor = actors_mod.PlannerActor(spec3, 0)
+    three = actor.run(num_steps=12, warmup=False, weights=w, version=0)
+    again = actors_mod.PlannerActor(spec3, 0).run(num_steps=12, warmup=False, weights=w, version=0)
+    for k, v in three.heldout.items():
+        np.testing.assert_array_equal(v, again.heldout[k], err_msg=k)   # reproducible
+    for part in ("samples", "counterfactual"):                          # the rest as with one search
+        for k, v in getattr(one, part).items():
+            np.testing.assert_array_equal(v, getattr(three, part)[k], err_msg=f"{part}.{k}")
+    h1, h3 = one.heldout, three.heldout
+    for k in ("b", "z", "q", "group", "real"):
+        np.testing.assert_array_equal(h1[k], h3[k], err_msg=k)
+    assert not np.array_equal(h1["value"], h3["value"])
+    assert three.plans == one.plans + 2 * len(h3["value"])
+    # each value is the mean of the row's own search and two searches from the documented streams,
+    # the same two for every q of a decision: rebuild the first group's from its decision
+    ep = actors_mod.PlannerActor(spec3, 0)
+    ep.set_weights(w, 0)
+    ep._start_episode(warmup=False)
+    rows = {z.tobytes(): i for i, z in enumerate(h3["z"])}
+    for t in range(12):
+        rec = ep.episode.step()
+        z = actors_mod.encode_obs(rec.obs).tobytes()
+        if z in rows:
+            group = h3["group"][rows[z]]
+            for i in np.flatnonzero(h3["group"] == group):
+                q = h3["q"][i].astype(np.float64) if not h3["real"][i] else rec.q
+                extra = [ep.episode.planner.plan(rec.obs, rec.belief, q, np.random.default_rng(
+                    np.random.SeedSequence([ep._replan_seed, t, r]))).value for r in (1, 2)]
+                assert h3["value"][i] == pytest.approx((h1["value"][i] + sum(extra)) / 3, rel=1e-5)
+            break
+    else:
+        raise AssertionError("no held-out decision in 12 steps")
+    with pytest.raises(ValueError, match="holdout_replans"):
+        dataclasses.replace(CF_SPEC, holdout_replans=0)
