@@ -74,11 +74,11 @@ def _pick(names, aliases) -> str | None:
     return None
 
 
-def _from_rows(rows: list[dict], source: str) -> Curves | None:
+def _from_rows(rows: list[dict], source: str, x: str | None = None) -> Curves | None:
     if not rows:
         return None
     names = set().union(*(r.keys() for r in rows))
-    x_name = _pick(names, X_ALIASES)
+    x_name = _pick(names, (x,) if x else X_ALIASES)
     found = {m: _pick(names, ALIASES[m]) for m, _ in PANELS}
     if x_name is None or not any(found.values()):
         return None
@@ -142,8 +142,13 @@ def _from_tensorboard(run_dir: Path) -> Curves | None:
     return curves if curves.series else None
 
 
-def load_curves(run_dir: str | os.PathLike) -> Curves:
+def load_curves(run_dir: str | os.PathLike, x: str | None = None) -> Curves:
     """The learning curves of a run folder (or of one log file).
+
+    ``x``: the column to plot against (e.g. ``env_steps``, which every run's
+    log has, to put runs of different learners on one axis); default the first
+    of :data:`X_ALIASES` the log has. TensorBoard events are always against
+    environment steps.
 
     Raises:
         CurvesError: nothing readable with an x column and at least one curve.
@@ -151,7 +156,7 @@ def load_curves(run_dir: str | os.PathLike) -> Curves:
     run_dir = Path(run_dir)
     if run_dir.is_file():
         rows = _read_csv(run_dir) if run_dir.suffix == ".csv" else _read_jsonl(run_dir)
-        curves = _from_rows(rows, str(run_dir))
+        curves = _from_rows(rows, str(run_dir), x)
         if curves is None:
             raise CurvesError(f"{run_dir}: no iteration column and learning-curve columns")
         return curves
@@ -161,10 +166,10 @@ def load_curves(run_dir: str | os.PathLike) -> Curves:
     candidates += sorted(run_dir.glob("*.jsonl"))
     for path in candidates:
         if path.is_file() and path.stat().st_size > 0:
-            curves = _from_rows(_read_csv(path) if path.suffix == ".csv" else _read_jsonl(path), str(path))
+            curves = _from_rows(_read_csv(path) if path.suffix == ".csv" else _read_jsonl(path), str(path), x)
             if curves is not None:
                 return curves
-    curves = _from_tensorboard(run_dir)
+    curves = _from_tensorboard(run_dir) if x in (None, "env_steps") else None
     if curves is None:
         raise CurvesError(f"{run_dir}: no learning curves (curves.csv, *.jsonl or TensorBoard events) found")
     return curves
@@ -181,12 +186,17 @@ def smooth(y: np.ndarray, window: int) -> np.ndarray:
     return (c[idx] - c[lo]) / (idx - lo)
 
 
-def plot_curves(curves: Curves, path: str | os.PathLike, baselines: dict[str, dict] | None = None,
+RUN_COLOURS = ("tab:red", "tab:purple", "tab:brown", "tab:pink", "tab:olive", "tab:cyan")
+
+
+def plot_curves(curves: Curves | dict[str, Curves], path: str | os.PathLike, baselines: dict[str, dict] | None = None,
                 window: int | None = None, title: str | None = None) -> Path:
     """Three panels like the paper's figure 3, written as a PNG.
 
     Args:
-        curves: from :func:`load_curves`.
+        curves: from :func:`load_curves`: one run (drawn as LEADER's training),
+            or several as name -> curves, each drawn under its name (load them
+            against one x, e.g. ``env_steps``).
         path: the PNG to write.
         baselines: planner -> :func:`leader.metrics.summarise` output, drawn as
             horizontal lines with their 2-SEM band (planners that do not learn).
@@ -205,27 +215,44 @@ def plot_curves(curves: Curves, path: str | os.PathLike, baselines: dict[str, di
 
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
+    runs = curves if isinstance(curves, dict) else {"LEADER": curves}
+    if not runs:
+        raise CurvesError("no learning curves to plot")
+    x_names = {c.x_name for c in runs.values()}
+    if len(x_names) > 1:
+        raise CurvesError(f"the runs' curves are against different x columns ({', '.join(sorted(x_names))}): "
+                          "load them against one (load_curves(..., x='env_steps'))")
+    x_name = x_names.pop()
+    lengths = {c.episode_steps for c in runs.values()}
+    episode_steps = lengths.pop() if len(lengths) == 1 else None
+    mixed_lengths = episode_steps is None and len(lengths) > 0
     fig, axes = plt.subplots(1, 3, figsize=(15, 4.8), constrained_layout=True)
     colours = {"uniform": "tab:blue", "ttc": "tab:orange", "belief": "tab:green"}
     for ax, (metric, heading) in zip(axes, PANELS):
         ax.set_title(heading)
-        ax.set_xlabel(X_LABELS.get(curves.x_name, curves.x_name))
+        ax.set_xlabel(X_LABELS.get(x_name, x_name))
         ax.grid(alpha=0.3)
-        if metric in curves.series:
-            x, y = curves.series[metric]
+        drawn = False
+        for k, (name, run) in enumerate(runs.items()):
+            if metric not in run.series:
+                continue
+            x, y = run.series[metric]
             w = window or max(1, int(math.ceil(len(y) / 25)))
-            ax.plot(x, y, color="tab:red", alpha=0.18, lw=0.8)
-            ax.plot(x, smooth(y, w), color="tab:red", lw=2.0, label=f"LEADER training (mean of {w})")
-        else:
+            colour = RUN_COLOURS[k % len(RUN_COLOURS)]
+            ax.plot(x, y, color=colour, alpha=0.18, lw=0.8)
+            ax.plot(x, smooth(y, w), color=colour, lw=2.0, label=f"{name} training (mean of {w})")
+            drawn = True
+            if run.warmup_until is not None and len(runs) == 1:
+                ax.axvspan(float(x.min()), run.warmup_until, color="0.85", alpha=0.5,
+                           lw=0, label="warm-up (uniform q, critic only)")
+        if not drawn:
             ax.text(0.5, 0.5, "not in the log", ha="center", va="center", transform=ax.transAxes)
-        if curves.warmup_until is not None and metric in curves.series:
-            ax.axvspan(float(curves.series[metric][0].min()), curves.warmup_until, color="0.85", alpha=0.5,
-                       lw=0, label="warm-up (uniform q, critic only)")
         for planner, s in (baselines or {}).items():
             if metric not in s:
                 continue
-            if (metric == "reward" and s.get("max_steps") is not None and curves.episode_steps is not None
-                    and abs(float(s["max_steps"]) - curves.episode_steps) > 0.5):
+            if metric == "reward" and (mixed_lengths or (
+                    s.get("max_steps") is not None and episode_steps is not None
+                    and abs(float(s["max_steps"]) - episode_steps) > 0.5)):
                 continue
             c = colours.get(planner, "0.4")
             m, e = s[metric], s.get(metric + "_2sem", float("nan"))

@@ -75,7 +75,9 @@ def add_arguments(p) -> None:
                         "checkpoint with that mixture (the tables name it by its digest)")
     p.add_argument("--table-only", action="store_true", help="only rewrite the tables from OUT's runs.jsonl")
     p.add_argument("--plot-curves", metavar="RUN_DIR", default=None,
-                   help="plot the learning curves of a training run folder into OUT/curves.png instead")
+                   help="plot the learning curves of a training run folder into OUT/curves.png instead; "
+                        "several as NAME=RUN_DIR,NAME=RUN_DIR (e.g. leader=runs/leader,esac=runs/esac: "
+                        "against environment steps, each under its name)")
     p.add_argument("--baselines", default=None,
                    help="with --plot-curves: an eval folder whose planners are drawn as levels "
                         "(default: OUT if it holds runs)")
@@ -213,8 +215,21 @@ def _plot(args) -> int:
     from leader.metrics import summarise
 
     out = Path(args.out)
+    items = [s.strip() for s in args.plot_curves.split(",") if s.strip()]
     try:
-        c = curves.load_curves(args.plot_curves)
+        if len(items) == 1 and "=" not in items[0]:
+            c = curves.load_curves(items[0])
+            title = f"LEADER learning curves ({Path(items[0]).name})"
+        else:
+            runs = {}
+            for item in items:
+                name, sep, folder = item.partition("=")
+                if not sep or not name.strip() or not folder.strip():
+                    raise curves.CurvesError(f"--plot-curves wants NAME=RUN_DIR for each of several runs, "
+                                             f"not {item!r}")
+                runs[name.strip()] = curves.load_curves(folder.strip(), x="env_steps")
+            c = runs
+            title = "learning curves (" + ", ".join(runs) + ")"
     except curves.CurvesError as exc:
         print(f"leader eval: {exc}", file=sys.stderr)
         return 2
@@ -226,10 +241,10 @@ def _plot(args) -> int:
         if p != "leader" and len(mine) > 1:
             caps = {r.get("max_steps") for r in mine}
             baselines[p] = dict(summarise(mine), max_steps=caps.pop() if len(caps) == 1 else None)
-    png = curves.plot_curves(c, out / "curves.png", baselines=baselines,
-                             title=f"LEADER learning curves ({Path(args.plot_curves).name})")
-    print(f"{png} (from {c.source}, x = {c.x_name}, "
-          f"{max(len(x) for x, _ in c.series.values())} points)")
+    png = curves.plot_curves(c, out / "curves.png", baselines=baselines, title=title)
+    for name, run in (c.items() if isinstance(c, dict) else [("LEADER", c)]):
+        print(f"{png}: {name} from {run.source}, x = {run.x_name}, "
+              f"{max(len(x) for x, _ in run.series.values())} points")
     return 0
 
 

@@ -237,6 +237,28 @@ def test_curves_from_jsonl_and_tensorboard(tmp_path):
         curves.load_curves(tmp_path / "nothing-here")
 
 
+def test_several_runs_share_one_figure_against_environment_steps(tmp_path):
+    from leader_cli.commands import eval as eval_cmd
+
+    rl = tmp_path / "rl_run"
+    rl.mkdir()
+    with open(rl / "curves.csv", "w") as f:
+        f.write("episode,env_steps,updates,reward,collisions_per_1000_steps,mean_speed,steps\n")
+        for k in range(1, 30):
+            f.write(f"{k},{240 * k},{60 * k},{-100 + k},{5 - k / 10},{k / 10},240\n")
+    leader_run = curves.load_curves(FIXTURES / "train_run", x="env_steps")
+    assert leader_run.x_name == "env_steps"
+    runs = {"LEADER": leader_run, "ESAC": curves.load_curves(rl, x="env_steps")}
+    png = curves.plot_curves(runs, tmp_path / "both.png", title="two runs")
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    with pytest.raises(curves.CurvesError, match="different x columns"):
+        curves.plot_curves({"a": curves.load_curves(rl), "b": runs["ESAC"]}, tmp_path / "bad.png")
+    out = tmp_path / "out"
+    assert eval_cmd.main(["--plot-curves", f"leader={FIXTURES / 'train_run'},esac={rl}", "--out", str(out)]) == 0
+    assert (out / "curves.png").stat().st_size > 10_000
+    assert eval_cmd.main(["--plot-curves", f"{rl},{rl}", "--out", str(out)]) == 2
+
+
 def test_smooth_is_a_trailing_mean():
     assert list(curves.smooth(np.array([1.0, 3.0, 5.0, 7.0]), 2)) == [1.0, 2.0, 4.0, 6.0]
 
