@@ -26,8 +26,9 @@ def test_the_wheel_carries_every_map_file_and_the_checkpoint():
     shipped = {p.name for pattern in data["sim2d.maps"] for p in maps.glob(pattern)}
     # make_maps.py travels as a module of sim2d.maps.
     assert shipped | {"make_maps.py"} == {p.name for p in maps.iterdir() if p.is_file()}
-    assert any(p.suffix == ".pt" for pattern in data["leader.learning"]
-               for p in (ROOT / "leader" / "learning").glob(pattern))
+    for package in ("leader.learning", "leader.rl"):  # LEADER's checkpoint, ESAC's policy
+        folder = ROOT.joinpath(*package.split("."))
+        assert any(p.suffix == ".pt" for pattern in data[package] for p in folder.glob(pattern))
 
 
 def test_scene_dir_prefers_the_installed_maps(tmp_path, monkeypatch):

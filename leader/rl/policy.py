@@ -27,6 +27,16 @@ from leader.rl import env as env_mod
 from leader.rl import train as train_mod
 
 
+SHIPPED_DIR = Path(__file__).resolve().parent / "data"
+"""The shipped policies, one ``ALGO.pt`` per algorithm (``data/README.md`` says how each was made)."""
+
+
+def shipped_policy(algo: str) -> Path | None:
+    """The policy file shipped for ``algo`` (``esac``, ``smbpo``), or None where none ships."""
+    path = SHIPPED_DIR / f"{algo}.pt"
+    return path if path.is_file() else None
+
+
 class RLPolicy:
     """A trained RL baseline's policy: observation -> acceleration [m/s^2].
 

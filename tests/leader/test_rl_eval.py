@@ -147,3 +147,21 @@ def test_bad_policy_files_are_named_with_the_reason(esac_run, tmp_path):
         rl_train.export_policy(esac_run, esac_run / "last.pt")
     with pytest.raises(CheckpointError, match="nowhere.pt: no such file"):
         load_esac(checkpoint=tmp_path / "nowhere.pt")
+
+
+def test_the_shipped_policy_is_the_default_of_an_rl_planner_listed_without_one():
+    from types import SimpleNamespace
+
+    from leader.rl.policy import load_policy, shipped_policy
+    from leader_cli.commands import eval as eval_cmd
+
+    shipped = shipped_policy("esac")
+    if shipped is None:
+        pytest.skip("no ESAC policy ships in leader/rl/data")
+    args = SimpleNamespace(rl_checkpoint=None, planners="uniform,esac", diagnose=None)
+    assert eval_cmd.rl_checkpoints_of(args) == (("esac", str(shipped)),)
+    given = SimpleNamespace(rl_checkpoint="esac=elsewhere.pt", planners="uniform,esac", diagnose=None)
+    assert eval_cmd.rl_checkpoints_of(given) == (("esac", "elsewhere.pt"),)
+    assert shipped_policy("no-such-algo") is None
+    policy = load_policy("esac", shipped)
+    assert policy.algo == "esac"
