@@ -184,7 +184,8 @@ def _diagnose(args) -> int:
 
 
 def rl_checkpoints_of(args) -> tuple[tuple[str, str], ...]:
-    """``--rl-checkpoint NAME=PATH,...`` as sorted (name, path) pairs."""
+    """``--rl-checkpoint NAME=PATH,...`` as sorted (name, path) pairs, with the shipped policy
+    (``leader/rl/data/ALGO.pt``) of every RL planner listed without one, where one ships."""
     pairs = {}
     for item in filter(None, (s.strip() for s in (args.rl_checkpoint or "").split(","))):
         name, sep, path = item.partition("=")
@@ -193,6 +194,17 @@ def rl_checkpoints_of(args) -> tuple[tuple[str, str], ...]:
         if name.strip() in pairs:
             raise ValueError(f"--rl-checkpoint names {name.strip()} twice")
         pairs[name.strip()] = path.strip()
+    from leader import attention
+
+    policies = {p.name for p in attention.PLANNERS if p.policy}
+    listed = [p for p in planners_of(args) if p not in pairs and p in policies]
+    if listed:
+        from leader.rl.policy import shipped_policy
+
+        for name in listed:
+            path = shipped_policy(name)
+            if path is not None:
+                pairs[name] = str(path)
     return tuple(sorted(pairs.items()))
 
 
