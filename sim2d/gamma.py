@@ -321,6 +321,149 @@ def _orca_line(px, py, vx, vy, ox, oy, ovx, ovy, radius, inv_tau, dt, share, lp,
 
 
 @numba.njit(cache=True, nogil=True)
+def box_sum_hull(hl1, hw1, c1, s1, hl2, hw2, c2, s2, pts, hull):
+    """The Minkowski sum of two boxes centred at the origin, as a convex polygon.
+
+    Boxes: half length, half width, cos and sin of the heading. ``pts`` (16, 2)
+    scratch; ``hull`` (>= 17, 2) receives the vertices counter-clockwise
+    (Andrew's monotone chain over the 16 corner sums). Returns their number (<= 8).
+    """
+    k = 0
+    for a in (-1.0, 1.0):
+        for b in (-1.0, 1.0):
+            x1 = a * hl1 * c1 - b * hw1 * s1
+            y1 = a * hl1 * s1 + b * hw1 * c1
+            for e in (-1.0, 1.0):
+                for f in (-1.0, 1.0):
+                    pts[k, 0] = x1 + e * hl2 * c2 - f * hw2 * s2
+                    pts[k, 1] = y1 + e * hl2 * s2 + f * hw2 * c2
+                    k += 1
+    order = np.argsort(pts[:, 0] + 1e-9 * pts[:, 1])
+    m = 0
+    for idx in range(16):  # lower chain
+        i = order[idx]
+        while m >= 2 and _det(hull[m - 1, 0] - hull[m - 2, 0], hull[m - 1, 1] - hull[m - 2, 1],
+                              pts[i, 0] - hull[m - 2, 0], pts[i, 1] - hull[m - 2, 1]) <= 1e-12:
+            m -= 1
+        hull[m, 0], hull[m, 1] = pts[i, 0], pts[i, 1]
+        m += 1
+    low = m + 1
+    for idx in range(14, -1, -1):  # upper chain
+        i = order[idx]
+        while m >= low and _det(hull[m - 1, 0] - hull[m - 2, 0], hull[m - 1, 1] - hull[m - 2, 1],
+                                pts[i, 0] - hull[m - 2, 0], pts[i, 1] - hull[m - 2, 1]) <= 1e-12:
+            m -= 1
+        hull[m, 0], hull[m, 1] = pts[i, 0], pts[i, 1]
+        m += 1
+    return m - 1  # the last point repeats the first
+
+
+@numba.njit(cache=True, nogil=True)
+def box_velocity_obstacle_point(rx, ry, rvx, rvy, hull, nv, inv_tau):
+    """The point of the truncated velocity obstacle's boundary nearest the relative velocity.
+
+    The obstacle: the relative velocities rv for which the polygon ``hull``
+    (``nv`` vertices counter-clockwise, centred at the relative position
+    ``r``, not containing the origin) is reached within the time horizon:
+    {rv : t rv in r + hull for some t in (0, tau]}, a convex cone cut off by
+    (r + hull) / tau. Its boundary is the cut-off polygon's edges that face the
+    origin and the two tangent rays. Returns (wx, wy, nx, ny, inside): the
+    nearest boundary point, the obstacle's outward unit normal there, and
+    whether rv lies inside.
+    """
+    cx, cy = rx * inv_tau, ry * inv_tau
+    left, right = 0, 0
+    a_left, a_right = -10.0, 10.0
+    for k in range(nv):
+        vx_, vy_ = cx + hull[k, 0] * inv_tau, cy + hull[k, 1] * inv_tau
+        ang = math.atan2(_det(cx, cy, vx_, vy_), cx * vx_ + cy * vy_)
+        if ang > a_left:
+            a_left, left = ang, k
+        if ang < a_right:
+            a_right, right = ang, k
+    lx, ly = cx + hull[left, 0] * inv_tau, cy + hull[left, 1] * inv_tau
+    qx, qy = cx + hull[right, 0] * inv_tau, cy + hull[right, 1] * inv_tau
+    inside = _det(qx, qy, rvx, rvy) >= 0.0 and _det(rvx, rvy, lx, ly) >= 0.0
+    best = 1e300
+    wx = wy = nx = ny = 0.0
+    for k in range(nv):
+        k2 = k + 1 if k + 1 < nv else 0
+        ax, ay = cx + hull[k, 0] * inv_tau, cy + hull[k, 1] * inv_tau
+        bx, by = cx + hull[k2, 0] * inv_tau, cy + hull[k2, 1] * inv_tau
+        ex, ey = bx - ax, by - ay
+        el = math.hypot(ex, ey)
+        if el < 1e-12:
+            continue
+        ox, oy = ey / el, -ex / el  # the polygon's outward normal (counter-clockwise)
+        if ox * ax + oy * ay >= 0.0:
+            continue  # faces away from the origin: not on the obstacle's boundary
+        if ox * (rvx - ax) + oy * (rvy - ay) > 0.0:
+            inside = False
+        s = ((rvx - ax) * ex + (rvy - ay) * ey) / (el * el)
+        s = min(max(s, 0.0), 1.0)
+        px_, py_ = ax + s * ex, ay + s * ey
+        d = math.hypot(rvx - px_, rvy - py_)
+        if d < best:
+            best, wx, wy, nx, ny = d, px_, py_, ox, oy
+    for side in range(2):
+        tx, ty = (lx, ly) if side == 0 else (qx, qy)
+        tl = math.hypot(tx, ty)
+        dx, dy = tx / tl, ty / tl
+        s = max((rvx - tx) * dx + (rvy - ty) * dy, 0.0)
+        px_, py_ = tx + s * dx, ty + s * dy
+        d = math.hypot(rvx - px_, rvy - py_)
+        if d < best:
+            best, wx, wy = d, px_, py_
+            nx, ny = (-dy, dx) if side == 0 else (dy, -dx)
+    ux, uy = wx - rvx, wy - rvy
+    ul = math.hypot(ux, uy)
+    if ul > 1e-9:
+        nx, ny = (ux / ul, uy / ul) if inside else (-ux / ul, -uy / ul)
+    return wx, wy, nx, ny, inside
+
+
+@numba.njit(cache=True, nogil=True)
+def _orca_line_boxes(px, py, vx, vy, hl, hw, hx, hy, ox, oy, ovx, ovy, ohl, ohw, oc, os_, pad, inv_tau, dt,
+                     share, pts, hull, lp, ld, k):
+    # ORCA against an oriented box with the exact velocity obstacle of the two boxes (padded by `pad`
+    # on every side of the agent's): the half-plane through v + share * u, u from the relative velocity
+    # to the obstacle's nearest boundary point, facing away from the obstacle.
+    rx, ry = ox - px, oy - py
+    hl_p, hw_p = hl + pad, hw + pad
+    cc = abs(hx * oc + hy * os_)
+    cs = abs(hx * os_ - hy * oc)
+    gap = max(max(abs(rx * hx + ry * hy) - (hl_p + ohl * cc + ohw * cs),
+                  abs(-rx * hy + ry * hx) - (hw_p + ohl * cs + ohw * cc)),
+              max(abs(rx * oc + ry * os_) - (ohl + hl_p * cc + hw_p * cs),
+                  abs(-rx * os_ + ry * oc) - (ohw + hl_p * cs + hw_p * cc)))
+    rvx, rvy = vx - ovx, vy - ovy
+    if gap <= 1e-9:
+        # Inside the padded boxes' contact already: RVO2's collision branch, along the separating axis of
+        # least overlap instead of the centre line: the gap along it must open to zero within dt.
+        best = -1e300
+        nx = ny = 0.0
+        for ax_, ay_, half in ((hx, hy, hl_p + ohl * cc + ohw * cs), (-hy, hx, hw_p + ohl * cs + ohw * cc),
+                               (oc, os_, ohl + hl_p * cc + hw_p * cs), (-os_, oc, ohw + hl_p * cs + hw_p * cc)):
+            proj = rx * ax_ + ry * ay_
+            g = abs(proj) - half
+            if g > best:
+                sgn = -1.0 if proj >= 0.0 else 1.0  # from the obstacle towards the agent
+                best, nx, ny = g, sgn * ax_, sgn * ay_
+        need = -best / dt - (rvx * nx + rvy * ny)
+        lp[k, 0] = vx + share * need * nx
+        lp[k, 1] = vy + share * need * ny
+        ld[k, 0] = ny
+        ld[k, 1] = -nx
+        return
+    nv = box_sum_hull(hl_p, hw_p, hx, hy, ohl, ohw, oc, os_, pts, hull)
+    wx, wy, nx, ny, inside = box_velocity_obstacle_point(rx, ry, rvx, rvy, hull, nv, inv_tau)
+    lp[k, 0] = vx + share * (wx - rvx)
+    lp[k, 1] = vy + share * (wy - rvy)
+    ld[k, 0] = ny
+    ld[k, 1] = -nx
+
+
+@numba.njit(cache=True, nogil=True)
 def _consider(j, gap, nb_idx, nb_gap, count, cap):
     # Keep the `cap` smallest gaps, sorted (insertion); j = -1 stands for the ego.
     if count == cap and gap >= nb_gap[count - 1]:
@@ -372,6 +515,8 @@ def _gamma(xy, vel, heading, kind, length, width, pref_vel, valid, sees_ego, ego
     pp = np.empty((MAX_LINES, 2))
     pd = np.empty((MAX_LINES, 2))
     res = np.empty(2)
+    pts16 = np.empty((16, 2))
+    hull17 = np.empty((17, 2))
     nb_idx = np.empty(MAX_LINES, dtype=np.int64)
     nb_gap = np.empty(MAX_LINES)
     buckets = np.empty(9, dtype=np.int64)
@@ -470,6 +615,11 @@ def _gamma(xy, vel, heading, kind, length, width, pref_vel, valid, sees_ego, ego
                 oc, os_, ol, ow = cos_h[j], sin_h[j], length[j], width[j]
                 share = resp[a, kind[j]]
                 pad = margin
+            if j < 0:
+                _orca_line_boxes(px, py, vx, vy, hl, hw, hx, hy, ox, oy, ovx, ovy, 0.5 * ol, 0.5 * ow, oc, os_,
+                                 pad, inv_tau, dt, share, pts16, hull17, lp, ld, num_lines)
+                num_lines += 1
+                continue
             rx, ry = ox - px, oy - py
             d = math.hypot(rx, ry)
             if d < 1e-9:
