@@ -1,0 +1,80 @@
+"""Fixed-seed, fixed-trial searches pinned to the numbers the search gave when
+they were written: a speed-up of the search must leave its tree as it was.
+
+Each case pins the action, the value and the root bounds (bit for bit, as
+reprs) and the tree's statistics. Where a change to the search is meant to
+change them, update the numbers in the same commit and say why there.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from leader.despot.benchmark import make_problem
+from leader.despot.config import DESPOT_BENCHMARK
+from leader.despot.search import Planner
+
+# problem, trials, seed -> (action, value, lower, upper, nodes, expansions, max_depth)
+PROBLEMS = {
+    ("tag", 20, 3): (2, "-6.566616187082444", "-6.566616187082444", "0.5636040451113498", 605, 89, 11),
+    ("rocksample-7-8", 100, 3): (6, "13.394645511617883", "13.394645511617883", "25.722922614980945", 21144,
+                                 1028, 20),
+    ("rocksample-11-11", 60, 3): (6, "11.001751043765845", "11.001751043765845", "29.04252751575648", 10973,
+                                  411, 14),
+}
+# seed -> the same, for the driving planner on magic with 20 agents and TTC attention.
+DRIVING = {
+    0: (0, "-5.092350449084552", "-5.092350449084552", "-3.0436170716637974", 688, 225, 12),
+    1: (0, "-4.371228094668672", "-4.371228094668672", "-2.884489677290473", 502, 163, 12),
+}
+
+
+def pinned(result):
+    return (result.action, repr(result.value), repr(result.lower), repr(result.upper), result.nodes,
+            result.expansions, result.max_depth)
+
+
+@pytest.mark.parametrize("name, trials, seed", list(PROBLEMS))
+def test_benchmark_search_is_pinned(name, trials, seed):
+    problem = make_problem(name)
+    config = dataclasses.replace(DESPOT_BENCHMARK, time_per_move=None, max_trials=trials,
+                                 discount=problem.discount)
+    rng = np.random.default_rng(seed)
+    _, belief = problem.initial(rng)
+    states, weights = belief.sample(config.num_scenarios, rng)
+    result = Planner(problem.model, config).search(states, weights, rng)
+    assert result.trials == trials
+    assert pinned(result) == PROBLEMS[(name, trials, seed)]
+
+
+@pytest.fixture(scope="module")
+def magic_decision():
+    from leader.attention import TTCAttention, UniformAttention
+    from leader.driving.observe import observe
+    from leader.driving.planner import LEADER_PLANNER, DrivingPlanner
+    from sim2d import world as world_mod
+    from sim2d.scene import project_scene
+
+    scene = project_scene("magic")
+    route = scene.route(0, "train")
+    sim = world_mod.Simulator(scene.lane_graph(), world_mod.SimConfig(), scene.crowd_for(route))
+    streams = world_mod.make_streams(1)
+    state = sim.reset(scene.route_path(route), streams)
+    for _ in range(30):
+        sim.step_inplace(state, 0.0, streams)
+    z = observe(state, sim.config.ds)
+    planner = DrivingPlanner(sim, dataclasses.replace(LEADER_PLANNER, time_per_move=None, max_trials=100))
+    b = UniformAttention()(None, z)
+    return planner, z, b, TTCAttention()(b, z)
+
+
+@pytest.mark.parametrize("seed", list(DRIVING))
+def test_driving_search_is_pinned(magic_decision, seed):
+    planner, z, b, q = magic_decision
+    assert int(z.exo_valid.sum()) == 20
+    result = planner.plan(z, b, q, np.random.default_rng(seed))
+    assert result.trials == 100
+    assert pinned(result) == DRIVING[seed]
