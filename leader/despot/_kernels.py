@@ -29,9 +29,10 @@ STATUS_WORK = 3  # the work budget ran out before an expansion: resume when the 
 
 
 @nb.njit(cache=True)
-def _rollout(row, depth, k, rand, prand, data, discount, rollout_depth):
+def _rollout(row, depth, k, rand, prand, data, discount, rollout_depth, counts):
     """Discounted return of the default policy from ``row`` at ``depth`` (row is
-    advanced in place), using scenario ``k``'s random numbers."""
+    advanced in place), using scenario ``k``'s random numbers; adds its steps
+    to ``counts[C_ROLLOUT_STEPS]``."""
     value = 0.0
     scale = 1.0
     for t in range(rollout_depth):
@@ -41,7 +42,9 @@ def _rollout(row, depth, k, rand, prand, data, discount, rollout_depth):
         value += scale * reward
         scale *= discount
         if terminal:
-            break
+            counts[T.C_ROLLOUT_STEPS] += t + 1
+            return value
+    counts[T.C_ROLLOUT_STEPS] += rollout_depth
     return value
 
 
@@ -50,10 +53,34 @@ def _rollout_values(states, depth, rand, prand, data, discount, rollout_depth):
     """Rollout value of every row of ``states`` (K, state_dim) as scenario k (tests)."""
     out = np.empty(states.shape[0])
     row = np.empty(states.shape[1])
+    counts = np.zeros(T.NUM_COUNTS, np.int64)
     for k in range(states.shape[0]):
         row[:] = states[k]
-        out[k] = _rollout(row, depth, k, rand, prand, data, discount, rollout_depth)
+        out[k] = _rollout(row, depth, k, rand, prand, data, discount, rollout_depth, counts)
     return out
+
+
+@nb.njit(cache=True)
+def _unit_work(states, depth, rand, prand, data, discount, rollout_depth, repeat, counts):
+    """The profile's yardstick: ``repeat`` rollouts and upper bounds from every
+    row of ``states``, counted into ``counts`` (its caller times the call)."""
+    row = np.empty(states.shape[1])
+    total = 0.0
+    for _ in range(repeat):
+        for k in range(states.shape[0]):
+            row[:] = states[k]
+            total += _rollout(row, depth, k, rand, prand, data, discount, rollout_depth, counts)
+    return total
+
+
+@nb.njit(cache=True)
+def _unit_bounds(states, depth, data, discount, repeat):
+    """``repeat`` upper bounds of every row of ``states`` (timed by the profile)."""
+    total = 0.0
+    for _ in range(repeat):
+        for k in range(states.shape[0]):
+            total += _model_upper_bound(states[k], depth, discount, data)
+    return total
 
 
 @nb.njit(cache=True)
@@ -75,7 +102,7 @@ def _init_root(b_int, b_float, scen, counts, root_states, weights, rand, prand, 
         weight += w
         utility += w * _model_upper_bound(root_states[k], 0, discount, data)
         row[:] = root_states[k]
-        default += w * _rollout(row, 0, k, rand, prand, data, discount, rollout_depth)
+        default += w * _rollout(row, 0, k, rand, prand, data, discount, rollout_depth, counts)
     b_int[0, T.B_PARENT] = -1
     b_int[0, T.B_DEPTH] = 0
     b_int[0, T.B_SCEN_START] = 0
@@ -86,6 +113,7 @@ def _init_root(b_int, b_float, scen, counts, root_states, weights, rand, prand, 
     T._init_leaf(b_float, 0, weight, default, utility, lam)
     counts[T.C_BELIEF] = 1
     counts[T.C_SCEN] = n
+    counts[T.C_BOUNDS] = n
 
 
 @nb.njit(cache=True)
@@ -125,6 +153,8 @@ def _expand(b_int, b_float, q_int, q_float, scen, counts, b, root_states, weight
         base[i] = root_states[k]
         for t in range(depth):
             _model_step(base[i], path[depth - 1 - t], rand[k, t], data)
+    counts[T.C_REPLAY_STEPS] += n * depth
+    counts[T.C_EXPAND_STEPS] += n * num_actions
 
     scale = discount**depth
     child_scale = scale * discount
@@ -188,7 +218,8 @@ def _expand(b_int, b_float, q_int, q_float, scen, counts, b, root_states, weight
                 bound += w * _model_upper_bound(work[i], depth + 1, discount, data)
                 row[:] = work[i]
                 default += w * _rollout(row, depth + 1, k, rand, prand, data, discount,
-                                        rollout_depth)
+                                        rollout_depth, counts)
+                counts[T.C_BOUNDS] += 1
                 j += 1
             b_int[c, T.B_PARENT] = q
             b_int[c, T.B_DEPTH] = depth + 1

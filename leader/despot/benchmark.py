@@ -17,6 +17,7 @@ from tqdm import tqdm
 from leader.despot.config import DESPOT_BENCHMARK, PlannerConfig
 from leader.despot.episode import Problem, episode_generators, run_episode
 from leader.despot.problems import rocksample, tag, tiger
+from leader.despot import tree as tree_mod
 from leader.despot.search import Planner
 
 PROBLEM_NAMES = ("tiger", "tag", "rocksample-N-K")
@@ -64,7 +65,10 @@ def run(
         problem, time_per_move, max_trials, episodes, reward (mean discounted
         return), reward_se, trials_per_s, nodes_per_s (node expansions per
         second of search), tree_nodes_per_s (belief nodes created per
-        second), steps (mean per episode), max_move_s (slowest search),
+        second), trials_per_cpu_s and nodes_per_cpu_s (the same per second
+        of the process's CPU time over the episodes, belief updates and
+        sampling included), trials, expansions, cpu_s, steps (mean per
+        episode), max_move_s (slowest search),
         compile_s, cpu_share (CPU time over wall time while the episodes ran:
         under 1 where other processes took the cores a time budget counts
         on), seed, and the published figure where there is one.
@@ -92,7 +96,8 @@ def run(
         search_time += result.search_time_s
         max_move = max(max_move, result.max_search_time_s)
         bar.set_postfix(reward=f"{np.mean(returns):.2f}")
-    cpu_share = (time.process_time() - cpu0) / (time.perf_counter() - wall0)
+    cpu_s = time.process_time() - cpu0
+    cpu_share = cpu_s / (time.perf_counter() - wall0)
     returns = np.array(returns)
     se = float(returns.std(ddof=1) / np.sqrt(len(returns))) if len(returns) > 1 else float("nan")
     out = {
@@ -104,11 +109,17 @@ def run(
         "reward_se": round(se, 3),
         "trials_per_s": round(trials / search_time, 1),
         "nodes_per_s": round(expansions / search_time, 1),
+        "trials_per_cpu_s": round(trials / cpu_s, 1),
+        "nodes_per_cpu_s": round(expansions / cpu_s, 1),
+        "trials": trials,
+        "expansions": expansions,
+        "cpu_s": round(cpu_s, 2),
         "tree_nodes_per_s": round(nodes / search_time, 1),
         "steps": round(steps / episodes, 2),
         "max_move_s": round(max_move, 4),
         "num_scenarios": config.num_scenarios,
         "depth": config.depth,
+        "discount": config.discount,
         "compile_s": round(compile_s, 2),
         "cpu_share": round(cpu_share, 2),
         "seed": seed,
@@ -116,3 +127,88 @@ def run(
     if problem_name in PUBLISHED:
         out["published_reward"], out["published_se"] = PUBLISHED[problem_name]
     return out
+
+
+def profile(problem_name: str, trials: int = 200, seed: int = 0,
+            config: PlannerConfig = DESPOT_BENCHMARK, repeat: int = 3) -> dict:
+    """Where a fixed-trial search's time goes, phase by phase.
+
+    numba kernels cannot be profiled from Python, so the search counts its
+    work by phase (model steps replaying a node's scenarios from the root,
+    the expansion's own steps, default-policy steps, upper-bound calls), and
+    the unit costs are timed apart on the same start states (rollout steps
+    and upper bounds from them, the model's step taken at a rollout step's
+    cost). Phase time = count x unit cost; ``tree_s`` is what the trial
+    kernel spent besides (descent, WEU, backups, grouping scenarios by
+    observation, copies, allocation), ``python_s`` the search's time outside
+    its kernels. The best of ``repeat`` searches (same inputs, same tree).
+
+    Returns:
+        problem, trials, the counts, the unit costs [s], and per phase its
+        seconds and share of the search's wall-clock time.
+    """
+    problem = make_problem(problem_name)
+    config = dataclasses.replace(config, time_per_move=None, max_trials=trials,
+                                 discount=problem.discount)
+    planner = Planner(problem.model, config)
+    rng = np.random.default_rng(seed)
+    _, belief = problem.initial(rng)
+    states, weights = belief.sample(config.num_scenarios, rng)
+    state = rng.bit_generator.state
+    best = None
+    for _ in range(repeat + 1):  # the first one warms the caches
+        rng.bit_generator.state = state
+        result = planner.search(states, weights, rng)
+        if best is None or result.time_s < best.time_s:
+            best = result
+    counts = planner.tree.counts.copy()
+    k = planner.kernels
+    data = problem.model.data
+    columns = config.depth + config.rollout_depth
+    rand, prand = rng.random((states.shape[0], columns)), rng.random((states.shape[0], columns))
+    root_counts = np.zeros_like(planner.tree.counts)
+    scratch = tree_mod.Tree(1 + states.shape[0], problem.model.num_actions, states.shape[0])
+    t0 = time.perf_counter()
+    k._init_root(scratch.b_int, scratch.b_float, scratch.scen, root_counts, states, weights,
+                 rand, prand, data, config.discount, config.regularization, config.rollout_depth)
+    init_s = time.perf_counter() - t0
+    unit = np.zeros_like(root_counts)
+    k._unit_work(states, 1, rand, prand, data, config.discount, config.rollout_depth, 1, unit)
+    unit[:] = 0
+    t0 = time.perf_counter()
+    k._unit_work(states, 1, rand, prand, data, config.discount, config.rollout_depth, 4, unit)
+    step_s = (time.perf_counter() - t0) / max(1, int(unit[tree_mod.C_ROLLOUT_STEPS]))
+    k._unit_bounds(states, 1, data, config.discount, 1)
+    reps = 40
+    t0 = time.perf_counter()
+    k._unit_bounds(states, 1, data, config.discount, reps)
+    bound_s = (time.perf_counter() - t0) / (reps * states.shape[0])
+
+    n = {name: int(counts[index]) for name, index in (
+        ("replay_steps", tree_mod.C_REPLAY_STEPS), ("expand_steps", tree_mod.C_EXPAND_STEPS),
+        ("rollout_steps", tree_mod.C_ROLLOUT_STEPS), ("bounds", tree_mod.C_BOUNDS))}
+    root_rollouts = int(root_counts[tree_mod.C_ROLLOUT_STEPS])
+    phases = {
+        "replay_s": n["replay_steps"] * step_s,
+        "expand_step_s": n["expand_steps"] * step_s,
+        "rollout_s": (n["rollout_steps"] - root_rollouts) * step_s,
+        "bound_s": (n["bounds"] - states.shape[0]) * bound_s,
+    }
+    phases["tree_s"] = max(0.0, best.kernel_s - sum(phases.values()))
+    phases["root_s"] = init_s
+    phases["python_s"] = max(0.0, best.time_s - best.kernel_s - init_s)
+    total = best.time_s
+    return {
+        "problem": problem_name,
+        "profile": "fixed trials",
+        "trials": best.trials,
+        "expansions": best.expansions,
+        "nodes": best.nodes,
+        "time_s": round(total, 4),
+        "trials_per_s": round(best.trials / total, 1),
+        **n,
+        "step_us": round(step_s * 1e6, 3),
+        "bound_us": round(bound_s * 1e6, 3),
+        **{name: round(value, 4) for name, value in phases.items()},
+        "share": {name[:-2]: round(value / total, 3) for name, value in phases.items()},
+    }

@@ -102,6 +102,9 @@ class SearchResult:
     """Wall-clock time of the search [s], random tables and root included."""
     stop: str
     """Why it stopped: "trials", "time", "gap" (root gap under target) or "full"."""
+    kernel_s: float = 0.0
+    """Wall-clock time inside the trial kernels [s]; the rest of ``time_s`` is
+    the root's set-up (its rollouts) and the per-move Python around them."""
 
 
 class Planner:
@@ -174,6 +177,7 @@ class Planner:
         unlimited = np.iinfo(np.int64).max
         max_work, hard_work = (unlimited, unlimited) if deadline is None else (1, unlimited)
         unit_cost = None  # seconds per scenario expanded
+        kernel_s = 0.0
         resume = -1
         stop = ""
         while not stop:
@@ -187,6 +191,7 @@ class Planner:
                 cfg.rollout_depth, discount, xi, lam, float(cfg.target_gap), trials_left,
                 max_work, hard_work, resume)
             now = time.perf_counter()
+            kernel_s += now - t_call
             if status == k.STATUS_ROOM:
                 if not tree.reserve(cfg.max_belief_nodes):
                     stop = "full"
@@ -208,9 +213,10 @@ class Planner:
         if resume >= 0:  # an interrupted trial: keep what it expanded
             tree_mod._backup(tree.b_int, tree.b_float, tree.q_int, tree.q_float, resume,
                              model.num_actions, lam)
-        return self._answer(states, weights, prand, data, time.perf_counter() - t_start, stop)
+        return self._answer(states, weights, prand, data, time.perf_counter() - t_start, stop,
+                            kernel_s)
 
-    def _answer(self, states, weights, prand, data, elapsed, stop) -> SearchResult:
+    def _answer(self, states, weights, prand, data, elapsed, stop, kernel_s) -> SearchResult:
         tree = self.tree
         num_actions = self.model.num_actions
         first = int(tree.b_int[0, tree_mod.B_FIRST_CHILD])
@@ -241,6 +247,7 @@ class Planner:
             max_depth=int(c[tree_mod.C_MAX_DEPTH]),
             time_s=elapsed,
             stop=stop,
+            kernel_s=kernel_s,
         )
 
     def _compile_signatures(self, data: tuple) -> None:

@@ -62,7 +62,12 @@ C_MAX_DEPTH = 5
 C_NEED_BELIEF = 6  # capacity a pending expansion needs, set when a kernel stops for room
 C_NEED_ACTION = 7
 C_NEED_SCEN = 8
-NUM_COUNTS = 9
+# Work by phase, for the profile (model calls; they change no decision).
+C_REPLAY_STEPS = 9  # model steps replaying a node's scenarios from the root before its expansion
+C_EXPAND_STEPS = 10  # model steps of the expansions themselves (one per scenario and action)
+C_ROLLOUT_STEPS = 11  # default-policy steps of the leaves' lower bounds
+C_BOUNDS = 12  # upper-bound calls
+NUM_COUNTS = 13
 
 
 class Tree:
