@@ -2,12 +2,15 @@
 
     python bench/drive.py                       # everything (about 15-25 minutes on 2 cores)
     python bench/drive.py --parts model,realtime
+    python bench/drive.py --parts profile
     python bench/drive.py --parts compare --episodes 30 --trials 50 --steps 120 --workers 2
 
 Prints JSON lines:
 
 - ``bench=model``: scenario-steps per second of the driving model with 20
   agents (one core, inside numba);
+- ``bench=profile`` (only when asked for): where a fixed-trial decision's
+  time goes, per phase of the search;
 - ``bench=realtime``: trials and belief nodes per decision, and decision
   latency mean / p99 at the reference 0.3 s budget, over one episode;
 - ``bench=compare``: per planner (DESPOT-Uniform, DESPOT-TTC, q = b), the
@@ -80,6 +83,34 @@ def bench_model(repeat: int) -> dict:
         run(states, data, 200_000)
         best = max(best, 200_000 / (time.perf_counter() - t0))
     return dict(bench="model", agents=int(z.exo_valid.sum()), scenario_steps_per_s=round(best))
+
+
+def bench_profile(trials: int) -> dict:
+    """Where a fixed-trial decision's time goes (:func:`leader.despot.benchmark.profile_search`)
+    on magic with 20 agents and TTC attention, 30 steps in."""
+    import dataclasses
+
+    from leader.attention import TTCAttention, UniformAttention
+    from leader.despot.benchmark import profile_search
+    from leader.driving.observe import observe
+    from leader.driving.planner import LEADER_PLANNER, DrivingPlanner
+    from sim2d import world as W
+    from sim2d.scene import project_scene
+
+    scene = project_scene("magic")
+    route = scene.route(0, "train")
+    sim = W.Simulator(scene.lane_graph(), W.SimConfig(), scene.crowd_for(route))
+    streams = W.make_streams(1)
+    state = sim.reset(scene.route_path(route), streams)
+    for _ in range(30):
+        sim.step_inplace(state, 0.0, streams)
+    z = observe(state, sim.config.ds)
+    planner = DrivingPlanner(sim, dataclasses.replace(LEADER_PLANNER, time_per_move=None, max_trials=trials))
+    b = UniformAttention()(None, z)
+    rng = np.random.default_rng(0)
+    states, weights = planner.start_states(z, b, TTCAttention()(b, z), rng)
+    out = profile_search(planner.planner, states, weights, rng, planner.model_data(z))
+    return dict(bench="profile", map="magic", planner="ttc", agents=int(z.exo_valid.sum()), **out)
 
 
 def bench_realtime(steps: int, budget: float) -> dict:
@@ -155,10 +186,13 @@ def main(argv=None) -> int:
     p.add_argument("--trials", type=int, default=50, help="trial budget per decision in the comparison")
     p.add_argument("--steps", type=int, default=120, help="decisions per episode in the comparison")
     p.add_argument("--workers", type=int, default=2)
+    p.add_argument("--profile-trials", type=int, default=300, help="trials of the profiled decision")
     a = p.parse_args(argv)
     parts = a.parts.split(",")
     if "model" in parts:
         print(json.dumps(bench_model(a.repeat)), flush=True)
+    if "profile" in parts:
+        print(json.dumps(bench_profile(a.profile_trials)), flush=True)
     if "realtime" in parts:
         print(json.dumps(bench_realtime(a.realtime_steps, a.budget)), flush=True)
     if "compare" in parts:

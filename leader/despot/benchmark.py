@@ -131,7 +131,20 @@ def run(
 
 def profile(problem_name: str, trials: int = 200, seed: int = 0,
             config: PlannerConfig = DESPOT_BENCHMARK, repeat: int = 3) -> dict:
-    """Where a fixed-trial search's time goes, phase by phase.
+    """:func:`profile_search` of a fixed-trial search from the problem's initial belief."""
+    problem = make_problem(problem_name)
+    config = dataclasses.replace(config, time_per_move=None, max_trials=trials,
+                                 discount=problem.discount)
+    planner = Planner(problem.model, config)
+    rng = np.random.default_rng(seed)
+    _, belief = problem.initial(rng)
+    states, weights = belief.sample(config.num_scenarios, rng)
+    return {"problem": problem_name, **profile_search(planner, states, weights, rng, repeat=repeat)}
+
+
+def profile_search(planner: Planner, states: np.ndarray, weights: np.ndarray,
+                   rng: np.random.Generator, data: tuple | None = None, repeat: int = 3) -> dict:
+    """Where a search's time goes, phase by phase (give the planner a trial budget).
 
     numba kernels cannot be profiled from Python, so the search counts its
     work by phase (model steps replaying a node's scenarios from the root,
@@ -140,66 +153,60 @@ def profile(problem_name: str, trials: int = 200, seed: int = 0,
     and upper bounds from them, the model's step taken at a rollout step's
     cost). Phase time = count x unit cost; ``tree_s`` is what the trial
     kernel spent besides (descent, WEU, backups, grouping scenarios by
-    observation, copies, allocation), ``python_s`` the search's time outside
-    its kernels. The best of ``repeat`` searches (same inputs, same tree).
+    observation, copies, allocation), ``root_s`` the root's set-up, timed
+    apart, and ``python_s`` the rest of the search's time. The fastest of
+    ``repeat`` searches from the same generator state (the same tree).
 
     Returns:
-        problem, trials, the counts, the unit costs [s], and per phase its
-        seconds and share of the search's wall-clock time.
+        trials, expansions, nodes, time_s, trials_per_s, the counts, the unit
+        costs [us], each phase's seconds and, under ``share``, its share of
+        the search's wall-clock time.
     """
-    problem = make_problem(problem_name)
-    config = dataclasses.replace(config, time_per_move=None, max_trials=trials,
-                                 discount=problem.discount)
-    planner = Planner(problem.model, config)
-    rng = np.random.default_rng(seed)
-    _, belief = problem.initial(rng)
-    states, weights = belief.sample(config.num_scenarios, rng)
+    config = planner.config
+    data = planner.model.data if data is None else data
     state = rng.bit_generator.state
     best = None
     for _ in range(repeat + 1):  # the first one warms the caches
         rng.bit_generator.state = state
-        result = planner.search(states, weights, rng)
+        result = planner.search(states, weights, rng, data)
         if best is None or result.time_s < best.time_s:
             best = result
     counts = planner.tree.counts.copy()
     k = planner.kernels
-    data = problem.model.data
     columns = config.depth + config.rollout_depth
     rand, prand = rng.random((states.shape[0], columns)), rng.random((states.shape[0], columns))
-    root_counts = np.zeros_like(planner.tree.counts)
-    scratch = tree_mod.Tree(1 + states.shape[0], problem.model.num_actions, states.shape[0])
+    root_counts = np.zeros_like(counts)
+    scratch = tree_mod.Tree(1 + states.shape[0], planner.model.num_actions, states.shape[0])
     t0 = time.perf_counter()
     k._init_root(scratch.b_int, scratch.b_float, scratch.scen, root_counts, states, weights,
                  rand, prand, data, config.discount, config.regularization, config.rollout_depth)
     init_s = time.perf_counter() - t0
-    unit = np.zeros_like(root_counts)
+    unit = np.zeros_like(counts)
+    reps = max(1, 20_000 // (states.shape[0] * max(1, config.rollout_depth)))
     k._unit_work(states, 1, rand, prand, data, config.discount, config.rollout_depth, 1, unit)
     unit[:] = 0
     t0 = time.perf_counter()
-    k._unit_work(states, 1, rand, prand, data, config.discount, config.rollout_depth, 4, unit)
+    k._unit_work(states, 1, rand, prand, data, config.discount, config.rollout_depth, reps, unit)
     step_s = (time.perf_counter() - t0) / max(1, int(unit[tree_mod.C_ROLLOUT_STEPS]))
     k._unit_bounds(states, 1, data, config.discount, 1)
-    reps = 40
     t0 = time.perf_counter()
-    k._unit_bounds(states, 1, data, config.discount, reps)
-    bound_s = (time.perf_counter() - t0) / (reps * states.shape[0])
+    k._unit_bounds(states, 1, data, config.discount, 20 * reps)
+    bound_s = (time.perf_counter() - t0) / (20 * reps * states.shape[0])
 
     n = {name: int(counts[index]) for name, index in (
         ("replay_steps", tree_mod.C_REPLAY_STEPS), ("expand_steps", tree_mod.C_EXPAND_STEPS),
         ("rollout_steps", tree_mod.C_ROLLOUT_STEPS), ("bounds", tree_mod.C_BOUNDS))}
-    root_rollouts = int(root_counts[tree_mod.C_ROLLOUT_STEPS])
     phases = {
         "replay_s": n["replay_steps"] * step_s,
         "expand_step_s": n["expand_steps"] * step_s,
-        "rollout_s": (n["rollout_steps"] - root_rollouts) * step_s,
-        "bound_s": (n["bounds"] - states.shape[0]) * bound_s,
+        "rollout_s": (n["rollout_steps"] - int(root_counts[tree_mod.C_ROLLOUT_STEPS])) * step_s,
+        "bound_s": (n["bounds"] - int(root_counts[tree_mod.C_BOUNDS])) * bound_s,
     }
     phases["tree_s"] = max(0.0, best.kernel_s - sum(phases.values()))
     phases["root_s"] = init_s
     phases["python_s"] = max(0.0, best.time_s - best.kernel_s - init_s)
     total = best.time_s
     return {
-        "problem": problem_name,
         "profile": "fixed trials",
         "trials": best.trials,
         "expansions": best.expansions,
