@@ -131,10 +131,57 @@ def _has_room(b_int, q_int, scen, counts, b, num_actions):
     return False
 
 
+_FEW_KEYS = 16  # up to this many distinct observations, group in passes instead of sorting
+
+
+@nb.njit(cache=True)
+def _group_by_key(live, m, obs, keys, grouped):
+    """Reorder ``live[:m]`` by ``obs[live[j]]``, ascending and stable (equal keys
+    keep their order), as a stable sort would; ``keys`` and ``grouped`` (at
+    least m long) are scratch. With few distinct keys (the usual case) it
+    makes one pass per key and allocates nothing."""
+    d = 0
+    for j in range(m):
+        key = obs[live[j]]
+        seen = False
+        for u in range(d):
+            if keys[u] == key:
+                seen = True
+                break
+        if not seen:
+            if d == _FEW_KEYS:
+                d = -1
+                break
+            keys[d] = key
+            d += 1
+    if d < 0:
+        for j in range(m):
+            keys[j] = obs[live[j]]
+        order = np.argsort(keys[:m], kind="mergesort")
+        for j in range(m):
+            grouped[j] = live[order[j]]
+    else:
+        for u in range(1, d):  # insertion sort of the few distinct keys
+            key = keys[u]
+            v = u - 1
+            while v >= 0 and keys[v] > key:
+                keys[v + 1] = keys[v]
+                v -= 1
+            keys[v + 1] = key
+        n = 0
+        for u in range(d):
+            key = keys[u]
+            for j in range(m):
+                if obs[live[j]] == key:
+                    grouped[n] = live[j]
+                    n += 1
+    live[:m] = grouped[:m]
+
+
 @nb.njit(cache=True)
 def _expand(b_int, b_float, q_int, q_float, scen, counts, b, root_states, weights, rand,
-            prand, data, num_actions, discount, lam, rollout_depth, base, work, row, obs, term,
-            live, path):
+            prand, data, num_actions, discount, lam, rollout_depth, base, work, obs, term,
+            live, path, keys, grouped):
     """Give leaf ``b`` one action node per action and, under each, one child per
     observation its scenarios produce; bound every child. Needs the room that
     :func:`_has_room` checks."""
@@ -182,14 +229,7 @@ def _expand(b_int, b_float, q_int, q_float, scen, counts, b, root_states, weight
                 same = False
                 break
         if not same:
-            keys = np.empty(m, np.int64)
-            for j in range(m):
-                keys[j] = obs[live[j]]
-            order = np.argsort(keys, kind="mergesort")
-            sorted_live = np.empty(m, np.int64)
-            for j in range(m):
-                sorted_live[j] = live[order[j]]
-            live[:m] = sorted_live
+            _group_by_key(live, m, obs, keys, grouped)
 
         step = scale * step_sum - lam
         q_int[q, T.Q_PARENT] = b
@@ -216,8 +256,8 @@ def _expand(b_int, b_float, q_int, q_float, scen, counts, b, root_states, weight
                 w = weights[k]
                 weight += w
                 bound += w * _model_upper_bound(work[i], depth + 1, discount, data)
-                row[:] = work[i]
-                default += w * _rollout(row, depth + 1, k, rand, prand, data, discount,
+                # work[i] is not read again before the next action refills it
+                default += w * _rollout(work[i], depth + 1, k, rand, prand, data, discount,
                                         rollout_depth, counts)
                 counts[T.C_BOUNDS] += 1
                 j += 1
@@ -268,10 +308,11 @@ def _run_trials(b_int, b_float, q_int, q_float, scen, counts, root_states, weigh
     dim = root_states.shape[1]
     base = np.empty((num_scen, dim))
     work = np.empty((num_scen, dim))
-    row = np.empty(dim)
     obs = np.empty(num_scen, np.int64)
     term = np.empty(num_scen, np.bool_)
     live = np.empty(num_scen, np.int64)
+    keys = np.empty(num_scen, np.int64)
+    grouped = np.empty(num_scen, np.int64)
     path = np.empty(depth_limit + 1, np.int64)
     done = 0
     spent = 0
@@ -305,7 +346,7 @@ def _run_trials(b_int, b_float, q_int, q_float, scen, counts, root_states, weigh
                 spent += n
                 _expand(b_int, b_float, q_int, q_float, scen, counts, cur, root_states, weights,
                         rand, prand, data, num_actions, discount, lam, rollout_depth, base, work,
-                        row, obs, term, live, path)
+                        obs, term, live, path, keys, grouped)
             q = T._best_upper_action(b_int, q_float, cur, num_actions)
             nxt = T._best_weu_child(q_int, b_float, q, xi)
             if nxt < 0:
