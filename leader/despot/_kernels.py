@@ -2,7 +2,8 @@
 
 This file is a template, never imported as itself. :mod:`leader.despot.search`
 copies it into a generated module, with the line marked ``# MODEL`` replaced by
-imports of one model's ``step``, ``default_action`` and ``upper_bound``, so that
+imports of one model's ``step``, ``default_action``, ``upper_bound`` and, where it
+has one, ``rollout``, so that
 the search calls them directly (no function pointers, no dispatch) and numba
 can cache the result on disk (its module docstring says why this way).
 
@@ -20,7 +21,7 @@ import numpy as np
 
 from leader.despot import tree as T
 
-_model_step = _model_default_action = _model_upper_bound = None  # MODEL
+_model_step = _model_default_action = _model_upper_bound = _model_rollout = None  # MODEL
 
 STATUS_BUDGET = 0  # ran the trials asked for
 STATUS_GAP = 1  # the root gap fell under the target
@@ -29,22 +30,34 @@ STATUS_WORK = 3  # the work budget ran out before an expansion: resume when the 
 
 
 @nb.njit(cache=True)
-def _rollout(row, depth, k, rand, prand, data, discount, rollout_depth, counts):
-    """Discounted return of the default policy from ``row`` at ``depth`` (row is
-    advanced in place), using scenario ``k``'s random numbers; adds its steps
-    to ``counts[C_ROLLOUT_STEPS]``."""
+def _policy_rollout(row, depth, rand, prand, data, discount, rollout_depth):
+    """(discounted return, steps) of the default policy from ``row`` at ``depth``
+    (row is advanced in place), with one scenario's rows ``rand`` and ``prand``
+    of the random tables: the rollout of every model without its own."""
     value = 0.0
     scale = 1.0
     for t in range(rollout_depth):
         col = depth + t
-        action = _model_default_action(row, col, prand[k, col], data)
-        reward, _, terminal = _model_step(row, action, rand[k, col], data)
+        action = _model_default_action(row, col, prand[col], data)
+        reward, _, terminal = _model_step(row, action, rand[col], data)
         value += scale * reward
         scale *= discount
         if terminal:
-            counts[T.C_ROLLOUT_STEPS] += t + 1
-            return value
-    counts[T.C_ROLLOUT_STEPS] += rollout_depth
+            return value, t + 1
+    return value, rollout_depth
+
+
+if _model_rollout is None:
+    _model_rollout = _policy_rollout
+
+
+@nb.njit(cache=True)
+def _rollout(row, depth, k, rand, prand, data, discount, rollout_depth, counts):
+    """The default policy's discounted return from ``row`` at ``depth`` as
+    scenario ``k`` (the model's own rollout where it has one); row may be
+    overwritten. Adds its steps to ``counts[C_ROLLOUT_STEPS]``."""
+    value, steps = _model_rollout(row, depth, rand[k], prand[k], data, discount, rollout_depth)
+    counts[T.C_ROLLOUT_STEPS] += steps
     return value
 
 

@@ -1,7 +1,7 @@
 """The model interface the search is compiled against.
 
-A model is a POMDP written as three numba functions over one state row (a
-1-D float64 array) and its *data*: a tuple (plain or a module-level
+A model is a POMDP written as three numba functions (and an optional fourth)
+over one state row (a 1-D float64 array) and its *data*: a tuple (plain or a module-level
 ``NamedTuple``, which numba reads by attribute) of arrays, scalars, or such
 tuples. The model reads its data and never writes it, except for buffers it
 keeps apart and names as scratch (the driving model's ``Data.scratch``),
@@ -27,7 +27,16 @@ whose contents mean nothing between calls:
     An upper bound (float64) on the discounted value from ``state`` onwards,
     not discounted to the root (the search does that).
 
-All three must be module-level ``@numba.njit(cache=True)`` functions: the
+``rollout(state, depth, rand, prand, data, discount, rollout_depth) -> (value, steps)``
+    Optional: the default policy's discounted return from ``state`` at
+    ``depth`` over at most ``rollout_depth`` steps, and the steps it took,
+    where ``rand`` and ``prand`` are the scenario's rows of the random tables
+    (column ``depth + t`` drives step t) and ``state`` may be overwritten. It
+    must return what the search's own loop would (``default_action``, then
+    ``step``, until terminal, summing discounted rewards in that order), only
+    faster: a closed form, or work shared between calls in scratch buffers.
+
+All of them must be module-level ``@numba.njit(cache=True)`` functions: the
 search is compiled once per model by generating a module that imports them by
 name (see :mod:`leader.despot.search`). ``data`` is passed to every call; a
 search may take other data (the next planning step's lanes, say:
@@ -73,13 +82,20 @@ class Model:
     """The discount the model's bounds were computed for, or None where they
     take it from the planner; a planner with another discount refuses the model."""
 
+    rollout: Any = None
+    """Optional numba dispatcher: ``rollout(state, depth, rand, prand, data,
+    discount, rollout_depth) -> (value, steps)``, the default policy's return
+    computed faster than step by step; None: the search steps the policy."""
+
     def __post_init__(self) -> None:
         if self.num_actions < 1:
             raise ValueError(f"model {self.name!r}: num_actions must be at least 1")
         if self.state_dim < 1:
             raise ValueError(f"model {self.name!r}: state_dim must be at least 1")
-        for field in ("step", "default_action", "upper_bound"):
+        for field in ("step", "default_action", "upper_bound", "rollout"):
             fn = getattr(self, field)
+            if fn is None and field == "rollout":
+                continue
             if not hasattr(fn, "py_func"):
                 raise TypeError(f"model {self.name!r}: {field} must be a numba @njit function")
             if "<locals>" in fn.py_func.__qualname__:

@@ -59,11 +59,12 @@ from leader.despot.model import Model
 from sim2d import kernel_cache
 
 _TEMPLATE = Path(__file__).with_name("_kernels.py")
-_MARK = "_model_step = _model_default_action = _model_upper_bound = None  # MODEL"
+_MARK = "_model_step = _model_default_action = _model_upper_bound = _model_rollout = None  # MODEL"
 _MODEL_FUNCTIONS = (
     ("_model_step", "step"),
     ("_model_default_action", "default_action"),
     ("_model_upper_bound", "upper_bound"),
+    ("_model_rollout", "rollout"),  # optional: without it the template's own loop
 )
 _compiled: dict[tuple, types.ModuleType] = {}
 
@@ -320,6 +321,9 @@ def _generated_source(model: Model, root: Path | None = None) -> tuple[str, str]
     files = [_TEMPLATE]
     for alias, field in _MODEL_FUNCTIONS:
         fn = getattr(model, field)
+        if fn is None:
+            imports.append(f"{alias} = None")
+            continue
         module_name = fn.py_func.__module__
         fn_name = fn.py_func.__name__
         module = importlib.import_module(module_name)

@@ -13,7 +13,8 @@ State row: ``[x, y, rock_0 .. rock_{k-1}]`` with 1.0 for good, 0.0 for bad.
 Observations: 0 none, 1 good, 2 bad. Actions: 0 N, 1 E, 2 S, 3 W, 4 sample,
 5 + i check rock i.
 
-Default policy: move east (the DESPOT code's default lower bound). Upper
+Default policy: move east (the DESPOT code's default lower bound; its
+return in closed form, :func:`rollout`). Upper
 bound: the value with every rock's quality known (the DESPOT code's MDP
 bound), computed exactly over subsets of good rocks: from a rock just
 sampled, go to the next good rock or leave, whichever is worth more.
@@ -148,6 +149,20 @@ def default_action(state, depth, rand, data):
 
 
 @nb.njit(cache=True)
+def rollout(state, depth, rand, prand, data, discount, rollout_depth):
+    """The east-moving default policy's return in closed form (as the DESPOT
+    code's east lower bound): nothing until the rover leaves, then +10, the
+    discount taken by the same repeated products as the search's own loop."""
+    steps = data[D_GRID].shape[0] - int(state[0])  # the last one leaves the grid
+    if steps > rollout_depth:
+        return 0.0, rollout_depth
+    scale = 1.0
+    for _ in range(steps - 1):
+        scale *= discount
+    return 0.0 + scale * REWARD_EXIT, steps
+
+
+@nb.njit(cache=True)
 def upper_bound(state, depth, discount, data):
     rock_xy = data[D_ROCKS]
     known = data[D_KNOWN]
@@ -181,6 +196,7 @@ def make_model(size: int = 7, num_rocks: int = 8) -> Model:
         step=step,
         default_action=default_action,
         upper_bound=upper_bound,
+        rollout=rollout,
         data=_tables(size, layout(size, num_rocks), DISCOUNT),
         discount=DISCOUNT,
     )
