@@ -74,15 +74,24 @@ def _rollout_values(states, depth, rand, prand, data, discount, rollout_depth):
 
 
 @nb.njit(cache=True)
-def _unit_work(states, depth, rand, prand, data, discount, rollout_depth, repeat, counts):
-    """The profile's yardstick: ``repeat`` rollouts and upper bounds from every
-    row of ``states``, counted into ``counts`` (its caller times the call)."""
+def _unit_work(states, depth, rand, prand, data, discount, rollout_depth, repeat, stepped, counts):
+    """The profile's yardstick: ``repeat`` rollouts from every row of
+    ``states``, by the policy stepped through the model (``stepped``) or by
+    the model's own rollout, their steps counted into ``counts`` (its caller
+    times the call)."""
     row = np.empty(states.shape[1])
     total = 0.0
     for _ in range(repeat):
         for k in range(states.shape[0]):
             row[:] = states[k]
-            total += _rollout(row, depth, k, rand, prand, data, discount, rollout_depth, counts)
+            if stepped:
+                value, steps = _policy_rollout(row, depth, rand[k], prand[k], data, discount,
+                                               rollout_depth)
+                counts[T.C_ROLLOUT_STEPS] += steps
+                total += value
+            else:
+                total += _rollout(row, depth, k, rand, prand, data, discount, rollout_depth,
+                                  counts)
     return total
 
 

@@ -149,9 +149,9 @@ def profile_search(planner: Planner, states: np.ndarray, weights: np.ndarray,
     numba kernels cannot be profiled from Python, so the search counts its
     work by phase (model steps replaying a node's scenarios from the root,
     the expansion's own steps, default-policy steps, upper-bound calls), and
-    the unit costs are timed apart on the same start states (rollout steps
-    and upper bounds from them, the model's step taken at a rollout step's
-    cost). Phase time = count x unit cost; ``tree_s`` is what the trial
+    the unit costs are timed apart on the same start states (the model's
+    step and default action, the model's own rollout where it has one, per
+    step, and upper bounds). Phase time = count x unit cost; ``tree_s`` is what the trial
     kernel spent besides (descent, WEU, backups, grouping scenarios by
     observation, copies, allocation), ``root_s`` the root's set-up, timed
     apart, and ``python_s`` the rest of the search's time. The fastest of
@@ -181,13 +181,19 @@ def profile_search(planner: Planner, states: np.ndarray, weights: np.ndarray,
     k._init_root(scratch.b_int, scratch.b_float, scratch.scen, root_counts, states, weights,
                  rand, prand, data, config.discount, config.regularization, config.rollout_depth)
     init_s = time.perf_counter() - t0
-    unit = np.zeros_like(counts)
     reps = max(1, 20_000 // (states.shape[0] * max(1, config.rollout_depth)))
-    k._unit_work(states, 1, rand, prand, data, config.discount, config.rollout_depth, 1, unit)
-    unit[:] = 0
-    t0 = time.perf_counter()
-    k._unit_work(states, 1, rand, prand, data, config.discount, config.rollout_depth, reps, unit)
-    step_s = (time.perf_counter() - t0) / max(1, int(unit[tree_mod.C_ROLLOUT_STEPS]))
+
+    def per_step(stepped: bool) -> float:
+        unit = np.zeros_like(counts)
+        args = (states, 1, rand, prand, data, config.discount, config.rollout_depth)
+        k._unit_work(*args, 1, stepped, unit)
+        unit[:] = 0
+        t0 = time.perf_counter()
+        k._unit_work(*args, reps, stepped, unit)
+        return (time.perf_counter() - t0) / max(1, int(unit[tree_mod.C_ROLLOUT_STEPS]))
+
+    step_s = per_step(True)
+    rollout_step_s = step_s if planner.model.rollout is None else per_step(False)
     k._unit_bounds(states, 1, data, config.discount, 1)
     t0 = time.perf_counter()
     k._unit_bounds(states, 1, data, config.discount, 20 * reps)
@@ -199,7 +205,8 @@ def profile_search(planner: Planner, states: np.ndarray, weights: np.ndarray,
     phases = {
         "replay_s": n["replay_steps"] * step_s,
         "expand_step_s": n["expand_steps"] * step_s,
-        "rollout_s": (n["rollout_steps"] - int(root_counts[tree_mod.C_ROLLOUT_STEPS])) * step_s,
+        "rollout_s": ((n["rollout_steps"] - int(root_counts[tree_mod.C_ROLLOUT_STEPS]))
+                      * rollout_step_s),
         "bound_s": (n["bounds"] - int(root_counts[tree_mod.C_BOUNDS])) * bound_s,
     }
     phases["tree_s"] = max(0.0, best.kernel_s - sum(phases.values()))
@@ -215,6 +222,7 @@ def profile_search(planner: Planner, states: np.ndarray, weights: np.ndarray,
         "trials_per_s": round(best.trials / total, 1),
         **n,
         "step_us": round(step_s * 1e6, 3),
+        "rollout_step_us": round(rollout_step_s * 1e6, 3),
         "bound_us": round(bound_s * 1e6, 3),
         **{name: round(value, 4) for name, value in phases.items()},
         "share": {name[:-2]: round(value / total, 3) for name, value in phases.items()},

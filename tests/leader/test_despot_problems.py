@@ -229,3 +229,57 @@ def test_bench_command_prints_one_json_line(capsys):
     assert line["problem"] == "tag" and line["episodes"] == 2 and line["max_trials"] == 3
     with pytest.raises(SystemExit):
         cli.main(["bench", "despot", "--problem", "nowhere", "--episodes", "1"])
+
+
+def stepped_rollout(model, row, depth, rand, prand, rollout_depth):
+    """The search's own rollout loop in Python: the twin of a model's ``rollout``."""
+    value, scale = 0.0, 1.0
+    for t in range(rollout_depth):
+        col = depth + t
+        action = model.default_action(row, col, prand[col], model.data)
+        reward, _, terminal = model.step(row, action, rand[col], model.data)
+        value += scale * reward
+        scale *= GAMMA
+        if terminal:
+            return value, t + 1
+    return value, rollout_depth
+
+
+def tag_rows(model, rng, num):
+    """Rows of Tag beliefs met along a few random histories, with opponents from them."""
+    rows = []
+    belief = tag.TagBelief(int(rng.integers(tag.NUM_CELLS)), np.full(tag.NUM_CELLS, 1 / 29), model.data)
+    for _ in range(num):
+        rows.append(belief.row(int(rng.choice(tag.NUM_CELLS, p=belief.opponent))))
+        action = int(rng.integers(tag.NUM_ACTIONS))
+        truth = rows[-1].copy()
+        _, obs, terminal = model.step(truth, action, rng.random(), model.data)
+        if not terminal:
+            belief = belief.update(action, int(obs))
+    return rows
+
+
+@pytest.mark.parametrize("memo_full", [False, True])
+def test_tags_own_rollout_equals_the_stepped_policy_bit_for_bit(tag_model, memo_full):
+    rng = np.random.default_rng(4)
+    depth, rollout_depth = 3, 40
+    for row in tag_rows(tag_model, rng, 12):
+        for _ in range(6):  # several scenarios from one belief share the memo
+            rand, prand = rng.random(depth + rollout_depth), rng.random(depth + rollout_depth)
+            if memo_full:  # no room for new beliefs: the rest of the rollout steps the row
+                tag.rollout(row.copy(), depth, rand, prand, tag_model.data, GAMMA, 2)
+                tag_model.data[tag.D_MEMO_USED][0] = tag.MEMO_NODES
+            got = tag.rollout(row.copy(), depth, rand, prand, tag_model.data, GAMMA, rollout_depth)
+            want = stepped_rollout(tag_model, row.copy(), depth, rand, prand, rollout_depth)
+            assert got == want
+
+
+def test_rocksamples_own_rollout_equals_the_stepped_policy_bit_for_bit():
+    model = rocksample.make_model(7, 8)
+    rng = np.random.default_rng(5)
+    for _ in range(40):
+        row = np.concatenate([rng.integers(0, 7, 2), rng.integers(0, 2, 8)]).astype(np.float64)
+        rand, prand = rng.random(30), rng.random(30)
+        for rollout_depth in (0, 3, 20):
+            got = rocksample.rollout(row.copy(), 2, rand, prand, model.data, GAMMA, rollout_depth)
+            assert got == stepped_rollout(model, row.copy(), 2, rand, prand, rollout_depth)

@@ -63,6 +63,15 @@ D_OPP_CDF = 3  # (robot, opponent, j) cumulative probabilities of its outcomes
 D_DIST = 4  # (cells, cells) shortest-path distances
 D_MDP_ACTION = 5  # (robot, opponent) the fully observable game's best action
 D_OPP_CELLS = 6  # (robot, opponent, j) the outcomes' cells
+# Scratch of :func:`rollout` (contents mean nothing between calls): the beliefs
+# the default policy meets from one start belief, as a tree over what the
+# robot saw.
+D_MEMO_BELIEF = 7  # (MEMO_NODES, NUM_CELLS) a node's belief (unnormalised)
+D_MEMO_INT = 8  # (MEMO_NODES, 4) robot, action (-1 until chosen), child unseen, child seen (-1: none)
+D_MEMO_ROW = 9  # (STATE_DIM,) where a child's belief is worked out
+D_MEMO_USED = 10  # (1,) nodes in use
+MEMO_NODES = 1 << 12
+M_ROBOT, M_ACTION, M_UNSEEN, M_SEEN = range(4)
 
 
 def _tables(discount: float) -> tuple[np.ndarray, ...]:
@@ -141,8 +150,10 @@ def _tables(discount: float) -> tuple[np.ndarray, ...]:
         if done:
             break
     mdp_action = np.argmax(q, axis=0).astype(np.int64)
+    memo = (np.zeros((MEMO_NODES, n)), np.full((MEMO_NODES, 4), -1, np.int64), np.zeros(STATE_DIM),
+            np.zeros(1, np.int64))
     # In the order of the D_* indices.
-    return move, in_cells, in_prob, opp_cdf, dist, mdp_action, opp_cells
+    return (move, in_cells, in_prob, opp_cdf, dist, mdp_action, opp_cells, *memo)
 
 
 @nb.njit(cache=True)
@@ -223,6 +234,118 @@ def default_action(state, depth, rand, data):
 
 
 @nb.njit(cache=True)
+def _memo_child(beliefs, ints, used, row, move, in_cells, in_prob, node, seen):
+    """The memo node after ``node``'s action with the opponent seen or not
+    (made on first use), or -1 where the memo is full."""
+    if used[0] == MEMO_NODES:
+        return -1
+    child = used[0]
+    used[0] = child + 1
+    slot = M_SEEN if seen else M_UNSEEN
+    robot, action = ints[node, M_ROBOT], ints[node, M_ACTION]
+    new_robot = move[robot, action]
+    # The step's own update, on a scratch row holding the node's belief.
+    row[BELIEF_FLAG] = 0.0
+    row[B0:B0 + NUM_CELLS] = beliefs[node]
+    _advance_belief(row, robot, action, new_robot, seen, in_cells, in_prob)
+    beliefs[child] = _belief_view(row)
+    ints[child, M_ROBOT] = new_robot
+    ints[child, M_ACTION] = -1
+    ints[child, M_UNSEEN] = -1
+    ints[child, M_SEEN] = -1
+    ints[node, slot] = child
+    return child
+
+
+@nb.njit(cache=True)
+def _memo_root(state, beliefs, ints, used):
+    """The memo's root for ``state``'s robot and belief; the memo starts afresh
+    unless its root holds exactly those already."""
+    belief = _belief_view(state)
+    robot = int(state[0])
+    same = used[0] > 0 and ints[0, M_ROBOT] == robot
+    if same:
+        for c in range(NUM_CELLS):
+            if beliefs[0, c] != belief[c]:
+                same = False
+                break
+    if not same:
+        used[0] = 1
+        beliefs[0] = belief
+        ints[0, M_ROBOT] = robot
+        ints[0, M_ACTION] = -1
+        ints[0, M_UNSEEN] = -1
+        ints[0, M_SEEN] = -1
+    return 0
+
+
+@nb.njit(cache=True)
+def rollout(state, depth, rand, prand, data, discount, rollout_depth):
+    """The default policy's return, as ``default_action`` then ``step`` would
+    give it, with the belief updates shared between calls.
+
+    The policy's actions and the robot's cells depend only on the start belief
+    and on when the robot saw the opponent, so every scenario rolled out from
+    the same belief walks the same tree of beliefs; it is kept in the data's
+    memo buffers, and only the opponent is stepped per scenario. Where the memo
+    is full the rest of the rollout steps the state row itself."""
+    opp_cdf = data[D_OPP_CDF]
+    opp_cells = data[D_OPP_CELLS]
+    move = data[D_MOVE]
+    mdp_action = data[D_MDP_ACTION]
+    beliefs = data[D_MEMO_BELIEF]
+    ints = data[D_MEMO_INT]
+    node = _memo_root(state, beliefs, ints, data[D_MEMO_USED])
+    opponent = int(state[1])
+    value = 0.0
+    scale = 1.0
+    for t in range(rollout_depth):
+        col = depth + t
+        robot = ints[node, M_ROBOT]
+        action = ints[node, M_ACTION]
+        if action < 0:
+            mode = 0
+            for c in range(1, NUM_CELLS):
+                if beliefs[node, c] > beliefs[node, mode]:
+                    mode = c
+            action = mdp_action[robot, mode]
+            ints[node, M_ACTION] = action
+        if action == TAG and robot == opponent:
+            return value + scale * REWARD_TAG, t + 1
+        reward = REWARD_MISS if action == TAG else REWARD_MOVE
+        j = 0
+        while rand[col] >= opp_cdf[robot, opponent, j]:
+            j += 1
+        opponent = opp_cells[robot, opponent, j]
+        seen = move[robot, action] == opponent
+        child = ints[node, M_SEEN if seen else M_UNSEEN]
+        if child < 0:
+            child = _memo_child(beliefs, ints, data[D_MEMO_USED], data[D_MEMO_ROW], move,
+                                data[D_IN_CELLS], data[D_IN_PROB], node, seen)
+        value += scale * reward
+        scale *= discount
+        if child < 0:  # memo full: go on with the row itself
+            state[0] = robot
+            state[1] = opponent
+            state[BELIEF_FLAG] = 0.0
+            state[B0:B0 + NUM_CELLS] = beliefs[node]
+            _advance_belief(state, robot, action, move[robot, action], seen, data[D_IN_CELLS],
+                            data[D_IN_PROB])
+            state[0] = move[robot, action]
+            for u in range(t + 1, rollout_depth):
+                c2 = depth + u
+                a2 = default_action(state, c2, prand[c2], data)
+                r2, _, terminal = step(state, a2, rand[c2], data)
+                value += scale * r2
+                scale *= discount
+                if terminal:
+                    return value, u + 1
+            return value, rollout_depth
+        node = child
+    return value, rollout_depth
+
+
+@nb.njit(cache=True)
 def upper_bound(state, depth, discount, data):
     d = data[D_DIST][int(state[0]), int(state[1])]
     moves = float(d) if discount == 1.0 else (1.0 - discount**d) / (1.0 - discount)
@@ -238,6 +361,7 @@ def make_model(discount: float = DISCOUNT) -> Model:
         step=step,
         default_action=default_action,
         upper_bound=upper_bound,
+        rollout=rollout,
         data=_tables(discount),
     )
 
