@@ -10,10 +10,10 @@ can cache the result on disk (its module docstring says why this way).
 Scenarios: row ``k`` of ``root_states`` (K, state_dim) with ``weights[k]``, and
 rows ``k`` of the random tables ``rand`` and ``prand`` (K, depth + rollout_depth):
 ``rand[k, t]`` drives the step at depth t, ``prand[k, t]`` the default policy's
-choice there. A node's states are not stored: expanding a node replays its
-scenarios from the root along the node's action path, which costs depth steps
-per scenario against the rollouts' num_actions * rollout_depth, and keeps the
-tree's memory at one int32 per scenario per node.
+choice there. A node's states are kept beside its scenario-pool entries
+(``states``, as far as the planner's ``state_memory_mb`` allows); a node past
+that replays its scenarios from the root along its action path, which costs
+depth steps per scenario and gives the same states.
 """
 
 import numba as nb
@@ -106,7 +106,15 @@ def _unit_bounds(states, depth, data, discount, repeat):
 
 
 @nb.njit(cache=True)
-def _init_root(b_int, b_float, scen, counts, root_states, weights, rand, prand, data,
+def _store(states, counts, entry, row):
+    """Keep ``row`` as the state of scenario-pool ``entry``, the next one, where it fits."""
+    if entry == counts[T.C_STORED] and entry < states.shape[0]:
+        states[entry] = row
+        counts[T.C_STORED] = entry + 1
+
+
+@nb.njit(cache=True)
+def _init_root(b_int, b_float, scen, states, counts, root_states, weights, rand, prand, data,
                discount, lam, rollout_depth):
     """Reset the tree to one root holding every scenario of positive weight."""
     counts[:] = 0
@@ -120,6 +128,7 @@ def _init_root(b_int, b_float, scen, counts, root_states, weights, rand, prand, 
         if w <= 0.0:
             continue
         scen[n] = k
+        _store(states, counts, n, root_states[k])
         n += 1
         weight += w
         utility += w * _model_upper_bound(root_states[k], 0, discount, data)
@@ -201,8 +210,8 @@ def _group_by_key(live, m, obs, keys, grouped):
 
 
 @nb.njit(cache=True)
-def _expand(b_int, b_float, q_int, q_float, scen, counts, b, root_states, weights, rand,
-            prand, data, num_actions, discount, lam, rollout_depth, base, work, obs, term,
+def _expand(b_int, b_float, q_int, q_float, scen, states, counts, b, root_states, weights,
+            rand, prand, data, num_actions, discount, lam, rollout_depth, base, work, obs, term,
             live, path, keys, grouped):
     """Give leaf ``b`` one action node per action and, under each, one child per
     observation its scenarios produce; bound every child. Needs the room that
@@ -211,18 +220,22 @@ def _expand(b_int, b_float, q_int, q_float, scen, counts, b, root_states, weight
     start = b_int[b, T.B_SCEN_START]
     depth = b_int[b, T.B_DEPTH]
 
-    # The node's action path, deepest first.
-    x = b
-    for i in range(depth):
-        q = b_int[x, T.B_PARENT]
-        path[i] = q_int[q, T.Q_ACTION]
-        x = q_int[q, T.Q_PARENT]
-    for i in range(n):
-        k = scen[start + i]
-        base[i] = root_states[k]
-        for t in range(depth):
-            _model_step(base[i], path[depth - 1 - t], rand[k, t], data)
-    counts[T.C_REPLAY_STEPS] += n * depth
+    stored = start + n <= counts[T.C_STORED]
+    if stored:  # its states are kept: start from them
+        for i in range(n):
+            base[i] = states[start + i]
+    else:  # replay its scenarios from the root along its action path (deepest first)
+        x = b
+        for i in range(depth):
+            q = b_int[x, T.B_PARENT]
+            path[i] = q_int[q, T.Q_ACTION]
+            x = q_int[q, T.Q_PARENT]
+        for i in range(n):
+            k = scen[start + i]
+            base[i] = root_states[k]
+            for t in range(depth):
+                _model_step(base[i], path[depth - 1 - t], rand[k, t], data)
+        counts[T.C_REPLAY_STEPS] += n * depth
     counts[T.C_EXPAND_STEPS] += n * num_actions
 
     scale = discount**depth
@@ -274,6 +287,7 @@ def _expand(b_int, b_float, q_int, q_float, scen, counts, b, root_states, weight
                 i = live[j]
                 k = scen[start + i]
                 scen[counts[T.C_SCEN]] = k
+                _store(states, counts, counts[T.C_SCEN], work[i])
                 counts[T.C_SCEN] += 1
                 w = weights[k]
                 weight += w
@@ -304,8 +318,8 @@ def _expand(b_int, b_float, q_int, q_float, scen, counts, b, root_states, weight
 
 
 @nb.njit(cache=True)
-def _run_trials(b_int, b_float, q_int, q_float, scen, counts, root_states, weights, rand,
-                prand, data, num_actions, depth_limit, rollout_depth, discount, xi, lam,
+def _run_trials(b_int, b_float, q_int, q_float, scen, states, counts, root_states, weights,
+                rand, prand, data, num_actions, depth_limit, rollout_depth, discount, xi, lam,
                 target_gap, max_trials, max_work, hard_work, resume):
     """Run up to ``max_trials`` trials (Ye et al. 2017, Explore and Backup).
 
@@ -366,9 +380,9 @@ def _run_trials(b_int, b_float, q_int, q_float, scen, counts, root_states, weigh
                 if not _has_room(b_int, q_int, scen, counts, cur, num_actions):
                     return STATUS_ROOM, done, cur, spent
                 spent += n
-                _expand(b_int, b_float, q_int, q_float, scen, counts, cur, root_states, weights,
-                        rand, prand, data, num_actions, discount, lam, rollout_depth, base, work,
-                        obs, term, live, path, keys, grouped)
+                _expand(b_int, b_float, q_int, q_float, scen, states, counts, cur, root_states,
+                        weights, rand, prand, data, num_actions, discount, lam, rollout_depth,
+                        base, work, obs, term, live, path, keys, grouped)
             q = T._best_upper_action(b_int, q_float, cur, num_actions)
             nxt = T._best_weu_child(q_int, b_float, q, xi)
             if nxt < 0:

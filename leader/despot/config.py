@@ -51,6 +51,11 @@ class PlannerConfig:
     max_belief_nodes: int = 1 << 21
     """Hard cap on belief nodes; at the cap the search stops and answers."""
 
+    state_memory_mb: float = 256.0
+    """Memory for the states of the tree's scenarios [MiB]: nodes whose states
+    fit start their expansion from them, the others replay their scenarios
+    from the root (the same states, slower). 0 replays every node."""
+
     def __post_init__(self) -> None:
         checks = (
             (self.num_scenarios >= 1, "num_scenarios must be at least 1"),
@@ -71,6 +76,8 @@ class PlannerConfig:
             (self.max_trials is None or self.max_trials >= 1, "max_trials must be at least 1"),
             (self.target_gap >= 0.0, "target_gap must be non-negative"),
             (self.belief_capacity >= 1, "belief_capacity must be at least 1"),
+            (math.isfinite(self.state_memory_mb) and self.state_memory_mb >= 0.0,
+             "state_memory_mb must be finite and non-negative"),
             (
                 self.max_belief_nodes >= self.belief_capacity,
                 "max_belief_nodes must be at least belief_capacity",

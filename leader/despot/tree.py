@@ -67,13 +67,22 @@ C_REPLAY_STEPS = 9  # model steps replaying a node's scenarios from the root bef
 C_EXPAND_STEPS = 10  # model steps of the expansions themselves (one per scenario and action)
 C_ROLLOUT_STEPS = 11  # default-policy steps of the leaves' lower bounds
 C_BOUNDS = 12  # upper-bound calls
-NUM_COUNTS = 13
+C_STORED = 13  # scenario-pool entries (a prefix) whose states ``Tree.states`` holds
+NUM_COUNTS = 14
 
 
 class Tree:
-    """Preallocated node tables; :meth:`reserve` grows them by doubling."""
+    """Preallocated node tables; :meth:`reserve` grows them by doubling.
 
-    def __init__(self, belief_capacity: int, num_actions: int, num_scenarios: int) -> None:
+    ``states`` (rows, state_dim) holds, for the first ``rows`` entries of the
+    scenario pool, the state of that scenario at that entry's node, so that
+    expanding a node starts from its states instead of replaying its
+    scenarios from the root; it grows with the pool up to ``max_state_rows``,
+    and nodes past it are replayed (the same states either way).
+    """
+
+    def __init__(self, belief_capacity: int, num_actions: int, num_scenarios: int,
+                 state_dim: int = 1, max_state_rows: int = 0) -> None:
         self.b_int = np.full((belief_capacity, NUM_B_INT), -1, np.int64)
         self.b_float = np.zeros((belief_capacity, NUM_B_FLOAT), np.float64)
         action_capacity = max(belief_capacity, num_actions)
@@ -81,6 +90,8 @@ class Tree:
         self.q_float = np.zeros((action_capacity, NUM_Q_FLOAT), np.float64)
         self.scen = np.full(max(belief_capacity, num_scenarios), -1, np.int32)
         self.counts = np.zeros(NUM_COUNTS, np.int64)
+        self.max_state_rows = max_state_rows
+        self.states = np.empty((min(self.scen.shape[0], max_state_rows), state_dim))
 
     @property
     def num_belief(self) -> int:
@@ -98,6 +109,7 @@ class Tree:
         """Make the scenario pool hold at least a root of ``num_scenarios``."""
         if self.scen.shape[0] < num_scenarios:
             self.scen = _grown(self.scen, num_scenarios, -1)
+            self._grow_states()
 
     def reserve(self, max_belief: int) -> bool:
         """Grow every table short of what ``counts`` says is needed.
@@ -114,7 +126,16 @@ class Tree:
         self.q_int = _grown(self.q_int, need_q, -1)
         self.q_float = _grown(self.q_float, need_q, 0.0)
         self.scen = _grown(self.scen, int(self.counts[C_NEED_SCEN]), -1)
+        self._grow_states()
         return True
+
+    def _grow_states(self) -> None:
+        rows = min(self.scen.shape[0], self.max_state_rows)
+        if rows > self.states.shape[0]:
+            used = min(int(self.counts[C_SCEN]), self.states.shape[0])
+            grown = np.empty((rows, self.states.shape[1]))
+            grown[:used] = self.states[:used]
+            self.states = grown
 
     def snapshot(self) -> dict[str, np.ndarray]:
         """Copies of the used part of every table (for comparing trees)."""
