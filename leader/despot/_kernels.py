@@ -106,10 +106,17 @@ def _unit_bounds(states, depth, data, discount, repeat):
 
 
 @nb.njit(cache=True)
-def _store(states, counts, entry, row):
-    """Keep ``row`` as the state of scenario-pool ``entry``, the next one, where it fits."""
+def _copy_row(dst, i, src, j):
+    """dst[i] = src[j], element by element (cheaper than a slice in the inner loops)."""
+    for c in range(dst.shape[1]):
+        dst[i, c] = src[j, c]
+
+
+@nb.njit(cache=True)
+def _store(states, counts, entry, src, j):
+    """Keep ``src[j]`` as the state of scenario-pool ``entry``, the next one, where it fits."""
     if entry == counts[T.C_STORED] and entry < states.shape[0]:
-        states[entry] = row
+        _copy_row(states, entry, src, j)
         counts[T.C_STORED] = entry + 1
 
 
@@ -128,7 +135,7 @@ def _init_root(b_int, b_float, scen, states, counts, root_states, weights, rand,
         if w <= 0.0:
             continue
         scen[n] = k
-        _store(states, counts, n, root_states[k])
+        _store(states, counts, n, root_states, k)
         n += 1
         weight += w
         utility += w * _model_upper_bound(root_states[k], 0, discount, data)
@@ -223,7 +230,7 @@ def _expand(b_int, b_float, q_int, q_float, scen, states, counts, b, root_states
     stored = start + n <= counts[T.C_STORED]
     if stored:  # its states are kept: start from them
         for i in range(n):
-            base[i] = states[start + i]
+            _copy_row(base, i, states, start + i)
     else:  # replay its scenarios from the root along its action path (deepest first)
         x = b
         for i in range(depth):
@@ -232,7 +239,7 @@ def _expand(b_int, b_float, q_int, q_float, scen, states, counts, b, root_states
             x = q_int[q, T.Q_PARENT]
         for i in range(n):
             k = scen[start + i]
-            base[i] = root_states[k]
+            _copy_row(base, i, root_states, k)
             for t in range(depth):
                 _model_step(base[i], path[depth - 1 - t], rand[k, t], data)
         counts[T.C_REPLAY_STEPS] += n * depth
@@ -248,7 +255,7 @@ def _expand(b_int, b_float, q_int, q_float, scen, states, counts, b, root_states
         m = 0
         for i in range(n):
             k = scen[start + i]
-            work[i] = base[i]
+            _copy_row(work, i, base, i)
             reward, o, terminal = _model_step(work[i], a, rand[k, depth], data)
             step_sum += weights[k] * reward
             obs[i] = o
@@ -287,7 +294,7 @@ def _expand(b_int, b_float, q_int, q_float, scen, states, counts, b, root_states
                 i = live[j]
                 k = scen[start + i]
                 scen[counts[T.C_SCEN]] = k
-                _store(states, counts, counts[T.C_SCEN], work[i])
+                _store(states, counts, counts[T.C_SCEN], work, i)
                 counts[T.C_SCEN] += 1
                 w = weights[k]
                 weight += w
