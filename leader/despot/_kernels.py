@@ -10,10 +10,11 @@ can cache the result on disk (its module docstring says why this way).
 Scenarios: row ``k`` of ``root_states`` (K, state_dim) with ``weights[k]``, and
 rows ``k`` of the random tables ``rand`` and ``prand`` (K, depth + rollout_depth):
 ``rand[k, t]`` drives the step at depth t, ``prand[k, t]`` the default policy's
-choice there. A node's states are kept beside its scenario-pool entries
-(``states``, as far as the planner's ``state_memory_mb`` allows); a node past
-that replays its scenarios from the root along its action path, which costs
-depth steps per scenario and gives the same states.
+choice there. An expanded node keeps its scenarios' states (``states``, as far
+as the planner's ``state_memory_mb`` allows), so its children start one step
+on from them; a node whose parent's are not kept replays its scenarios from
+the root along its action path, which costs depth steps per scenario and
+gives the same states.
 """
 
 import numba as nb
@@ -113,15 +114,19 @@ def _copy_row(dst, i, src, j):
 
 
 @nb.njit(cache=True)
-def _store(states, counts, entry, src, j):
-    """Keep ``src[j]`` as the state of scenario-pool ``entry``, the next one, where it fits."""
-    if entry == counts[T.C_STORED] and entry < states.shape[0]:
-        _copy_row(states, entry, src, j)
-        counts[T.C_STORED] = entry + 1
+def _keep(b_int, states, counts, b, rows, n):
+    """Keep ``rows[:n]``, node ``b``'s scenarios' states, where rows are left."""
+    first = counts[T.C_STORED]
+    if first + n > states.shape[0]:
+        return
+    for i in range(n):
+        _copy_row(states, first + i, rows, i)
+    b_int[b, T.B_STATES] = first
+    counts[T.C_STORED] = first + n
 
 
 @nb.njit(cache=True)
-def _init_root(b_int, b_float, scen, states, counts, root_states, weights, rand, prand, data,
+def _init_root(b_int, b_float, scen, src, counts, root_states, weights, rand, prand, data,
                discount, lam, rollout_depth):
     """Reset the tree to one root holding every scenario of positive weight."""
     counts[:] = 0
@@ -135,7 +140,6 @@ def _init_root(b_int, b_float, scen, states, counts, root_states, weights, rand,
         if w <= 0.0:
             continue
         scen[n] = k
-        _store(states, counts, n, root_states, k)
         n += 1
         weight += w
         utility += w * _model_upper_bound(root_states[k], 0, discount, data)
@@ -148,6 +152,7 @@ def _init_root(b_int, b_float, scen, states, counts, root_states, weights, rand,
     b_int[0, T.B_FIRST_CHILD] = -1
     b_int[0, T.B_OBS] = -1
     b_int[0, T.B_CLOSED] = 0
+    b_int[0, T.B_STATES] = -1
     T._init_leaf(b_float, 0, weight, default, utility, lam)
     counts[T.C_BELIEF] = 1
     counts[T.C_SCEN] = n
@@ -217,7 +222,7 @@ def _group_by_key(live, m, obs, keys, grouped):
 
 
 @nb.njit(cache=True)
-def _expand(b_int, b_float, q_int, q_float, scen, states, counts, b, root_states, weights,
+def _expand(b_int, b_float, q_int, q_float, scen, src, states, counts, b, root_states, weights,
             rand, prand, data, num_actions, discount, lam, rollout_depth, base, work, obs, term,
             live, path, keys, grouped):
     """Give leaf ``b`` one action node per action and, under each, one child per
@@ -227,10 +232,19 @@ def _expand(b_int, b_float, q_int, q_float, scen, states, counts, b, root_states
     start = b_int[b, T.B_SCEN_START]
     depth = b_int[b, T.B_DEPTH]
 
-    stored = start + n <= counts[T.C_STORED]
-    if stored:  # its states are kept: start from them
+    parent_rows = -1
+    if depth > 0:
+        q = b_int[b, T.B_PARENT]
+        parent_rows = b_int[q_int[q, T.Q_PARENT], T.B_STATES]
+    if depth == 0:
         for i in range(n):
-            _copy_row(base, i, states, start + i)
+            _copy_row(base, i, root_states, scen[start + i])
+    elif parent_rows >= 0:  # the parent's states are kept: one step on from them
+        a_in = q_int[b_int[b, T.B_PARENT], T.Q_ACTION]
+        for i in range(n):
+            _copy_row(base, i, states, parent_rows + src[start + i])
+            _model_step(base[i], a_in, rand[scen[start + i], depth - 1], data)
+        counts[T.C_REPLAY_STEPS] += n
     else:  # replay its scenarios from the root along its action path (deepest first)
         x = b
         for i in range(depth):
@@ -243,6 +257,7 @@ def _expand(b_int, b_float, q_int, q_float, scen, states, counts, b, root_states
             for t in range(depth):
                 _model_step(base[i], path[depth - 1 - t], rand[k, t], data)
         counts[T.C_REPLAY_STEPS] += n * depth
+    _keep(b_int, states, counts, b, base, n)
     counts[T.C_EXPAND_STEPS] += n * num_actions
 
     scale = discount**depth
@@ -294,7 +309,7 @@ def _expand(b_int, b_float, q_int, q_float, scen, states, counts, b, root_states
                 i = live[j]
                 k = scen[start + i]
                 scen[counts[T.C_SCEN]] = k
-                _store(states, counts, counts[T.C_SCEN], work, i)
+                src[counts[T.C_SCEN]] = i
                 counts[T.C_SCEN] += 1
                 w = weights[k]
                 weight += w
@@ -311,6 +326,7 @@ def _expand(b_int, b_float, q_int, q_float, scen, states, counts, b, root_states
             b_int[c, T.B_FIRST_CHILD] = -1
             b_int[c, T.B_OBS] = key
             b_int[c, T.B_CLOSED] = 0
+            b_int[c, T.B_STATES] = -1
             T._init_leaf(b_float, c, weight, child_scale * default, child_scale * bound, lam)
             lower += b_float[c, T.B_LOWER]
             upper += b_float[c, T.B_UPPER]
@@ -325,8 +341,8 @@ def _expand(b_int, b_float, q_int, q_float, scen, states, counts, b, root_states
 
 
 @nb.njit(cache=True)
-def _run_trials(b_int, b_float, q_int, q_float, scen, states, counts, root_states, weights,
-                rand, prand, data, num_actions, depth_limit, rollout_depth, discount, xi, lam,
+def _run_trials(b_int, b_float, q_int, q_float, scen, src, states, counts, root_states,
+                weights, rand, prand, data, num_actions, depth_limit, rollout_depth, discount, xi, lam,
                 target_gap, max_trials, max_work, hard_work, resume):
     """Run up to ``max_trials`` trials (Ye et al. 2017, Explore and Backup).
 
@@ -387,8 +403,8 @@ def _run_trials(b_int, b_float, q_int, q_float, scen, states, counts, root_state
                 if not _has_room(b_int, q_int, scen, counts, cur, num_actions):
                     return STATUS_ROOM, done, cur, spent
                 spent += n
-                _expand(b_int, b_float, q_int, q_float, scen, states, counts, cur, root_states,
-                        weights, rand, prand, data, num_actions, discount, lam, rollout_depth,
+                _expand(b_int, b_float, q_int, q_float, scen, src, states, counts, cur,
+                        root_states, weights, rand, prand, data, num_actions, discount, lam, rollout_depth,
                         base, work, obs, term, live, path, keys, grouped)
             q = T._best_upper_action(b_int, q_float, cur, num_actions)
             nxt = T._best_weu_child(q_int, b_float, q, xi)

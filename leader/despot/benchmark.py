@@ -178,7 +178,7 @@ def profile_search(planner: Planner, states: np.ndarray, weights: np.ndarray,
     root_counts = np.zeros_like(counts)
     scratch = tree_mod.Tree(1 + states.shape[0], planner.model.num_actions, states.shape[0])
     t0 = time.perf_counter()
-    k._init_root(scratch.b_int, scratch.b_float, scratch.scen, scratch.states, root_counts,
+    k._init_root(scratch.b_int, scratch.b_float, scratch.scen, scratch.src, root_counts,
                  states, weights, rand, prand, data, config.discount, config.regularization,
                  config.rollout_depth)
     init_s = time.perf_counter() - t0

@@ -51,10 +51,11 @@ class PlannerConfig:
     max_belief_nodes: int = 1 << 21
     """Hard cap on belief nodes; at the cap the search stops and answers."""
 
-    state_memory_mb: float = 256.0
-    """Memory for the states of the tree's scenarios [MiB]: nodes whose states
-    fit start their expansion from them, the others replay their scenarios
-    from the root (the same states, slower). 0 replays every node."""
+    state_memory_mb: float = 64.0
+    """Memory for the states of expanded nodes' scenarios [MiB]: a node whose
+    parent's states fit starts one step on from them, the others replay their
+    scenarios from the root (the same states, slower); touched only as it
+    fills. 0 replays every node."""
 
     def __post_init__(self) -> None:
         checks = (

@@ -173,7 +173,7 @@ class Planner:
         tree.reserve_scenarios(states.shape[0])
         k = self.kernels
         discount, xi, lam = float(cfg.discount), float(cfg.xi), float(cfg.regularization)
-        k._init_root(tree.b_int, tree.b_float, tree.scen, tree.states, tree.counts, states,
+        k._init_root(tree.b_int, tree.b_float, tree.scen, tree.src, tree.counts, states,
                      weights, rand, prand, data, discount, lam, cfg.rollout_depth)
 
         deadline = None if cfg.time_per_move is None else t_start + cfg.time_per_move
@@ -189,9 +189,9 @@ class Planner:
                 trials_left = cfg.max_trials - int(tree.counts[tree_mod.C_TRIALS])
             t_call = time.perf_counter()
             status, _, resume, work = k._run_trials(
-                tree.b_int, tree.b_float, tree.q_int, tree.q_float, tree.scen, tree.states,
-                tree.counts, states, weights, rand, prand, data, model.num_actions, cfg.depth,
-                cfg.rollout_depth, discount, xi, lam, float(cfg.target_gap), trials_left,
+                tree.b_int, tree.b_float, tree.q_int, tree.q_float, tree.scen, tree.src,
+                tree.states, tree.counts, states, weights, rand, prand, data, model.num_actions,
+                cfg.depth, cfg.rollout_depth, discount, xi, lam, float(cfg.target_gap), trials_left,
                 max_work, hard_work, resume)
             now = time.perf_counter()
             kernel_s += now - t_call
@@ -260,11 +260,11 @@ class Planner:
         vec = np.zeros(1)
         table = np.zeros((1, 1))
         k = self.kernels
-        _compile(k._init_root, tree.b_int, tree.b_float, tree.scen, tree.states, tree.counts,
+        _compile(k._init_root, tree.b_int, tree.b_float, tree.scen, tree.src, tree.counts,
                  states, vec, table, table, data, 0.0, 0.0, 0)
         _compile(k._run_trials, tree.b_int, tree.b_float, tree.q_int, tree.q_float, tree.scen,
-                 tree.states, tree.counts, states, vec, table, table, data, 0, 0, 0, 0.0, 0.0, 0.0, 0.0, 0, 0,
-                 0, 0)
+                 tree.src, tree.states, tree.counts, states, vec, table, table, data, 0, 0, 0, 0.0,
+                 0.0, 0.0, 0.0, 0, 0, 0, 0)
         _compile(tree_mod._backup, tree.b_int, tree.b_float, tree.q_int, tree.q_float, 0, 0, 0.0)
 
 

@@ -28,7 +28,8 @@ B_SCEN_COUNT = 3  # number of scenarios
 B_FIRST_CHILD = 4  # first action node, -1 while the node is a leaf
 B_OBS = 5  # observation key on the edge from the parent
 B_CLOSED = 6  # 1 once the node is a leaf for good (depth limit or pruned)
-NUM_B_INT = 7
+B_STATES = 7  # first row of its scenarios' states in ``Tree.states`` once expanded, -1 if not kept
+NUM_B_INT = 8
 
 # Belief node, float64 columns.
 B_WEIGHT = 0  # sum of the scenarios' weights
@@ -67,18 +68,21 @@ C_REPLAY_STEPS = 9  # model steps replaying a node's scenarios from the root bef
 C_EXPAND_STEPS = 10  # model steps of the expansions themselves (one per scenario and action)
 C_ROLLOUT_STEPS = 11  # default-policy steps of the leaves' lower bounds
 C_BOUNDS = 12  # upper-bound calls
-C_STORED = 13  # scenario-pool entries (a prefix) whose states ``Tree.states`` holds
+C_STORED = 13  # rows of ``Tree.states`` in use
 NUM_COUNTS = 14
 
 
 class Tree:
     """Preallocated node tables; :meth:`reserve` grows them by doubling.
 
-    ``states`` (rows, state_dim) holds, for the first ``rows`` entries of the
-    scenario pool, the state of that scenario at that entry's node, so that
-    expanding a node starts from its states instead of replaying its
-    scenarios from the root; it grows with the pool up to ``max_state_rows``,
-    and nodes past it are replayed (the same states either way).
+    ``states`` (max_state_rows, state_dim) keeps the states of every expanded
+    node's scenarios (in the order of its pool entries, from row
+    ``B_STATES``) while rows are left, and ``src``, beside the scenario pool,
+    each entry's position among its parent's scenarios; so a node's states
+    are its parent's, one step on, instead of a replay of its scenarios from
+    the root (which nodes under a parent without kept states still do: the
+    same states either way). The rows are allocated at once but touched only
+    as they fill.
     """
 
     def __init__(self, belief_capacity: int, num_actions: int, num_scenarios: int,
@@ -90,8 +94,8 @@ class Tree:
         self.q_float = np.zeros((action_capacity, NUM_Q_FLOAT), np.float64)
         self.scen = np.full(max(belief_capacity, num_scenarios), -1, np.int32)
         self.counts = np.zeros(NUM_COUNTS, np.int64)
-        self.max_state_rows = max_state_rows
-        self.states = np.empty((min(self.scen.shape[0], max_state_rows), state_dim))
+        self.src = np.full(self.scen.shape[0], -1, np.int32)
+        self.states = np.empty((max_state_rows, state_dim))
 
     @property
     def num_belief(self) -> int:
@@ -109,7 +113,7 @@ class Tree:
         """Make the scenario pool hold at least a root of ``num_scenarios``."""
         if self.scen.shape[0] < num_scenarios:
             self.scen = _grown(self.scen, num_scenarios, -1)
-            self._grow_states()
+            self.src = _grown(self.src, num_scenarios, -1)
 
     def reserve(self, max_belief: int) -> bool:
         """Grow every table short of what ``counts`` says is needed.
@@ -126,16 +130,8 @@ class Tree:
         self.q_int = _grown(self.q_int, need_q, -1)
         self.q_float = _grown(self.q_float, need_q, 0.0)
         self.scen = _grown(self.scen, int(self.counts[C_NEED_SCEN]), -1)
-        self._grow_states()
+        self.src = _grown(self.src, int(self.counts[C_NEED_SCEN]), -1)
         return True
-
-    def _grow_states(self) -> None:
-        rows = min(self.scen.shape[0], self.max_state_rows)
-        if rows > self.states.shape[0]:
-            used = min(int(self.counts[C_SCEN]), self.states.shape[0])
-            grown = np.empty((rows, self.states.shape[1]))
-            grown[:used] = self.states[:used]
-            self.states = grown
 
     def snapshot(self) -> dict[str, np.ndarray]:
         """Copies of the used part of every table (for comparing trees)."""

@@ -16,7 +16,7 @@ def small_tree(rng, num_actions=3, children=(2, 0, 3)):
     random bounds everywhere; returns (tree, child index ranges)."""
     tree = T.Tree(32, num_actions, 8)
     b_int, b_float, q_int, q_float = tree.b_int, tree.b_float, tree.q_int, tree.q_float
-    b_int[0] = [-1, 0, 0, 8, 0, 0, 0]
+    b_int[0] = [-1, 0, 0, 8, 0, 0, 0, -1]
     lo = rng.normal(size=1)[0]
     b_float[0] = [1.0, lo, lo, lo + 50.0, lo + 60.0]
     nb_ = 1
@@ -28,7 +28,7 @@ def small_tree(rng, num_actions=3, children=(2, 0, 3)):
         for c in range(nb_, nb_ + count):
             lower = rng.normal()
             upper = lower + rng.uniform(0.0, 5.0)
-            b_int[c] = [a, 1, 0, 1, -1, c, 0]
+            b_int[c] = [a, 1, 0, 1, -1, c, 0, -1]
             b_float[c] = [rng.uniform(0.05, 0.3), lower - 1.0, lower, upper, upper + 1.0]
         ranges.append(range(nb_, nb_ + count))
         nb_ += count
