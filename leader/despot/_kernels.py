@@ -30,7 +30,7 @@ STATUS_ROOM = 2  # a pending expansion needs room: grow the tree, then resume
 STATUS_WORK = 3  # the work budget ran out before an expansion: resume when the clock allows
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, inline="always")
 def _policy_rollout(row, depth, rand, prand, data, discount, rollout_depth):
     """(discounted return, steps) of the default policy from ``row`` at ``depth``
     (row is advanced in place), with one scenario's rows ``rand`` and ``prand``
@@ -52,7 +52,7 @@ if _model_rollout is None:
     _model_rollout = _policy_rollout
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, inline="always")
 def _rollout(row, depth, k, rand, prand, data, discount, rollout_depth, counts):
     """The default policy's discounted return from ``row`` at ``depth`` as
     scenario ``k`` (the model's own rollout where it has one); row may be
@@ -106,7 +106,7 @@ def _unit_bounds(states, depth, data, discount, repeat):
     return total
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, inline="always")
 def _copy_row(dst, i, src, j):
     """dst[i] = src[j], element by element (cheaper than a slice in the inner loops)."""
     for c in range(dst.shape[1]):

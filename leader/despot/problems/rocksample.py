@@ -114,7 +114,7 @@ def _tables(size: int, rock_xy: np.ndarray, discount: float) -> tuple[np.ndarray
     return grid, rock_xy, efficiency, known, powers, np.array([size, k], np.int64)
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, inline="always")
 def step(state, action, rand, data):
     grid = data[D_GRID]
     size = grid.shape[0]
@@ -143,12 +143,12 @@ def step(state, action, rand, data):
     return 0.0, np.int64(OBS_GOOD if good == right else OBS_BAD), False
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, inline="always")
 def default_action(state, depth, rand, data):
     return EAST
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, inline="always")
 def rollout(state, depth, rand, prand, data, discount, rollout_depth):
     """The east-moving default policy's return in closed form (as the DESPOT
     code's east lower bound): nothing until the rover leaves, then +10, the
@@ -162,7 +162,7 @@ def rollout(state, depth, rand, prand, data, discount, rollout_depth):
     return 0.0 + scale * REWARD_EXIT, steps
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, inline="always")
 def upper_bound(state, depth, discount, data):
     rock_xy = data[D_ROCKS]
     known = data[D_KNOWN]

@@ -156,7 +156,7 @@ def _tables(discount: float) -> tuple[np.ndarray, ...]:
     return (move, in_cells, in_prob, opp_cdf, dist, mdp_action, opp_cells, *memo)
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, inline="always")
 def _advance_belief(state, robot, action, new_robot, seen, in_cells, in_prob):
     """Advance the row's belief over the opponent past ``action`` from ``robot``:
     the episode went on (so a tag missed), the opponent moved, and the robot
@@ -193,14 +193,14 @@ def _advance_belief(state, robot, action, new_robot, seen, in_cells, in_prob):
             state[nxt + c] /= total
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, inline="always")
 def _belief_view(state):
     """The row's current (unnormalised) belief buffer."""
     cur = B0 + NUM_CELLS * int(state[BELIEF_FLAG])
     return state[cur:cur + NUM_CELLS]
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, inline="always")
 def step(state, action, rand, data):
     robot = int(state[0])
     opponent = int(state[1])
@@ -221,7 +221,7 @@ def step(state, action, rand, data):
     return reward, np.int64(new_robot + OBS_SEEN if seen else new_robot), False
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, inline="always")
 def default_action(state, depth, rand, data):
     mdp_action = data[D_MDP_ACTION]
     robot = int(state[0])
@@ -233,7 +233,7 @@ def default_action(state, depth, rand, data):
     return mdp_action[robot, mode]
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, inline="always")
 def _memo_child(beliefs, ints, used, row, move, in_cells, in_prob, node, seen):
     """The memo node after ``node``'s action with the opponent seen or not
     (made on first use), or -1 where the memo is full."""
@@ -257,7 +257,7 @@ def _memo_child(beliefs, ints, used, row, move, in_cells, in_prob, node, seen):
     return child
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, inline="always")
 def _memo_root(state, beliefs, ints, used):
     """The memo's root for ``state``'s robot and belief; the memo starts afresh
     unless its root holds exactly those already."""
@@ -279,7 +279,7 @@ def _memo_root(state, beliefs, ints, used):
     return 0
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, inline="always")
 def rollout(state, depth, rand, prand, data, discount, rollout_depth):
     """The default policy's return, as ``default_action`` then ``step`` would
     give it, with the belief updates shared between calls.
@@ -345,7 +345,7 @@ def rollout(state, depth, rand, prand, data, discount, rollout_depth):
     return value, rollout_depth
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, inline="always")
 def upper_bound(state, depth, discount, data):
     d = data[D_DIST][int(state[0]), int(state[1])]
     moves = float(d) if discount == 1.0 else (1.0 - discount**d) / (1.0 - discount)
