@@ -27,7 +27,10 @@ rock layout.
 Throughput is per CPU-second of the whole process over the episodes (for
 the C++, ``getrusage(RUSAGE_CHILDREN)`` of its process; for ours
 ``time.process_time``), so a loaded machine counts the same for both; the C++
-also reports its own CPU time inside the searches (``search_cpu_s``). Both
+also reports its own CPU time inside the searches (``search_cpu_s``), which
+leaves out its particle belief's updates (a third of its time on RockSample(7,
+8), two thirds on (15, 15)), and the ratio line compares ours with that too
+(``trials_per_cpu_s_vs_cxx_search``). Both
 stop a search on their own clock: the C++ on CPU time, ours on wall-clock
 time.
 """
@@ -116,6 +119,7 @@ def run_cxx(build: Path, problem: str, episodes: int, seconds: float, config: Pl
         "reward_se": round(stats["reward_se"], 3),
         "trials_per_cpu_s": round(stats["trials"] / cpu, 1),
         "nodes_per_cpu_s": round(stats["expansions"] / cpu, 1),
+        "trials_per_search_cpu_s": round(stats["trials"] / stats["search_cpu_s"], 1),
         "trials": stats["trials"],
         "expansions": stats["expansions"],
         "cpu_s": round(cpu, 2),
@@ -138,6 +142,8 @@ def ratios(ours: dict, cxx: dict) -> dict:
         "ratio": "ours/c++",
         "trials_per_cpu_s": round(ours["trials_per_cpu_s"] / cxx["trials_per_cpu_s"], 3),
         "nodes_per_cpu_s": round(ours["nodes_per_cpu_s"] / cxx["nodes_per_cpu_s"], 3),
+        "trials_per_cpu_s_vs_cxx_search": round(ours["trials_per_cpu_s"]
+                                                / cxx["trials_per_search_cpu_s"], 3),
         "reward_gap_se": round(gap, 2),
     }
 

@@ -13,6 +13,7 @@ import dataclasses
 import numpy as np
 import pytest
 
+from leader.despot import tree as tree_mod
 from leader.despot.benchmark import make_problem
 from leader.despot.config import DESPOT_BENCHMARK
 from leader.despot.search import Planner
@@ -78,3 +79,31 @@ def test_driving_search_is_pinned(magic_decision, seed):
     result = planner.plan(z, b, q, np.random.default_rng(seed))
     assert result.trials == 100
     assert pinned(result) == DRIVING[seed]
+
+
+@pytest.mark.parametrize("name", ["tag", "rocksample-7-8"])
+def test_kept_states_and_replays_give_the_same_tree(name):
+    """Nodes start from their parent's kept states, or replay from the root
+    where none are kept (state_memory_mb = 0, or a small budget that runs out
+    mid-search): the trees are the same."""
+    problem = make_problem(name)
+    trees = []
+    for memory in (0.0, 0.5, DESPOT_BENCHMARK.state_memory_mb):
+        config = dataclasses.replace(DESPOT_BENCHMARK, time_per_move=None, max_trials=15,
+                                     discount=problem.discount, state_memory_mb=memory)
+        rng = np.random.default_rng(7)
+        _, belief = problem.initial(rng)
+        states, weights = belief.sample(config.num_scenarios, rng)
+        planner = Planner(problem.model, config)
+        result = planner.search(states, weights, rng)
+        snapshot = planner.tree.snapshot()
+        kept = snapshot["b_int"][:, tree_mod.B_STATES]
+        trees.append((result, snapshot, int((kept >= 0).sum())))
+    assert trees[0][2] == 0 < trees[1][2] < trees[2][2]  # none, some, all expanded nodes kept
+    for result, snapshot, _ in trees[1:]:
+        assert pinned(result) == pinned(trees[0][0])
+        for table, values in snapshot.items():
+            want = trees[0][1][table]
+            if table == "b_int":
+                values, want = np.delete(values, tree_mod.B_STATES, 1), np.delete(want, tree_mod.B_STATES, 1)
+            np.testing.assert_array_equal(values, want, err_msg=table)
