@@ -53,8 +53,8 @@ import numpy as np
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from leader.despot import benchmark  # noqa: E402
-from leader.despot.config import DESPOT_BENCHMARK, PlannerConfig  # noqa: E402
+from leader.despot import benchmark
+from leader.despot.config import DESPOT_BENCHMARK, PlannerConfig
 
 PROBLEMS = ("tag", "rocksample-7-8", "rocksample-11-11", "rocksample-15-15")
 TIMES = (1.0, 0.1)
@@ -88,9 +88,9 @@ def parse_cxx(text: str) -> dict:
     runs = _RUNS.search(text)
     if reward is None or runs is None or not trials:
         raise RuntimeError("the C++ DESPOT's output lacks its per-search statistics or its summary")
-    return dict(episodes=int(runs[1]), reward=float(reward[1]), reward_se=float(reward[2]),
-                trials=sum(trials), expansions=sum(nodes), searches=len(trials),
-                search_cpu_s=search_cpu)
+    return {"episodes": int(runs[1]), "reward": float(reward[1]), "reward_se": float(reward[2]),
+            "trials": sum(trials), "expansions": sum(nodes), "searches": len(trials),
+            "search_cpu_s": search_cpu}
 
 
 def run_cxx(build: Path, problem: str, episodes: int, seconds: float, config: PlannerConfig,

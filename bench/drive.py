@@ -110,7 +110,7 @@ def bench_profile(trials: int) -> dict:
     rng = np.random.default_rng(0)
     states, weights = planner.start_states(z, b, TTCAttention()(b, z), rng)
     out = profile_search(planner.planner, states, weights, rng, planner.model_data(z))
-    return dict(bench="profile", map="magic", planner="ttc", agents=int(z.exo_valid.sum()), **out)
+    return {"bench": "profile", "map": "magic", "planner": "ttc", "agents": int(z.exo_valid.sum()), **out}
 
 
 def bench_realtime(steps: int, budget: float) -> dict:

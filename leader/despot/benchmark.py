@@ -14,10 +14,10 @@ import time
 import numpy as np
 from tqdm import tqdm
 
+from leader.despot import tree as tree_mod
 from leader.despot.config import DESPOT_BENCHMARK, PlannerConfig
 from leader.despot.episode import Problem, episode_generators, run_episode
 from leader.despot.problems import rocksample, tag, tiger
-from leader.despot import tree as tree_mod
 from leader.despot.search import Planner
 
 PROBLEM_NAMES = ("tiger", "tag", "rocksample-N-K")
