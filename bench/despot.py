@@ -188,7 +188,7 @@ def main(argv: list[str] | None = None) -> int:
                                  seed=args.seed, config=config,
                                  progress=not args.no_progress)
             print(json.dumps({"planner": "ours", **line}), flush=True)
-            if build is not None:
+            if build is not None and problem != "tiger":  # the C++'s Tiger is another model
                 peer = run_cxx(build, problem, args.episodes, seconds,
                                dataclasses.replace(config, discount=line["discount"]), args.seed)
                 print(json.dumps(peer), flush=True)
