@@ -21,6 +21,10 @@ ways were tried (numba 0.68):
 Measured on the 2 shared cores this was written on, building a
 :class:`Planner` takes 6.6 s for Tag and 4.8 s for RockSample from a cold
 cache (what the other two ways pay in every process) and 0.02 to 0.2 s warm.
+Since their small functions are inlined into the search (``inline="always"``,
+which made their searches 1.3 to 2.8 times faster), 20 s for Tag and 6 s for
+RockSample(7, 8) (against 6.9 s and 3.1 s just before, in the same session);
+the driving search, whose model is not inlined, 10 s either way.
 In all three numba calls the model's functions directly (it specialises on
 the dispatcher), so compile time is what tells them apart.
 
