@@ -21,6 +21,10 @@ ways were tried (numba 0.68):
 Measured on the 2 shared cores this was written on, building a
 :class:`Planner` takes 6.6 s for Tag and 4.8 s for RockSample from a cold
 cache (what the other two ways pay in every process) and 0.02 to 0.2 s warm.
+Since their small functions are inlined into the search (``inline="always"``,
+which made their searches 1.3 to 2.8 times faster), 20 s for Tag and 6 s for
+RockSample(7, 8) (against 6.9 s and 3.1 s just before, in the same session);
+the driving search, whose model is not inlined, 10 s either way.
 In all three numba calls the model's functions directly (it specialises on
 the dispatcher), so compile time is what tells them apart.
 
@@ -59,11 +63,12 @@ from leader.despot.model import Model
 from sim2d import kernel_cache
 
 _TEMPLATE = Path(__file__).with_name("_kernels.py")
-_MARK = "_model_step = _model_default_action = _model_upper_bound = None  # MODEL"
+_MARK = "_model_step = _model_default_action = _model_upper_bound = _model_rollout = None  # MODEL"
 _MODEL_FUNCTIONS = (
     ("_model_step", "step"),
     ("_model_default_action", "default_action"),
     ("_model_upper_bound", "upper_bound"),
+    ("_model_rollout", "rollout"),  # optional: without it the template's own loop
 )
 _compiled: dict[tuple, types.ModuleType] = {}
 
@@ -102,6 +107,9 @@ class SearchResult:
     """Wall-clock time of the search [s], random tables and root included."""
     stop: str
     """Why it stopped: "trials", "time", "gap" (root gap under target) or "full"."""
+    kernel_s: float = 0.0
+    """Wall-clock time inside the trial kernels [s]; the rest of ``time_s`` is
+    the root's set-up (its rollouts) and the per-move Python around them."""
 
 
 class Planner:
@@ -120,7 +128,9 @@ class Planner:
         self.model = model
         self.config = config
         self.kernels = compile_model(model)
-        self.tree = tree_mod.Tree(config.belief_capacity, model.num_actions, config.num_scenarios)
+        max_rows = int(config.state_memory_mb * 2**20 // (8 * model.state_dim))
+        self.tree = tree_mod.Tree(config.belief_capacity, model.num_actions, config.num_scenarios,
+                                  model.state_dim, max_rows)
         self._compile_signatures(model.data)
 
     def search(
@@ -167,13 +177,14 @@ class Planner:
         tree.reserve_scenarios(states.shape[0])
         k = self.kernels
         discount, xi, lam = float(cfg.discount), float(cfg.xi), float(cfg.regularization)
-        k._init_root(tree.b_int, tree.b_float, tree.scen, tree.counts, states, weights, rand,
-                     prand, data, discount, lam, cfg.rollout_depth)
+        k._init_root(tree.b_int, tree.b_float, tree.scen, tree.src, tree.counts, states,
+                     weights, rand, prand, data, discount, lam, cfg.rollout_depth)
 
         deadline = None if cfg.time_per_move is None else t_start + cfg.time_per_move
         unlimited = np.iinfo(np.int64).max
         max_work, hard_work = (unlimited, unlimited) if deadline is None else (1, unlimited)
         unit_cost = None  # seconds per scenario expanded
+        kernel_s = 0.0
         resume = -1
         stop = ""
         while not stop:
@@ -182,11 +193,12 @@ class Planner:
                 trials_left = cfg.max_trials - int(tree.counts[tree_mod.C_TRIALS])
             t_call = time.perf_counter()
             status, _, resume, work = k._run_trials(
-                tree.b_int, tree.b_float, tree.q_int, tree.q_float, tree.scen, tree.counts,
-                states, weights, rand, prand, data, model.num_actions, cfg.depth,
-                cfg.rollout_depth, discount, xi, lam, float(cfg.target_gap), trials_left,
+                tree.b_int, tree.b_float, tree.q_int, tree.q_float, tree.scen, tree.src,
+                tree.states, tree.counts, states, weights, rand, prand, data, model.num_actions,
+                cfg.depth, cfg.rollout_depth, discount, xi, lam, float(cfg.target_gap), trials_left,
                 max_work, hard_work, resume)
             now = time.perf_counter()
+            kernel_s += now - t_call
             if status == k.STATUS_ROOM:
                 if not tree.reserve(cfg.max_belief_nodes):
                     stop = "full"
@@ -208,9 +220,10 @@ class Planner:
         if resume >= 0:  # an interrupted trial: keep what it expanded
             tree_mod._backup(tree.b_int, tree.b_float, tree.q_int, tree.q_float, resume,
                              model.num_actions, lam)
-        return self._answer(states, weights, prand, data, time.perf_counter() - t_start, stop)
+        return self._answer(states, weights, prand, data, time.perf_counter() - t_start, stop,
+                            kernel_s)
 
-    def _answer(self, states, weights, prand, data, elapsed, stop) -> SearchResult:
+    def _answer(self, states, weights, prand, data, elapsed, stop, kernel_s) -> SearchResult:
         tree = self.tree
         num_actions = self.model.num_actions
         first = int(tree.b_int[0, tree_mod.B_FIRST_CHILD])
@@ -241,6 +254,7 @@ class Planner:
             max_depth=int(c[tree_mod.C_MAX_DEPTH]),
             time_s=elapsed,
             stop=stop,
+            kernel_s=kernel_s,
         )
 
     def _compile_signatures(self, data: tuple) -> None:
@@ -250,11 +264,11 @@ class Planner:
         vec = np.zeros(1)
         table = np.zeros((1, 1))
         k = self.kernels
-        _compile(k._init_root, tree.b_int, tree.b_float, tree.scen, tree.counts, states, vec,
-                 table, table, data, 0.0, 0.0, 0)
+        _compile(k._init_root, tree.b_int, tree.b_float, tree.scen, tree.src, tree.counts,
+                 states, vec, table, table, data, 0.0, 0.0, 0)
         _compile(k._run_trials, tree.b_int, tree.b_float, tree.q_int, tree.q_float, tree.scen,
-                 tree.counts, states, vec, table, table, data, 0, 0, 0, 0.0, 0.0, 0.0, 0.0, 0, 0,
-                 0, 0)
+                 tree.src, tree.states, tree.counts, states, vec, table, table, data, 0, 0, 0, 0.0,
+                 0.0, 0.0, 0.0, 0, 0, 0, 0)
         _compile(tree_mod._backup, tree.b_int, tree.b_float, tree.q_int, tree.q_float, 0, 0, 0.0)
 
 
@@ -313,6 +327,9 @@ def _generated_source(model: Model, root: Path | None = None) -> tuple[str, str]
     files = [_TEMPLATE]
     for alias, field in _MODEL_FUNCTIONS:
         fn = getattr(model, field)
+        if fn is None:
+            imports.append(f"{alias} = None")
+            continue
         module_name = fn.py_func.__module__
         fn_name = fn.py_func.__name__
         module = importlib.import_module(module_name)
