@@ -2,17 +2,19 @@
 
 This file is a template, never imported as itself. :mod:`leader.despot.search`
 copies it into a generated module, with the line marked ``# MODEL`` replaced by
-imports of one model's ``step``, ``default_action`` and ``upper_bound``, so that
+imports of one model's ``step``, ``default_action``, ``upper_bound`` and, where it
+has one, ``rollout``, so that
 the search calls them directly (no function pointers, no dispatch) and numba
 can cache the result on disk (its module docstring says why this way).
 
 Scenarios: row ``k`` of ``root_states`` (K, state_dim) with ``weights[k]``, and
 rows ``k`` of the random tables ``rand`` and ``prand`` (K, depth + rollout_depth):
 ``rand[k, t]`` drives the step at depth t, ``prand[k, t]`` the default policy's
-choice there. A node's states are not stored: expanding a node replays its
-scenarios from the root along the node's action path, which costs depth steps
-per scenario against the rollouts' num_actions * rollout_depth, and keeps the
-tree's memory at one int32 per scenario per node.
+choice there. An expanded node keeps its scenarios' states (``states``, as far
+as the planner's ``state_memory_mb`` allows), so its children start one step
+on from them; a node whose parent's are not kept replays its scenarios from
+the root along its action path, which costs depth steps per scenario and
+gives the same states.
 """
 
 import numba as nb
@@ -20,7 +22,7 @@ import numpy as np
 
 from leader.despot import tree as T
 
-_model_step = _model_default_action = _model_upper_bound = None  # MODEL
+_model_step = _model_default_action = _model_upper_bound = _model_rollout = None  # MODEL
 
 STATUS_BUDGET = 0  # ran the trials asked for
 STATUS_GAP = 1  # the root gap fell under the target
@@ -28,20 +30,35 @@ STATUS_ROOM = 2  # a pending expansion needs room: grow the tree, then resume
 STATUS_WORK = 3  # the work budget ran out before an expansion: resume when the clock allows
 
 
-@nb.njit(cache=True)
-def _rollout(row, depth, k, rand, prand, data, discount, rollout_depth):
-    """Discounted return of the default policy from ``row`` at ``depth`` (row is
-    advanced in place), using scenario ``k``'s random numbers."""
+@nb.njit(cache=True, inline="always")
+def _policy_rollout(row, depth, rand, prand, data, discount, rollout_depth):
+    """(discounted return, steps) of the default policy from ``row`` at ``depth``
+    (row is advanced in place), with one scenario's rows ``rand`` and ``prand``
+    of the random tables: the rollout of every model without its own."""
     value = 0.0
     scale = 1.0
     for t in range(rollout_depth):
         col = depth + t
-        action = _model_default_action(row, col, prand[k, col], data)
-        reward, _, terminal = _model_step(row, action, rand[k, col], data)
+        action = _model_default_action(row, col, prand[col], data)
+        reward, _, terminal = _model_step(row, action, rand[col], data)
         value += scale * reward
         scale *= discount
         if terminal:
-            break
+            return value, t + 1
+    return value, rollout_depth
+
+
+if _model_rollout is None:
+    _model_rollout = _policy_rollout
+
+
+@nb.njit(cache=True, inline="always")
+def _rollout(row, depth, k, rand, prand, data, discount, rollout_depth, counts):
+    """The default policy's discounted return from ``row`` at ``depth`` as
+    scenario ``k`` (the model's own rollout where it has one); row may be
+    overwritten. Adds its steps to ``counts[C_ROLLOUT_STEPS]``."""
+    value, steps = _model_rollout(row, depth, rand[k], prand[k], data, discount, rollout_depth)
+    counts[T.C_ROLLOUT_STEPS] += steps
     return value
 
 
@@ -50,14 +67,66 @@ def _rollout_values(states, depth, rand, prand, data, discount, rollout_depth):
     """Rollout value of every row of ``states`` (K, state_dim) as scenario k (tests)."""
     out = np.empty(states.shape[0])
     row = np.empty(states.shape[1])
+    counts = np.zeros(T.NUM_COUNTS, np.int64)
     for k in range(states.shape[0]):
         row[:] = states[k]
-        out[k] = _rollout(row, depth, k, rand, prand, data, discount, rollout_depth)
+        out[k] = _rollout(row, depth, k, rand, prand, data, discount, rollout_depth, counts)
     return out
 
 
 @nb.njit(cache=True)
-def _init_root(b_int, b_float, scen, counts, root_states, weights, rand, prand, data,
+def _unit_work(states, depth, rand, prand, data, discount, rollout_depth, repeat, stepped, counts):
+    """The profile's yardstick: ``repeat`` rollouts from every row of
+    ``states``, by the policy stepped through the model (``stepped``) or by
+    the model's own rollout, their steps counted into ``counts`` (its caller
+    times the call)."""
+    row = np.empty(states.shape[1])
+    total = 0.0
+    for _ in range(repeat):
+        for k in range(states.shape[0]):
+            row[:] = states[k]
+            if stepped:
+                value, steps = _policy_rollout(row, depth, rand[k], prand[k], data, discount,
+                                               rollout_depth)
+                counts[T.C_ROLLOUT_STEPS] += steps
+                total += value
+            else:
+                total += _rollout(row, depth, k, rand, prand, data, discount, rollout_depth,
+                                  counts)
+    return total
+
+
+@nb.njit(cache=True)
+def _unit_bounds(states, depth, data, discount, repeat):
+    """``repeat`` upper bounds of every row of ``states`` (timed by the profile)."""
+    total = 0.0
+    for _ in range(repeat):
+        for k in range(states.shape[0]):
+            total += _model_upper_bound(states[k], depth, discount, data)
+    return total
+
+
+@nb.njit(cache=True, inline="always")
+def _copy_row(dst, i, src, j):
+    """dst[i] = src[j], element by element (cheaper than a slice in the inner loops)."""
+    for c in range(dst.shape[1]):
+        dst[i, c] = src[j, c]
+
+
+@nb.njit(cache=True)
+def _keep(b_int, states, counts, b, rows, n):
+    """Keep ``rows[:n]``, node ``b``'s scenarios' states, where rows are left."""
+    first = counts[T.C_STORED]
+    if first + n > states.shape[0]:
+        return
+    for i in range(n):
+        _copy_row(states, first + i, rows, i)
+    b_int[b, T.B_STATES] = first
+    counts[T.C_STORED] = first + n
+
+
+@nb.njit(cache=True)
+def _init_root(b_int, b_float, scen, src, counts, root_states, weights, rand, prand, data,
                discount, lam, rollout_depth):
     """Reset the tree to one root holding every scenario of positive weight."""
     counts[:] = 0
@@ -75,7 +144,7 @@ def _init_root(b_int, b_float, scen, counts, root_states, weights, rand, prand, 
         weight += w
         utility += w * _model_upper_bound(root_states[k], 0, discount, data)
         row[:] = root_states[k]
-        default += w * _rollout(row, 0, k, rand, prand, data, discount, rollout_depth)
+        default += w * _rollout(row, 0, k, rand, prand, data, discount, rollout_depth, counts)
     b_int[0, T.B_PARENT] = -1
     b_int[0, T.B_DEPTH] = 0
     b_int[0, T.B_SCEN_START] = 0
@@ -83,9 +152,11 @@ def _init_root(b_int, b_float, scen, counts, root_states, weights, rand, prand, 
     b_int[0, T.B_FIRST_CHILD] = -1
     b_int[0, T.B_OBS] = -1
     b_int[0, T.B_CLOSED] = 0
+    b_int[0, T.B_STATES] = -1
     T._init_leaf(b_float, 0, weight, default, utility, lam)
     counts[T.C_BELIEF] = 1
     counts[T.C_SCEN] = n
+    counts[T.C_BOUNDS] = n
 
 
 @nb.njit(cache=True)
@@ -103,10 +174,57 @@ def _has_room(b_int, q_int, scen, counts, b, num_actions):
     return False
 
 
+_FEW_KEYS = 16  # up to this many distinct observations, group in passes instead of sorting
+
+
 @nb.njit(cache=True)
-def _expand(b_int, b_float, q_int, q_float, scen, counts, b, root_states, weights, rand,
-            prand, data, num_actions, discount, lam, rollout_depth, base, work, row, obs, term,
-            live, path):
+def _group_by_key(live, m, obs, keys, grouped):
+    """Reorder ``live[:m]`` by ``obs[live[j]]``, ascending and stable (equal keys
+    keep their order), as a stable sort would; ``keys`` and ``grouped`` (at
+    least m long) are scratch. With few distinct keys (the usual case) it
+    makes one pass per key and allocates nothing."""
+    d = 0
+    for j in range(m):
+        key = obs[live[j]]
+        seen = False
+        for u in range(d):
+            if keys[u] == key:
+                seen = True
+                break
+        if not seen:
+            if d == _FEW_KEYS:
+                d = -1
+                break
+            keys[d] = key
+            d += 1
+    if d < 0:
+        for j in range(m):
+            keys[j] = obs[live[j]]
+        order = np.argsort(keys[:m], kind="mergesort")
+        for j in range(m):
+            grouped[j] = live[order[j]]
+    else:
+        for u in range(1, d):  # insertion sort of the few distinct keys
+            key = keys[u]
+            v = u - 1
+            while v >= 0 and keys[v] > key:
+                keys[v + 1] = keys[v]
+                v -= 1
+            keys[v + 1] = key
+        n = 0
+        for u in range(d):
+            key = keys[u]
+            for j in range(m):
+                if obs[live[j]] == key:
+                    grouped[n] = live[j]
+                    n += 1
+    live[:m] = grouped[:m]
+
+
+@nb.njit(cache=True)
+def _expand(b_int, b_float, q_int, q_float, scen, src, states, counts, b, root_states, weights,
+            rand, prand, data, num_actions, discount, lam, rollout_depth, base, work, obs, term,
+            live, path, keys, grouped):
     """Give leaf ``b`` one action node per action and, under each, one child per
     observation its scenarios produce; bound every child. Needs the room that
     :func:`_has_room` checks."""
@@ -114,17 +232,33 @@ def _expand(b_int, b_float, q_int, q_float, scen, counts, b, root_states, weight
     start = b_int[b, T.B_SCEN_START]
     depth = b_int[b, T.B_DEPTH]
 
-    # The node's action path, deepest first.
-    x = b
-    for i in range(depth):
-        q = b_int[x, T.B_PARENT]
-        path[i] = q_int[q, T.Q_ACTION]
-        x = q_int[q, T.Q_PARENT]
-    for i in range(n):
-        k = scen[start + i]
-        base[i] = root_states[k]
-        for t in range(depth):
-            _model_step(base[i], path[depth - 1 - t], rand[k, t], data)
+    parent_rows = -1
+    if depth > 0:
+        q = b_int[b, T.B_PARENT]
+        parent_rows = b_int[q_int[q, T.Q_PARENT], T.B_STATES]
+    if depth == 0:
+        for i in range(n):
+            _copy_row(base, i, root_states, scen[start + i])
+    elif parent_rows >= 0:  # the parent's states are kept: one step on from them
+        a_in = q_int[b_int[b, T.B_PARENT], T.Q_ACTION]
+        for i in range(n):
+            _copy_row(base, i, states, parent_rows + src[start + i])
+            _model_step(base[i], a_in, rand[scen[start + i], depth - 1], data)
+        counts[T.C_REPLAY_STEPS] += n
+    else:  # replay its scenarios from the root along its action path (deepest first)
+        x = b
+        for i in range(depth):
+            q = b_int[x, T.B_PARENT]
+            path[i] = q_int[q, T.Q_ACTION]
+            x = q_int[q, T.Q_PARENT]
+        for i in range(n):
+            k = scen[start + i]
+            _copy_row(base, i, root_states, k)
+            for t in range(depth):
+                _model_step(base[i], path[depth - 1 - t], rand[k, t], data)
+        counts[T.C_REPLAY_STEPS] += n * depth
+    _keep(b_int, states, counts, b, base, n)
+    counts[T.C_EXPAND_STEPS] += n * num_actions
 
     scale = discount**depth
     child_scale = scale * discount
@@ -136,7 +270,7 @@ def _expand(b_int, b_float, q_int, q_float, scen, counts, b, root_states, weight
         m = 0
         for i in range(n):
             k = scen[start + i]
-            work[i] = base[i]
+            _copy_row(work, i, base, i)
             reward, o, terminal = _model_step(work[i], a, rand[k, depth], data)
             step_sum += weights[k] * reward
             obs[i] = o
@@ -152,14 +286,7 @@ def _expand(b_int, b_float, q_int, q_float, scen, counts, b, root_states, weight
                 same = False
                 break
         if not same:
-            keys = np.empty(m, np.int64)
-            for j in range(m):
-                keys[j] = obs[live[j]]
-            order = np.argsort(keys, kind="mergesort")
-            sorted_live = np.empty(m, np.int64)
-            for j in range(m):
-                sorted_live[j] = live[order[j]]
-            live[:m] = sorted_live
+            _group_by_key(live, m, obs, keys, grouped)
 
         step = scale * step_sum - lam
         q_int[q, T.Q_PARENT] = b
@@ -182,13 +309,15 @@ def _expand(b_int, b_float, q_int, q_float, scen, counts, b, root_states, weight
                 i = live[j]
                 k = scen[start + i]
                 scen[counts[T.C_SCEN]] = k
+                src[counts[T.C_SCEN]] = i
                 counts[T.C_SCEN] += 1
                 w = weights[k]
                 weight += w
                 bound += w * _model_upper_bound(work[i], depth + 1, discount, data)
-                row[:] = work[i]
-                default += w * _rollout(row, depth + 1, k, rand, prand, data, discount,
-                                        rollout_depth)
+                # work[i] is not read again before the next action refills it
+                default += w * _rollout(work[i], depth + 1, k, rand, prand, data, discount,
+                                        rollout_depth, counts)
+                counts[T.C_BOUNDS] += 1
                 j += 1
             b_int[c, T.B_PARENT] = q
             b_int[c, T.B_DEPTH] = depth + 1
@@ -197,6 +326,7 @@ def _expand(b_int, b_float, q_int, q_float, scen, counts, b, root_states, weight
             b_int[c, T.B_FIRST_CHILD] = -1
             b_int[c, T.B_OBS] = key
             b_int[c, T.B_CLOSED] = 0
+            b_int[c, T.B_STATES] = -1
             T._init_leaf(b_float, c, weight, child_scale * default, child_scale * bound, lam)
             lower += b_float[c, T.B_LOWER]
             upper += b_float[c, T.B_UPPER]
@@ -211,8 +341,8 @@ def _expand(b_int, b_float, q_int, q_float, scen, counts, b, root_states, weight
 
 
 @nb.njit(cache=True)
-def _run_trials(b_int, b_float, q_int, q_float, scen, counts, root_states, weights, rand,
-                prand, data, num_actions, depth_limit, rollout_depth, discount, xi, lam,
+def _run_trials(b_int, b_float, q_int, q_float, scen, src, states, counts, root_states,
+                weights, rand, prand, data, num_actions, depth_limit, rollout_depth, discount, xi, lam,
                 target_gap, max_trials, max_work, hard_work, resume):
     """Run up to ``max_trials`` trials (Ye et al. 2017, Explore and Backup).
 
@@ -237,10 +367,11 @@ def _run_trials(b_int, b_float, q_int, q_float, scen, counts, root_states, weigh
     dim = root_states.shape[1]
     base = np.empty((num_scen, dim))
     work = np.empty((num_scen, dim))
-    row = np.empty(dim)
     obs = np.empty(num_scen, np.int64)
     term = np.empty(num_scen, np.bool_)
     live = np.empty(num_scen, np.int64)
+    keys = np.empty(num_scen, np.int64)
+    grouped = np.empty(num_scen, np.int64)
     path = np.empty(depth_limit + 1, np.int64)
     done = 0
     spent = 0
@@ -272,9 +403,9 @@ def _run_trials(b_int, b_float, q_int, q_float, scen, counts, root_states, weigh
                 if not _has_room(b_int, q_int, scen, counts, cur, num_actions):
                     return STATUS_ROOM, done, cur, spent
                 spent += n
-                _expand(b_int, b_float, q_int, q_float, scen, counts, cur, root_states, weights,
-                        rand, prand, data, num_actions, discount, lam, rollout_depth, base, work,
-                        row, obs, term, live, path)
+                _expand(b_int, b_float, q_int, q_float, scen, src, states, counts, cur,
+                        root_states, weights, rand, prand, data, num_actions, discount, lam, rollout_depth,
+                        base, work, obs, term, live, path, keys, grouped)
             q = T._best_upper_action(b_int, q_float, cur, num_actions)
             nxt = T._best_weu_child(q_int, b_float, q, xi)
             if nxt < 0:

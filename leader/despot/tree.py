@@ -28,7 +28,8 @@ B_SCEN_COUNT = 3  # number of scenarios
 B_FIRST_CHILD = 4  # first action node, -1 while the node is a leaf
 B_OBS = 5  # observation key on the edge from the parent
 B_CLOSED = 6  # 1 once the node is a leaf for good (depth limit or pruned)
-NUM_B_INT = 7
+B_STATES = 7  # first row of its scenarios' states in ``Tree.states`` once expanded, -1 if not kept
+NUM_B_INT = 8
 
 # Belief node, float64 columns.
 B_WEIGHT = 0  # sum of the scenarios' weights
@@ -62,13 +63,30 @@ C_MAX_DEPTH = 5
 C_NEED_BELIEF = 6  # capacity a pending expansion needs, set when a kernel stops for room
 C_NEED_ACTION = 7
 C_NEED_SCEN = 8
-NUM_COUNTS = 9
+# Work by phase, for the profile (model calls; they change no decision).
+C_REPLAY_STEPS = 9  # model steps replaying a node's scenarios from the root before its expansion
+C_EXPAND_STEPS = 10  # model steps of the expansions themselves (one per scenario and action)
+C_ROLLOUT_STEPS = 11  # default-policy steps of the leaves' lower bounds
+C_BOUNDS = 12  # upper-bound calls
+C_STORED = 13  # rows of ``Tree.states`` in use
+NUM_COUNTS = 14
 
 
 class Tree:
-    """Preallocated node tables; :meth:`reserve` grows them by doubling."""
+    """Preallocated node tables; :meth:`reserve` grows them by doubling.
 
-    def __init__(self, belief_capacity: int, num_actions: int, num_scenarios: int) -> None:
+    ``states`` (max_state_rows, state_dim) keeps the states of every expanded
+    node's scenarios (in the order of its pool entries, from row
+    ``B_STATES``) while rows are left, and ``src``, beside the scenario pool,
+    each entry's position among its parent's scenarios; so a node's states
+    are its parent's, one step on, instead of a replay of its scenarios from
+    the root (which nodes under a parent without kept states still do: the
+    same states either way). The rows are allocated at once but touched only
+    as they fill.
+    """
+
+    def __init__(self, belief_capacity: int, num_actions: int, num_scenarios: int,
+                 state_dim: int = 1, max_state_rows: int = 0) -> None:
         self.b_int = np.full((belief_capacity, NUM_B_INT), -1, np.int64)
         self.b_float = np.zeros((belief_capacity, NUM_B_FLOAT), np.float64)
         action_capacity = max(belief_capacity, num_actions)
@@ -76,6 +94,8 @@ class Tree:
         self.q_float = np.zeros((action_capacity, NUM_Q_FLOAT), np.float64)
         self.scen = np.full(max(belief_capacity, num_scenarios), -1, np.int32)
         self.counts = np.zeros(NUM_COUNTS, np.int64)
+        self.src = np.full(self.scen.shape[0], -1, np.int32)
+        self.states = np.empty((max_state_rows, state_dim))
 
     @property
     def num_belief(self) -> int:
@@ -93,6 +113,7 @@ class Tree:
         """Make the scenario pool hold at least a root of ``num_scenarios``."""
         if self.scen.shape[0] < num_scenarios:
             self.scen = _grown(self.scen, num_scenarios, -1)
+            self.src = _grown(self.src, num_scenarios, -1)
 
     def reserve(self, max_belief: int) -> bool:
         """Grow every table short of what ``counts`` says is needed.
@@ -109,6 +130,7 @@ class Tree:
         self.q_int = _grown(self.q_int, need_q, -1)
         self.q_float = _grown(self.q_float, need_q, 0.0)
         self.scen = _grown(self.scen, int(self.counts[C_NEED_SCEN]), -1)
+        self.src = _grown(self.src, int(self.counts[C_NEED_SCEN]), -1)
         return True
 
     def snapshot(self) -> dict[str, np.ndarray]:
