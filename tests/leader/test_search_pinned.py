@@ -26,10 +26,12 @@ PROBLEMS = {
     ("rocksample-11-11", 60, 3): (6, "11.001751043765845", "11.001751043765845", "29.04252751575648", 10973,
                                   411, 14),
 }
-# seed -> the same, for the driving planner on magic with 20 agents and TTC attention.
+# seed -> the same, for the driving planner on magic with 20 agents and TTC attention. Re-pinned when
+# the crowd's constraint towards the ego became the boxes' exact velocity obstacle (sim2d.gamma): the
+# model's agents move differently near the ego, so the trees are meant to change; the search is as it was.
 DRIVING = {
-    0: (0, "-5.092350449084552", "-5.092350449084552", "-3.0436170716637974", 688, 225, 12),
-    1: (0, "-4.371228094668672", "-4.371228094668672", "-2.884489677290473", 502, 163, 12),
+    0: (0, "-4.845370759143796", "-4.630279205698672", "-2.9635020876918934", 631, 206, 12),
+    1: (0, "-4.322697787276217", "-4.322697787276217", "-2.876182551306174", 499, 162, 12),
 }
 
 
