@@ -15,6 +15,15 @@ soft ones least (RVO2's ``linearProgram1/2/3``). GAMMA's additions (Luo et al.
   plus a margin: a disc that is tight in the direction that matters and
   follows both headings (GAMMA's fixed 2.5 m car disc would make cars in
   adjacent 3.2 m lanes overlap);
+- *the ego's box*: towards the ego, whose contacts are what the evaluation
+  counts, the disc is replaced by the exact velocity obstacle of the two
+  boxes: their Minkowski sum (a convex polygon of up to 8 vertices,
+  :func:`box_sum_hull`, padded by the ego margin), truncated at the time
+  horizon (:func:`box_velocity_obstacle_point`). A disc exact along the
+  centre line is too small in every other direction, most of all beside a
+  long box, where a small sideways step closes a gap the disc says is wide.
+  Inside the padded contact, the push (RVO2's collision branch) goes along
+  the separating axis of least overlap rather than the centre line;
 - *attention*: a neighbour counts if the gap (centre distance minus combined
   radius) is within ``r_front`` when it is ahead of the agent, ``r_rear``
   behind; at most ``max_neighbours``, nearest first;
