@@ -21,7 +21,10 @@ class Forced:
 
 
 def stopped_car_ahead(ep, s_car):
-    """Put the episode's one car, stopped for good, on the ego's route ``s_car`` metres ahead."""
+    """Put the episode's one car, stopped for good, on the ego's route ``s_car`` metres ahead.
+
+    Stopped for good: it wants no speed and does not attend to the ego, so it stays where it is even
+    when the ego closes in from behind (an attentive one would pull away from it)."""
     st = ep.state
     exo = st.exo
     i = int(np.flatnonzero(exo.valid)[0])
@@ -41,4 +44,5 @@ def stopped_car_ahead(ep, s_car):
     exo.heading[i] = np.arctan2(d[1], d[0])
     exo.speed[i] = 0.0
     exo.pref_speed[i] = 0.0
+    exo.sees_ego[i] = False
     return i
