@@ -256,7 +256,7 @@ def plot_curves(curves: Curves | dict[str, Curves], path: str | os.PathLike, bas
                 continue
             c = colours.get(planner, "0.4")
             m, e = s[metric], s.get(metric + "_2sem", float("nan"))
-            ax.axhline(m, color=c, ls="--", lw=1.4, label=f"{label(planner)} (held-out eval)")
+            ax.axhline(m, color=c, ls="--", lw=1.4, label=f"{label(planner)} (evaluation runs)")
             if math.isfinite(e):
                 ax.axhspan(m - e, m + e, color=c, alpha=0.12, lw=0)
     handles = {}
