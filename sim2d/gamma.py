@@ -347,18 +347,23 @@ def box_sum_hull(hl1, hw1, c1, s1, hl2, hw2, c2, s2, pts, hull):
                     pts[k, 0] = x1 + e * hl2 * c2 - f * hw2 * s2
                     pts[k, 1] = y1 + e * hl2 * s2 + f * hw2 * c2
                     k += 1
-    order = np.argsort(pts[:, 0] + 1e-9 * pts[:, 1])
+    # Sort the 16 points by x, then y, in place (insertion sort: no allocation in the crowd's inner loop).
+    for i in range(1, 16):
+        x, y = pts[i, 0], pts[i, 1]
+        j = i - 1
+        while j >= 0 and (pts[j, 0] > x or (pts[j, 0] == x and pts[j, 1] > y)):
+            pts[j + 1, 0], pts[j + 1, 1] = pts[j, 0], pts[j, 1]
+            j -= 1
+        pts[j + 1, 0], pts[j + 1, 1] = x, y
     m = 0
-    for idx in range(16):  # lower chain
-        i = order[idx]
+    for i in range(16):  # lower chain
         while m >= 2 and _det(hull[m - 1, 0] - hull[m - 2, 0], hull[m - 1, 1] - hull[m - 2, 1],
                               pts[i, 0] - hull[m - 2, 0], pts[i, 1] - hull[m - 2, 1]) <= 1e-12:
             m -= 1
         hull[m, 0], hull[m, 1] = pts[i, 0], pts[i, 1]
         m += 1
     low = m + 1
-    for idx in range(14, -1, -1):  # upper chain
-        i = order[idx]
+    for i in range(14, -1, -1):  # upper chain
         while m >= low and _det(hull[m - 1, 0] - hull[m - 2, 0], hull[m - 1, 1] - hull[m - 2, 1],
                                 pts[i, 0] - hull[m - 2, 0], pts[i, 1] - hull[m - 2, 1]) <= 1e-12:
             m -= 1
