@@ -13,8 +13,8 @@ def corners(hl, hw, c, s):
 
 
 def test_box_sum_hull_is_the_convex_hull_of_the_corner_sums():
-    from scipy.spatial import ConvexHull
-
+    """The twin: a convex counter-clockwise polygon whose vertices are corner sums and which holds every
+    corner sum is their convex hull."""
     rng = np.random.default_rng(0)
     pts, hull = np.empty((16, 2)), np.empty((17, 2))
     for _ in range(50):
@@ -23,13 +23,16 @@ def test_box_sum_hull_is_the_convex_hull_of_the_corner_sums():
         n = gamma.box_sum_hull(hl1, hw1, math.cos(h1), math.sin(h1), hl2, hw2, math.cos(h2), math.sin(h2), pts, hull)
         sums = (corners(hl1, hw1, math.cos(h1), math.sin(h1))[:, None] +
                 corners(hl2, hw2, math.cos(h2), math.sin(h2))[None]).reshape(-1, 2)
-        ref = ConvexHull(sums)
-        assert n == len(ref.vertices) and n <= 8
         got = hull[:n]
-        area = 0.5 * np.sum(got[:, 0] * np.roll(got[:, 1], -1) - np.roll(got[:, 0], -1) * got[:, 1])
-        assert area == pytest.approx(ref.volume, rel=1e-9)     # counter-clockwise, the same polygon
-        for p in got:
-            assert np.min(np.hypot(*(sums[ref.vertices] - p).T)) < 1e-9
+        assert 4 <= n <= 8
+        edges = np.roll(got, -1, axis=0) - got
+        turn = edges[:, 0] * np.roll(edges, -1, axis=0)[:, 1] - edges[:, 1] * np.roll(edges, -1, axis=0)[:, 0]
+        assert np.all(turn > 0)                                           # convex, counter-clockwise
+        for p in got:                                                     # vertices are corner sums
+            assert np.min(np.hypot(*(sums - p).T)) < 1e-9
+        for p in sums:                                                    # and hold every corner sum
+            rel = p - got
+            assert np.all(edges[:, 0] * rel[:, 1] - edges[:, 1] * rel[:, 0] >= -1e-9)
 
 
 def separations(d, box_a, box_b):
