@@ -36,17 +36,33 @@ sys.path.insert(0, str(ROOT))
 MAPS = ("magic", "meskel", "highway")
 
 
-def bench_model(repeat: int) -> dict:
+def _magic_decision(trials: int):
+    """A decision on magic, route train-0, 30 steps in (20 agents): the planner with a fixed trial budget,
+    the observation and the uniform belief."""
     import dataclasses
 
-    import numba
-
     from leader.attention import UniformAttention
-    from leader.driving import model as dm
     from leader.driving.observe import observe
     from leader.driving.planner import LEADER_PLANNER, DrivingPlanner
     from sim2d import world as W
     from sim2d.scene import project_scene
+
+    scene = project_scene("magic")
+    route = scene.route(0, "train")
+    sim = W.Simulator(scene.lane_graph(), W.SimConfig(), scene.crowd_for(route))
+    streams = W.make_streams(1)
+    state = sim.reset(scene.route_path(route), streams)
+    for _ in range(30):
+        sim.step_inplace(state, 0.0, streams)
+    z = observe(state, sim.config.ds)
+    planner = DrivingPlanner(sim, dataclasses.replace(LEADER_PLANNER, time_per_move=None, max_trials=trials))
+    return planner, z, UniformAttention()(None, z)
+
+
+def bench_model(repeat: int) -> dict:
+    import numba
+
+    from leader.driving import model as dm
 
     @numba.njit(cache=False)
     def run(states, data, num_steps):
@@ -64,16 +80,7 @@ def bench_model(repeat: int) -> dict:
                 k += 1
         return total
 
-    scene = project_scene("magic")
-    route = scene.route(0, "train")
-    sim = W.Simulator(scene.lane_graph(), W.SimConfig(), scene.crowd_for(route))
-    streams = W.make_streams(1)
-    state = sim.reset(scene.route_path(route), streams)
-    for _ in range(30):
-        sim.step_inplace(state, 0.0, streams)
-    z = observe(state, sim.config.ds)
-    planner = DrivingPlanner(sim, dataclasses.replace(LEADER_PLANNER, time_per_move=None, max_trials=10))
-    b = UniformAttention()(None, z)
+    planner, z, b = _magic_decision(10)
     states, _ = planner.start_states(z, b, b, np.random.default_rng(0))
     data = planner.model_data(z)
     run(states, data, 10)
@@ -88,25 +95,10 @@ def bench_model(repeat: int) -> dict:
 def bench_profile(trials: int) -> dict:
     """Where a fixed-trial decision's time goes (:func:`leader.despot.benchmark.profile_search`)
     on magic with 20 agents and TTC attention, 30 steps in."""
-    import dataclasses
-
-    from leader.attention import TTCAttention, UniformAttention
+    from leader.attention import TTCAttention
     from leader.despot.benchmark import profile_search
-    from leader.driving.observe import observe
-    from leader.driving.planner import LEADER_PLANNER, DrivingPlanner
-    from sim2d import world as W
-    from sim2d.scene import project_scene
 
-    scene = project_scene("magic")
-    route = scene.route(0, "train")
-    sim = W.Simulator(scene.lane_graph(), W.SimConfig(), scene.crowd_for(route))
-    streams = W.make_streams(1)
-    state = sim.reset(scene.route_path(route), streams)
-    for _ in range(30):
-        sim.step_inplace(state, 0.0, streams)
-    z = observe(state, sim.config.ds)
-    planner = DrivingPlanner(sim, dataclasses.replace(LEADER_PLANNER, time_per_move=None, max_trials=trials))
-    b = UniformAttention()(None, z)
+    planner, z, b = _magic_decision(trials)
     rng = np.random.default_rng(0)
     states, weights = planner.start_states(z, b, TTCAttention()(b, z), rng)
     out = profile_search(planner.planner, states, weights, rng, planner.model_data(z))
