@@ -86,6 +86,8 @@ TYPE_NAMES = ("car", "bike", "pedestrian")
 TIME_HORIZON, MAX_SPEED, CONE, R_FRONT, R_REAR, MAX_NEIGHBOURS, CORRIDOR, CORRIDOR_TIME = range(8)
 NUM_PARAMS = 8
 MAX_LINES = 18
+# Up to this many agents without the grid, each pair's gap is computed once per step.
+MEMO_AGENTS = 64
 _EPS = 1e-5
 
 
@@ -329,47 +331,55 @@ def _orca_line(px, py, vx, vy, ox, oy, ovx, ovy, radius, inv_tau, dt, share, lp,
     ld[k, 1] = dy
 
 
+# A box's corners counter-clockwise: (-,-), (+,-), (+,+), (-,+) in (length, width) half-extents; edge k
+# runs from corner k to corner k + 1 and points at the heading plus k quarter turns.
+_CORNER_A = (-1.0, 1.0, 1.0, -1.0)
+_CORNER_B = (-1.0, -1.0, 1.0, 1.0)
+_QUARTER = 0.5 * math.pi
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _first_edge(c, s):
+    # The box's edge whose direction angle lies in [0, pi/2), and that angle.
+    h = math.atan2(s, c)
+    m = math.floor(h / _QUARTER)
+    return int(-m) % 4, h - m * _QUARTER
+
+
 @numba.njit(cache=True, nogil=True)
-def box_sum_hull(hl1, hw1, c1, s1, hl2, hw2, c2, s2, pts, hull):
+def box_sum_hull(hl1, hw1, c1, s1, hl2, hw2, c2, s2, hull):
     """The Minkowski sum of two boxes centred at the origin, as a convex polygon.
 
-    Boxes: half length, half width, cos and sin of the heading. ``pts`` (16, 2)
-    scratch; ``hull`` (>= 17, 2) receives the vertices counter-clockwise
-    (Andrew's monotone chain over the 16 corner sums). Returns their number (<= 8).
+    Boxes: half length, half width, cos and sin of the heading. ``hull``
+    (>= 8, 2) receives the vertices counter-clockwise, each the sum of a
+    corner of each box; returns their number (4 where the boxes' edges are
+    parallel, else 8). The sum's edges are the two boxes' edges merged by
+    direction angle, so no sorting is needed.
     """
-    k = 0
-    for a in (-1.0, 1.0):
-        for b in (-1.0, 1.0):
-            x1 = a * hl1 * c1 - b * hw1 * s1
-            y1 = a * hl1 * s1 + b * hw1 * c1
-            for e in (-1.0, 1.0):
-                for f in (-1.0, 1.0):
-                    pts[k, 0] = x1 + e * hl2 * c2 - f * hw2 * s2
-                    pts[k, 1] = y1 + e * hl2 * s2 + f * hw2 * c2
-                    k += 1
-    # Sort the 16 points by x, then y, in place (insertion sort: no allocation in the crowd's inner loop).
-    for i in range(1, 16):
-        x, y = pts[i, 0], pts[i, 1]
-        j = i - 1
-        while j >= 0 and (pts[j, 0] > x or (pts[j, 0] == x and pts[j, 1] > y)):
-            pts[j + 1, 0], pts[j + 1, 1] = pts[j, 0], pts[j, 1]
-            j -= 1
-        pts[j + 1, 0], pts[j + 1, 1] = x, y
+    k1, r1 = _first_edge(c1, s1)
+    k2, r2 = _first_edge(c2, s2)
+    i = 0
+    j = 0
     m = 0
-    for i in range(16):  # lower chain
-        while m >= 2 and _det(hull[m - 1, 0] - hull[m - 2, 0], hull[m - 1, 1] - hull[m - 2, 1],
-                              pts[i, 0] - hull[m - 2, 0], pts[i, 1] - hull[m - 2, 1]) <= 1e-12:
-            m -= 1
-        hull[m, 0], hull[m, 1] = pts[i, 0], pts[i, 1]
+    while i < 4 or j < 4:
+        p = (k1 + i) % 4
+        q = (k2 + j) % 4
+        a, b, e, f = _CORNER_A[p], _CORNER_B[p], _CORNER_A[q], _CORNER_B[q]
+        x1 = a * hl1 * c1 - b * hw1 * s1
+        y1 = a * hl1 * s1 + b * hw1 * c1
+        hull[m, 0] = x1 + e * hl2 * c2 - f * hw2 * s2
+        hull[m, 1] = y1 + e * hl2 * s2 + f * hw2 * c2
         m += 1
-    low = m + 1
-    for i in range(14, -1, -1):  # upper chain
-        while m >= low and _det(hull[m - 1, 0] - hull[m - 2, 0], hull[m - 1, 1] - hull[m - 2, 1],
-                                pts[i, 0] - hull[m - 2, 0], pts[i, 1] - hull[m - 2, 1]) <= 1e-12:
-            m -= 1
-        hull[m, 0], hull[m, 1] = pts[i, 0], pts[i, 1]
-        m += 1
-    return m - 1  # the last point repeats the first
+        t1 = r1 + i * _QUARTER if i < 4 else 1e300
+        t2 = r2 + j * _QUARTER if j < 4 else 1e300
+        if abs(t1 - t2) <= 1e-12:  # parallel edges: one edge of the sum
+            i += 1
+            j += 1
+        elif t1 < t2:
+            i += 1
+        else:
+            j += 1
+    return m
 
 
 @numba.njit(cache=True, nogil=True)
@@ -386,17 +396,16 @@ def box_velocity_obstacle_point(rx, ry, rvx, rvy, hull, nv, inv_tau):
     whether rv lies inside.
     """
     cx, cy = rx * inv_tau, ry * inv_tau
-    left, right = 0, 0
-    a_left, a_right = -10.0, 10.0
-    for k in range(nv):
+    # The tangent vertices: the polygon lies in a half-plane through the origin, so the sign of a
+    # cross product orders its vertices by angle.
+    lx, ly = cx + hull[0, 0] * inv_tau, cy + hull[0, 1] * inv_tau
+    qx, qy = lx, ly
+    for k in range(1, nv):
         vx_, vy_ = cx + hull[k, 0] * inv_tau, cy + hull[k, 1] * inv_tau
-        ang = math.atan2(_det(cx, cy, vx_, vy_), cx * vx_ + cy * vy_)
-        if ang > a_left:
-            a_left, left = ang, k
-        if ang < a_right:
-            a_right, right = ang, k
-    lx, ly = cx + hull[left, 0] * inv_tau, cy + hull[left, 1] * inv_tau
-    qx, qy = cx + hull[right, 0] * inv_tau, cy + hull[right, 1] * inv_tau
+        if _det(lx, ly, vx_, vy_) > 0.0:
+            lx, ly = vx_, vy_
+        if _det(qx, qy, vx_, vy_) < 0.0:
+            qx, qy = vx_, vy_
     inside = _det(qx, qy, rvx, rvy) >= 0.0 and _det(rvx, rvy, lx, ly) >= 0.0
     best = 1e300
     wx = wy = nx = ny = 0.0
@@ -405,20 +414,21 @@ def box_velocity_obstacle_point(rx, ry, rvx, rvy, hull, nv, inv_tau):
         ax, ay = cx + hull[k, 0] * inv_tau, cy + hull[k, 1] * inv_tau
         bx, by = cx + hull[k2, 0] * inv_tau, cy + hull[k2, 1] * inv_tau
         ex, ey = bx - ax, by - ay
-        el = math.hypot(ex, ey)
-        if el < 1e-12:
+        e2 = ex * ex + ey * ey
+        if e2 < 1e-24:
             continue
-        ox, oy = ey / el, -ex / el  # the polygon's outward normal (counter-clockwise)
-        if ox * ax + oy * ay >= 0.0:
+        # (ey, -ex) is the polygon's outward normal (counter-clockwise), unnormalised.
+        if ey * ax - ex * ay >= 0.0:
             continue  # faces away from the origin: not on the obstacle's boundary
-        if ox * (rvx - ax) + oy * (rvy - ay) > 0.0:
+        if ey * (rvx - ax) - ex * (rvy - ay) > 0.0:
             inside = False
-        s = ((rvx - ax) * ex + (rvy - ay) * ey) / (el * el)
+        s = ((rvx - ax) * ex + (rvy - ay) * ey) / (math.hypot(ex, ey) ** 2)
         s = min(max(s, 0.0), 1.0)
         px_, py_ = ax + s * ex, ay + s * ey
         d = math.hypot(rvx - px_, rvy - py_)
         if d < best:
-            best, wx, wy, nx, ny = d, px_, py_, ox, oy
+            el = math.hypot(ex, ey)
+            best, wx, wy, nx, ny = d, px_, py_, ey / el, -ex / el
     for side in range(2):
         tx, ty = (lx, ly) if side == 0 else (qx, qy)
         tl = math.hypot(tx, ty)
@@ -438,7 +448,7 @@ def box_velocity_obstacle_point(rx, ry, rvx, rvy, hull, nv, inv_tau):
 
 @numba.njit(cache=True, nogil=True)
 def _orca_line_boxes(px, py, vx, vy, hl, hw, hx, hy, ox, oy, ovx, ovy, ohl, ohw, oc, os_, pad, inv_tau, dt,
-                     share, pts, hull, lp, ld, k):
+                     share, hull, lp, ld, k):
     # ORCA against an oriented box with the exact velocity obstacle of the two boxes (padded by `pad`
     # on every side of the agent's): the half-plane through v + share * u, u from the relative velocity
     # to the obstacle's nearest boundary point, facing away from the obstacle.
@@ -469,7 +479,7 @@ def _orca_line_boxes(px, py, vx, vy, hl, hw, hx, hy, ox, oy, ovx, ovy, ohl, ohw,
         ld[k, 0] = ny
         ld[k, 1] = -nx
         return
-    nv = box_sum_hull(hl_p, hw_p, hx, hy, ohl, ohw, oc, os_, pts, hull)
+    nv = box_sum_hull(hl_p, hw_p, hx, hy, ohl, ohw, oc, os_, hull)
     wx, wy, nx, ny, inside = box_velocity_obstacle_point(rx, ry, rvx, rvy, hull, nv, inv_tau)
     lp[k, 0] = vx + share * (wx - rvx)
     lp[k, 1] = vy + share * (wy - rvy)
@@ -524,21 +534,31 @@ def _gamma(xy, vel, heading, kind, length, width, pref_vel, valid, sees_ego, ego
            path_dir, path_offset, out):
     n = xy.shape[0]
     on_paths = path_dir.shape[0] == n
-    lp = np.empty((MAX_LINES, 2))
-    ld = np.empty((MAX_LINES, 2))
-    pp = np.empty((MAX_LINES, 2))
-    pd = np.empty((MAX_LINES, 2))
-    res = np.empty(2)
-    pts16 = np.empty((16, 2))
-    hull17 = np.empty((17, 2))
-    nb_idx = np.empty(MAX_LINES, dtype=np.int64)
-    nb_gap = np.empty(MAX_LINES)
-    buckets = np.empty(9, dtype=np.int64)
     use_grid = bucket_start.shape[0] > 0
     num_buckets = bucket_start.shape[0] - 1
-    cos_h = np.empty(n)
-    sin_h = np.empty(n)
-    half_diag = np.empty(n)
+    # Without the grid (the planner's few agents) every pair's gap is kept: it is the same both ways
+    # (bit for bit), so each pair's is computed once.
+    memo_n = n if not use_grid and n <= MEMO_AGENTS else 0
+    # Scratch in two allocations, not thirteen (this runs once per model step).
+    fbuf = np.empty(4 * 2 * MAX_LINES + 2 + 2 * 8 + MAX_LINES + 3 * n + memo_n * memo_n)
+    ibuf = np.empty(MAX_LINES + 9, dtype=np.int64)
+    lp = fbuf[:2 * MAX_LINES].reshape((MAX_LINES, 2))
+    ld = fbuf[2 * MAX_LINES:4 * MAX_LINES].reshape((MAX_LINES, 2))
+    pp = fbuf[4 * MAX_LINES:6 * MAX_LINES].reshape((MAX_LINES, 2))
+    pd = fbuf[6 * MAX_LINES:8 * MAX_LINES].reshape((MAX_LINES, 2))
+    o = 8 * MAX_LINES
+    res = fbuf[o:o + 2]
+    hull8 = fbuf[o + 2:o + 18].reshape((8, 2))
+    o += 18
+    nb_gap = fbuf[o:o + MAX_LINES]
+    o += MAX_LINES
+    cos_h = fbuf[o:o + n]
+    sin_h = fbuf[o + n:o + 2 * n]
+    half_diag = fbuf[o + 2 * n:o + 3 * n]
+    memo = fbuf[o + 3 * n:].reshape((memo_n, memo_n))
+    memo[:, :] = np.nan
+    nb_idx = ibuf[:MAX_LINES]
+    buckets = ibuf[MAX_LINES:]
     max_half_diag = 0.0
     for i in range(n):
         cos_h[i] = math.cos(heading[i])
@@ -580,12 +600,16 @@ def _gamma(xy, vel, heading, kind, length, width, pref_vel, valid, sees_ego, ego
                 gap_lb = d - half_diag[i] - half_diag[j] - margin
                 if count == cap and gap_lb >= nb_gap[cap - 1]:
                     continue
-                if d < 1e-9:
-                    gap = -1.0
-                else:
-                    ux, uy = rx / d, ry / d
-                    gap = d - combined_radius(hl, hw, hx, hy, 0.5 * length[j], 0.5 * width[j], cos_h[j], sin_h[j],
-                                              ux, uy) - margin
+                gap = memo[i, j] if memo_n > 0 else np.nan
+                if gap != gap:
+                    if d < 1e-9:
+                        gap = -1.0
+                    else:
+                        ux, uy = rx / d, ry / d
+                        gap = d - combined_radius(hl, hw, hx, hy, 0.5 * length[j], 0.5 * width[j], cos_h[j],
+                                                  sin_h[j], ux, uy) - margin
+                    if memo_n > 0:
+                        memo[j, i] = gap
                 if gap > (r_front if rx * hx + ry * hy >= 0.0 else r_rear):
                     continue
                 count = _consider(j, gap, nb_idx, nb_gap, count, cap)
@@ -631,7 +655,7 @@ def _gamma(xy, vel, heading, kind, length, width, pref_vel, valid, sees_ego, ego
                 pad = margin
             if j < 0:
                 _orca_line_boxes(px, py, vx, vy, hl, hw, hx, hy, ox, oy, ovx, ovy, 0.5 * ol, 0.5 * ow, oc, os_,
-                                 pad, inv_tau, dt, share, pts16, hull17, lp, ld, num_lines)
+                                 pad, inv_tau, dt, share, hull8, lp, ld, num_lines)
                 num_lines += 1
                 continue
             rx, ry = ox - px, oy - py

@@ -16,11 +16,11 @@ def test_box_sum_hull_is_the_convex_hull_of_the_corner_sums():
     """The twin: a convex counter-clockwise polygon whose vertices are corner sums and which holds every
     corner sum is their convex hull."""
     rng = np.random.default_rng(0)
-    pts, hull = np.empty((16, 2)), np.empty((17, 2))
+    hull = np.empty((8, 2))
     for _ in range(50):
         h1, h2 = rng.uniform(-np.pi, np.pi, 2)
         hl1, hw1, hl2, hw2 = rng.uniform(0.2, 2.5, 4)
-        n = gamma.box_sum_hull(hl1, hw1, math.cos(h1), math.sin(h1), hl2, hw2, math.cos(h2), math.sin(h2), pts, hull)
+        n = gamma.box_sum_hull(hl1, hw1, math.cos(h1), math.sin(h1), hl2, hw2, math.cos(h2), math.sin(h2), hull)
         sums = (corners(hl1, hw1, math.cos(h1), math.sin(h1))[:, None] +
                 corners(hl2, hw2, math.cos(h2), math.sin(h2))[None]).reshape(-1, 2)
         got = hull[:n]
@@ -55,7 +55,7 @@ def in_obstacle(rv, r, box_a, box_b, tau, samples=4000):
 
 def test_nearest_boundary_point_and_normal_against_brute_force():
     rng = np.random.default_rng(3)
-    pts, hull = np.empty((16, 2)), np.empty((17, 2))
+    hull = np.empty((8, 2))
     tau, checked, inside_seen = 2.0, 0, 0
     while checked < 40:
         h1, h2 = rng.uniform(-np.pi, np.pi, 2)
@@ -66,7 +66,7 @@ def test_nearest_boundary_point_and_normal_against_brute_force():
             continue
         rv = rng.uniform(-4, 4, 2)
         n = gamma.box_sum_hull(box_a[0], box_a[1], math.cos(h1), math.sin(h1), 2.25, 0.9, math.cos(h2),
-                               math.sin(h2), pts, hull)
+                               math.sin(h2), hull)
         wx, wy, nx, ny, inside = gamma.box_velocity_obstacle_point(*r, *rv, hull, n, 1.0 / tau)
         assert inside == in_obstacle(rv, r, box_a, box_b, tau)
         w, nrm = np.array([wx, wy]), np.array([nx, ny])
@@ -103,3 +103,29 @@ def test_an_agent_beside_the_ego_does_not_close_in_sideways():
     tau = cfg.time_horizon[gamma.BIKE]
     t = np.linspace(0.05, tau, 60)[:, None]
     assert np.all(separations(xy[0][None] + t * rel[None], (2.25, 0.9, 0.0), (0.9, 0.3, 0.35)) > -1e-6)
+
+
+@pytest.mark.parametrize("h1", [0.0, math.pi / 2, -math.pi, 0.3])
+@pytest.mark.parametrize("dh", [0.0, 1e-14, 1e-9, 0.5])
+def test_box_sum_hull_of_parallel_and_nearly_parallel_boxes(h1, dh):
+    """Boxes whose edges are parallel (or within rounding of it) sum to their corner sums' hull too:
+    a rectangle where the edges merge, never a polygon that misses a corner sum."""
+    rng = np.random.default_rng(int(1e6 * (h1 + 4)) + int(dh > 0))
+    hull = np.empty((8, 2))
+    for _ in range(20):
+        hl1, hw1, hl2, hw2 = rng.uniform(0.2, 2.5, 4)
+        h2 = h1 + dh
+        n = gamma.box_sum_hull(hl1, hw1, math.cos(h1), math.sin(h1), hl2, hw2, math.cos(h2), math.sin(h2), hull)
+        sums = (corners(hl1, hw1, math.cos(h1), math.sin(h1))[:, None] +
+                corners(hl2, hw2, math.cos(h2), math.sin(h2))[None]).reshape(-1, 2)
+        got = hull[:n]
+        edges = np.roll(got, -1, axis=0) - got
+        if dh <= 1e-14:
+            assert n == 4
+        for p in sums:
+            rel = p - got
+            assert np.all(edges[:, 0] * rel[:, 1] - edges[:, 1] * rel[:, 0] >= -1e-9)
+        # the area is the sum's: (2 hl1 + 2 hl2)(2 hw1 + 2 hw2) when parallel
+        area = 0.5 * np.sum(got[:, 0] * np.roll(got[:, 1], -1) - np.roll(got[:, 0], -1) * got[:, 1])
+        if dh <= 1e-9:
+            assert area == pytest.approx(4 * (hl1 + hl2) * (hw1 + hw2), rel=1e-6)
