@@ -147,6 +147,49 @@ class CrowdConfig:
 PAPER_CROWD = CrowdConfig()
 """The paper's crowd: 75 cars, 25 bikes, 10 pedestrians."""
 
+STRESS_OVERRIDES = {"p_inattentive": 0.3, "p_cut_in": 0.3, "p_nonyielding": 0.3, "p_cross": 0.3}
+"""The rare-event stress set's settings, merged onto each route's crowd: more inattentive,
+cutting-in, non-yielding and crossing agents (the evaluation's ``--stress``)."""
+
+
+def parse_overrides(text: str, option: str = "crowd") -> dict:
+    """Crowd settings written ``NAME=VALUE,...`` (``stress``: :data:`STRESS_OVERRIDES`; empty: none).
+
+    Args:
+        text: the settings as typed.
+        option: the option's name, for the error messages.
+
+    Returns:
+        {name: value}, to merge onto a route's crowd table.
+
+    Raises:
+        ValueError: naming the item and why (no ``=``, not a number, not a
+            :class:`CrowdConfig` field, or a value the crowd rejects).
+    """
+    text = text.strip()
+    if text == "stress":
+        return dict(STRESS_OVERRIDES)
+    out = {}
+    for item in filter(None, (part.strip() for part in text.split(","))):
+        name, sep, value = item.partition("=")
+        if not sep:
+            raise ValueError(f"{option}: {item!r} is not NAME=VALUE")
+        try:
+            out[name.strip()] = float(value)
+        except ValueError:
+            raise ValueError(f"{option}: {item!r}: {value.strip()!r} is not a number") from None
+    kinds = {f.name: f.type for f in fields(CrowdConfig)}
+    for name, value in out.items():
+        if name not in kinds:
+            raise ValueError(f"{option}: unknown crowd setting {name!r}; known: {', '.join(sorted(kinds))}")
+        if kinds[name] == "int" and value.is_integer():
+            out[name] = int(value)
+    try:
+        CrowdConfig(**out)  # the values on their own (the route's table is merged under them later)
+    except ValueError as exc:
+        raise ValueError(f"{option}: {exc}") from None
+    return out
+
 
 class SpawnGrid(NamedTuple):
     """Fixed spawn spots of one kind (lanes or sidewalks) in a point grid (:mod:`sim2d.spatial`).

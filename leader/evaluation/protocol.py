@@ -30,13 +30,14 @@ from pathlib import Path
 from typing import Callable, Iterable
 
 from leader import workers as workers_mod
+from sim2d import crowd as crowd_mod
 
 PROJECT_MAPS = ("magic", "meskel", "highway")
 # Held-out seeds start far from the small seeds that training and the benches use.
 SEED_BASE = 10_000
 # The rare-event stress set: the held-out routes with the crowd's rare behaviours
 # made common (the scenes' defaults are 0.05, 0.05, 0.1 and 0.1).
-STRESS_CROWD = {"p_inattentive": 0.3, "p_cut_in": 0.3, "p_nonyielding": 0.3, "p_cross": 0.3}
+STRESS_CROWD = crowd_mod.STRESS_OVERRIDES
 RUNS_FILE = "runs.jsonl"
 CONFIG_FILE = "config.json"
 ERRORS_FILE = "errors.jsonl"

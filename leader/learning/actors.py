@@ -81,6 +81,8 @@ class ActorSpec:
         holdout_replans: searches per q of a held-out group: the real plan's stream and this many
             minus one streams of their own, shared by the group's q's; the group's values are the
             means (1: the one search; more: the critic check reads less search noise).
+        crowd: crowd settings merged onto every route's own, as (name, value) pairs (none: the routes'
+            own crowds).
     """
 
     maps: tuple[str, ...]
@@ -93,6 +95,7 @@ class ActorSpec:
     alternatives: tuple[str, ...] = ("uniform", "generator", "ttc", "resample")
     holdout_every: int = 0
     holdout_replans: int = 1
+    crowd: tuple[tuple[str, float], ...] = ()
 
     def __post_init__(self):
         unknown = [a for a in self.alternatives if a not in ALTERNATIVES]
@@ -204,7 +207,9 @@ class PlannerActor:
         config = dataclasses.replace(DriveConfig().with_trials(self.spec.trials),
                                      max_steps=self.spec.max_episode_steps)
         self.attention = _ActorAttention(self.learned, warmup)
-        self.episode = Episode(self.scenes[map_name], route, self.attention, config, seed=episode_seed)
+        scene = self.scenes[map_name]
+        crowd = {**scene.crowd_for(route), **dict(self.spec.crowd)} if self.spec.crowd else None
+        self.episode = Episode(scene, route, self.attention, config, seed=episode_seed, crowd=crowd)
         self._h_critic = self.critic.initial_state()
         self._episode_info = dict(actor=self.actor_id, actor_episode=k, map=map_name, route=route.name,
                                   seed=episode_seed, phase="warmup" if warmup else "learned",

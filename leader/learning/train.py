@@ -82,6 +82,9 @@ class TrainConfig:
     maps: str = _f("magic,meskel,highway", "comma-separated project scene names or scene files whose routes the "
                                                  "actors drive")
     split: str = _f("train", "which routes of the maps: train or test")
+    crowd: str = _f("", "crowd settings merged onto every route's own, NAME=VALUE,... (sim2d.crowd.CrowdConfig "
+                        "fields), or 'stress' for the evaluation's rare-event set (p_inattentive, p_cut_in, "
+                        "p_nonyielding, p_cross = 0.3); empty: each route's own crowd")
     actors: int = _f(2, "planner actors", runtime=True)
     backend: str = _f("process", "actor backend: inprocess (deterministic), process (local processes) or ray",
                       runtime=True)
@@ -148,6 +151,7 @@ class TrainConfig:
             raise ValueError("split must be train or test")
         if not self.map_names:
             raise ValueError("maps must name at least one scene")
+        self.crowd_overrides  # a bad --crowd fails here, naming the item
         for name in ("actors", "trials", "max_episode_steps", "batch", "buffer_size", "chunk_steps",
                      "weights_every", "counterfactual_buffer", "check_every", "check_groups"):
             if getattr(self, name) < 1:
@@ -184,6 +188,13 @@ class TrainConfig:
         return tuple(m.strip() for m in self.maps.split(",") if m.strip())
 
     @property
+    def crowd_overrides(self) -> tuple[tuple[str, float], ...]:
+        """``crowd`` as sorted (name, value) pairs, merged onto every route's crowd table."""
+        from sim2d.crowd import parse_overrides
+
+        return tuple(sorted(parse_overrides(self.crowd, "--crowd").items()))
+
+    @property
     def actor_backend(self) -> str:
         return "ray" if self.ray_address else self.backend
 
@@ -197,7 +208,7 @@ class TrainConfig:
                              value_scale=self.value_scale, warm_start=self.warm_start)
 
 
-LEGACY = dict(mix=0.0, warm_start="none", counterfactual_every=0, gate_generator=False, holdout_replans=1)
+LEGACY = dict(mix=0.0, warm_start="none", counterfactual_every=0, gate_generator=False, holdout_replans=1, crowd="")
 """For each field that runs saved before it existed lack: what those runs did. A resumed run's
 config.json takes its missing fields from here (the other fields of an old run are all saved, or,
 like holdout_every, do nothing without one of these), so an old run resumes doing what it did."""
@@ -406,7 +417,7 @@ class Trainer:
                                     max_episode_steps=config.max_episode_steps, net=net, seed=config.seed,
                                     counterfactual_every=config.counterfactual_every,
                                     alternatives=config.alternatives, holdout_every=config.holdout_every,
-                                    holdout_replans=config.holdout_replans)
+                                    holdout_replans=config.holdout_replans, crowd=config.crowd_overrides)
         self.deterministic = config.actor_backend == "inprocess"
         self.backend = actors_mod.make_actors(config.actor_backend, spec, config.actors,
                                               self.counters["actor_episodes"], config.ray_address)

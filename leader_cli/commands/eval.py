@@ -210,16 +210,11 @@ def rl_checkpoints_of(args) -> tuple[tuple[str, str], ...]:
 
 def _parse_crowd(text: str | None) -> dict:
     from leader.evaluation import protocol
+    from sim2d.crowd import parse_overrides
 
     if text is None:
         return dict(protocol.STRESS_CROWD)
-    out = {}
-    for item in filter(None, (s.strip() for s in text.split(","))):
-        name, sep, value = item.partition("=")
-        if not sep:
-            raise ValueError(f"--stress-crowd wants NAME=VALUE, not {item!r}")
-        out[name.strip()] = float(value)
-    return out
+    return parse_overrides(text, "--stress-crowd")
 
 
 def _plot(args) -> int:

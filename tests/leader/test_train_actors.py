@@ -199,3 +199,32 @@ def test_held_out_groups_planned_several_times_read_the_mean_and_leave_the_rest_
         raise AssertionError("no held-out decision in 12 steps")
     with pytest.raises(ValueError, match="holdout_replans"):
         dataclasses.replace(CF_SPEC, holdout_replans=0)
+
+
+def test_actors_drive_the_crowd_settings_merged_onto_the_routes():
+    """--crowd reaches every actor's world: the settings given on top of the route's own table, the rest
+    as the route has them."""
+    import dataclasses
+
+    actor = actors_mod.PlannerActor(dataclasses.replace(SPEC, crowd=(("p_inattentive", 1.0), ("num_bikes", 3))), 0)
+    actor.run(num_steps=1, warmup=True, weights=weights(), version=0)
+    crowd = actor.episode.sim.crowd
+    plain = actors_mod.PlannerActor(SPEC, 0)
+    plain.run(num_steps=1, warmup=True, weights=weights(), version=0)
+    assert (crowd.p_inattentive, crowd.num_bikes) == (1.0, 3)
+    assert plain.episode.sim.crowd.p_inattentive != 1.0
+    assert dataclasses.replace(crowd, p_inattentive=plain.episode.sim.crowd.p_inattentive,
+                               num_bikes=plain.episode.sim.crowd.num_bikes) == plain.episode.sim.crowd
+
+
+def test_train_config_reads_its_crowd_option():
+    assert train_mod.TrainConfig().crowd_overrides == ()
+    stress = train_mod.TrainConfig(crowd="stress").crowd_overrides
+    assert dict(stress) == {"p_inattentive": 0.3, "p_cut_in": 0.3, "p_nonyielding": 0.3, "p_cross": 0.3}
+    assert train_mod.TrainConfig(crowd="p_cross=0.5, num_cars=40").crowd_overrides == (("num_cars", 40),
+                                                                                        ("p_cross", 0.5))
+    for bad, words in (("p_crossing=0.5", "unknown crowd setting 'p_crossing'"), ("p_cross", "not NAME=VALUE"),
+                       ("p_cross=lots", "not a number"), ("p_cross=1.5", "p_cross must be in [0, 1]")):
+        with pytest.raises(ValueError, match="--crowd") as err:
+            train_mod.TrainConfig(crowd=bad)
+        assert words in str(err.value)

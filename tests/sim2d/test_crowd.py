@@ -38,3 +38,16 @@ def test_natural_distribution():
     assert w[:2] == pytest.approx([0.7, 0.3])
     assert crowd.sample_index(np.array([0.2, 0.5, 0.3]), 3, 0.69) == 1
     assert crowd.sample_index(np.array([0.2, 0.5, 0.3]), 3, 0.999999) == 2
+
+
+def test_crowd_overrides_parse_and_name_what_is_wrong():
+    from sim2d.crowd import STRESS_OVERRIDES, parse_overrides
+
+    assert parse_overrides("") == {}
+    assert parse_overrides(" stress ") == STRESS_OVERRIDES
+    got = parse_overrides("p_inattentive=0.2,num_cars=30", "--x")
+    assert got == {"p_inattentive": 0.2, "num_cars": 30} and isinstance(got["num_cars"], int)
+    with pytest.raises(ValueError, match=r"--x: unknown crowd setting 'cars'"):
+        parse_overrides("cars=3", "--x")
+    with pytest.raises(ValueError, match=r"--x: 'num_cars=2.5'.*non-negative integer|--x: CrowdConfig.num_cars"):
+        parse_overrides("num_cars=2.5", "--x")
