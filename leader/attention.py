@@ -276,6 +276,9 @@ PLANNERS: tuple[PlannerSpec, ...] = (
     PlannerSpec("leader", "LEADER", "leader.learning.shipped:load_learned_attention"),
     PlannerSpec("oracle", "Oracle (true intentions: a ceiling)", "leader.evaluation.oracle:OracleAttention",
                 evaluation_only=True, in_view=False, episode="leader.evaluation.oracle:OracleEpisode"),
+    PlannerSpec("oracle_yield", "Oracle+ (true intentions and yielding: a ceiling)",
+                "leader.evaluation.oracle:YieldingOracleAttention", evaluation_only=True, in_view=False,
+                episode="leader.evaluation.oracle:YieldingOracleEpisode"),
     PlannerSpec("esac", "ESAC (RL)", "leader.rl.policy:load_esac", in_view=False, policy=True),
     PlannerSpec("smbpo", "SMBPO (RL)", "leader.rl.policy:load_smbpo", in_view=False, policy=True),
 )

@@ -216,6 +216,11 @@ class Episode(WorldLoop):
         b = self.update_belief(z)
         return b, self.attention(b, z)
 
+    def model_yielding(self):
+        """What the planner's model takes each agent's attention to the ego to be: None, every agent
+        attends and yields (the ego cannot observe it; only the evaluation's ceiling says otherwise)."""
+        return None
+
     def update_belief(self, z: DrivingObs) -> np.ndarray:
         """The intention belief b (N, M) after observation ``z``."""
         return self.belief.update(z.exo_id, z.path_version, z.path_valid & z.exo_valid[:, None], z.exo_pose(),
@@ -228,7 +233,7 @@ class Episode(WorldLoop):
         t0 = time.perf_counter()
         z = self.observe()
         b, q = self.belief_and_attention(z)
-        result = self.planner.plan(z, b, q, self.plan_rng)
+        result = self.planner.plan(z, b, q, self.plan_rng, self.model_yielding())
         self.belief.predict(z.exo_id, self.planner.predict(z, result.action))
         latency = time.perf_counter() - t0
         new, v = self.advance(reward_mod.acceleration(result.action))

@@ -94,8 +94,13 @@ class DrivingPlanner:
                                             ego_width=float(c.ego_width))
         self._data = self._data._replace(inputs=inputs)
 
-    def model_data(self, obs: DrivingObs) -> dm.Data:
-        """The model's data for one decision (the planner's scratch buffers with the observation's inputs)."""
+    def model_data(self, obs: DrivingObs, yielding: tuple[np.ndarray, np.ndarray] | None = None) -> dm.Data:
+        """The model's data for one decision (the planner's scratch buffers with the observation's inputs).
+
+        ``yielding``: (sees_ego (N,) bool, ego_resp (N,)) of the observed agents, which the ego cannot
+        observe; only the evaluation's ceiling passes it (the model otherwise assumes every agent
+        attends to the ego and yields fully).
+        """
         c = self.sim.config
         n = self.num_slots
         if obs.num_slots != n:
@@ -113,6 +118,12 @@ class DrivingPlanner:
             pref_speed=np.maximum(obs.exo_speed, 0.0).astype(np.float64),
             params=dm.model_params(len(obs.ego_path), c.ds, c.ego_v_max, noise=self.noise,
                                    yield_cone_deg=self.yield_cone_deg, discount=self.config.discount))
+        if yielding is not None:
+            sees, resp = yielding
+            if np.shape(sees) != (n,) or np.shape(resp) != (n,):
+                raise ValueError(f"yielding must be two ({n},) arrays, not {np.shape(sees)} and {np.shape(resp)}")
+            inputs = inputs._replace(sees_ego=np.ascontiguousarray(sees, dtype=np.bool_),
+                                     ego_resp=np.ascontiguousarray(resp, dtype=np.float64))
         return self._data._replace(inputs=inputs)
 
     def start_states(self, obs: DrivingObs, belief: np.ndarray, q: np.ndarray,
@@ -141,10 +152,12 @@ class DrivingPlanner:
             rows[:, b + dm.A_S] = obs.path_s[i, values[:, j]]
         return rows, weights
 
-    def plan(self, obs: DrivingObs, belief: np.ndarray, q: np.ndarray, rng: np.random.Generator) -> SearchResult:
-        """One decision: the action (ACC / CUR / DEC), V-hat and the search's statistics."""
+    def plan(self, obs: DrivingObs, belief: np.ndarray, q: np.ndarray, rng: np.random.Generator,
+             yielding: tuple[np.ndarray, np.ndarray] | None = None) -> SearchResult:
+        """One decision: the action (ACC / CUR / DEC), V-hat and the search's statistics
+        (``yielding``: see :meth:`model_data`)."""
         states, weights = self.start_states(obs, belief, q, rng)
-        return self.planner.search(states, weights, rng, self.model_data(obs))
+        return self.planner.search(states, weights, rng, self.model_data(obs, yielding))
 
     def predict(self, obs: DrivingObs, action: int) -> np.ndarray:
         """Each intention's one-step prediction of every agent's pose (for the belief).

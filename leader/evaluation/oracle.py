@@ -22,7 +22,7 @@ import numpy as np
 
 from leader.attention import normalise
 from leader.driving.loop import Episode
-from leader.evaluation.truth import true_intentions
+from leader.evaluation.truth import true_intentions, true_yielding
 
 
 class OracleAttention:
@@ -69,3 +69,23 @@ class OracleEpisode(Episode):
         # The belief keeps running, so that agents without a known truth have one.
         belief = self.update_belief(z)
         return oracle_inputs(true_intentions(self), belief, z.path_valid & z.exo_valid[:, None])
+
+
+class YieldingOracleAttention(OracleAttention):
+    """The wider ceiling's registry entry (``oracle_yield``): the truth comes from :class:`YieldingOracleEpisode`."""
+
+    name = "oracle_yield"
+
+    def __call__(self, belief: np.ndarray, obs) -> np.ndarray:
+        raise RuntimeError("the oracle plans with the true intentions: it runs only in a YieldingOracleEpisode "
+                           "(leader eval --planners oracle_yield)")
+
+
+class YieldingOracleEpisode(OracleEpisode):
+    """The ceiling told the intentions and also which observed agents attend to the ego and how much of
+    the avoidance they take on (``sees_ego``, ``ego_resp``): the room left once no hidden behaviour of
+    the crowd is hidden from the planner. Evaluation only, as :class:`OracleEpisode`."""
+
+    def model_yielding(self):
+        # Read at the moment the decision observes, like the intentions (before the world step).
+        return true_yielding(self)

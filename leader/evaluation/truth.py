@@ -42,3 +42,21 @@ def true_intentions(episode) -> np.ndarray:
     known = valid[rows, cols]
     out[rows[known], cols[known]] = 1.0
     return out
+
+
+def true_yielding(episode) -> tuple[np.ndarray, np.ndarray]:
+    """(sees_ego (N,) bool, ego_resp (N,)) of every agent the next decision observes.  EVALUATION ONLY.
+
+    Whether each observed agent attends to the ego at all (the crowd's
+    ``p_inattentive``) and its share of the avoidance towards it (below 1 for
+    the crowd's non-yielding agents), slot by slot as :func:`true_intentions`
+    and called at the same moment. The planner's model otherwise assumes every
+    agent attends and yields fully; empty slots read (True, 1.0).
+    """
+    sel = sim_observe.nearest(episode.state, episode.config.num_slots)
+    n = episode.config.num_slots
+    sees = np.ones(n, dtype=np.bool_)
+    resp = np.ones(n)
+    sees[:len(sel)] = episode.state.exo.sees_ego[sel]
+    resp[:len(sel)] = episode.state.exo.ego_resp[sel]
+    return sees, resp

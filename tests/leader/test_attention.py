@@ -56,8 +56,8 @@ def test_registry_names_labels_and_constructors():
     assert attention.planner_names() == ("uniform", "ttc", "belief", "leader")
     assert [attention.planner(n).label for n in ("uniform", "ttc", "leader")] == [
         "DESPOT-Uniform", "DESPOT-TTC", "LEADER"]
-    # The one evaluation-only entry is the true-intention ceiling; the names above leave it out.
-    assert [p.name for p in attention.PLANNERS if p.evaluation_only] == ["oracle"]
+    # The evaluation-only entries are the two ceilings; the names above leave them out.
+    assert [p.name for p in attention.PLANNERS if p.evaluation_only] == ["oracle", "oracle_yield"]
     for name, kind in (("uniform", UniformAttention), ("ttc", TTCAttention), ("belief", BeliefAttention)):
         att = attention.make_attention(name, seed=4, checkpoint=None)
         assert isinstance(att, kind) and att.name == name

@@ -66,6 +66,48 @@ def test_the_ceiling_plans_with_the_truth_in_the_protocol():
     assert row["planner"] == "oracle" and row["steps"] == 6
 
 
+def test_the_wider_ceiling_tells_the_model_who_attends_and_yields_and_nothing_else_does():
+    """oracle_yield: the intentions as the oracle, and each observed agent's attention to the ego and its
+    share of the avoidance in the planner's model; every other episode leaves the model's assumption
+    (everyone attends and yields fully) alone."""
+    from leader.evaluation.truth import true_yielding
+
+    crowd = {**project_scene("magic").crowd_for(project_scene("magic").routes_for("test")[0]),
+             **protocol.STRESS_CROWD}
+    config = protocol.ProtocolConfig(planners=("oracle_yield",), runs=1, steps=4, trials=3,
+                                     crowd=protocol.crowd_pairs(protocol.STRESS_CROWD), name="stress")
+    job = protocol.make_jobs(config, protocol.project_scenes(["magic"]))[0]
+    ep = protocol.job_episode(job, steps=4)
+    assert isinstance(ep, oracle.YieldingOracleEpisode) and ep.sim.crowd.p_inattentive == crowd["p_inattentive"]
+    seen = []
+    plan = ep.planner.plan
+
+    def spy(z, b, q, rng, yielding=None):
+        seen.append((yielding, ep.planner.model_data(z, yielding).inputs))
+        return plan(z, b, q, rng, yielding)
+
+    ep.planner.plan = spy
+    hidden = 0
+    while not ep.done:
+        sees, resp = true_yielding(ep)
+        ids = ep.observe().exo_id
+        ep.step()
+        (given_sees, given_resp), inputs = seen[-1]
+        np.testing.assert_array_equal(given_sees, sees)
+        np.testing.assert_array_equal(inputs.sees_ego, sees)
+        np.testing.assert_array_equal(inputs.ego_resp, resp)
+        # slot by slot the agents the decision observed
+        exo = ep.records[-1].obs
+        assert np.array_equal(exo.exo_id, ids)
+        hidden += int((~sees).sum() + (resp < 1.0).sum())
+    assert hidden > 0  # the stress crowd has agents that do not attend or do not yield
+    plain = Episode(project_scene("magic"), project_scene("magic").routes_for("test")[0], make_attention("uniform"),
+                    DriveConfig(max_steps=1).with_trials(3), seed=1, crowd=crowd)
+    assert plain.model_yielding() is None
+    with pytest.raises(ValueError, match="yielding must be two"):
+        plain.planner.model_data(plain.observe(), (np.ones(3, bool), np.ones(3)))
+
+
 def _row(planner, run, collisions_per_1000_steps):
     return dict(set="main", planner=planner, map="magic", route="test-0", run=run, max_steps=10, trials=3,
                 steps=10, reward=-1.0, collisions=0, collisions_per_1000_steps=collisions_per_1000_steps,
