@@ -233,7 +233,11 @@ class Episode(WorldLoop):
         t0 = time.perf_counter()
         z = self.observe()
         b, q = self.belief_and_attention(z)
-        result = self.planner.plan(z, b, q, self.plan_rng, self.model_yielding())
+        yielding = self.model_yielding()
+        if yielding is None:
+            result = self.planner.plan(z, b, q, self.plan_rng)
+        else:
+            result = self.planner.plan(z, b, q, self.plan_rng, yielding)
         self.belief.predict(z.exo_id, self.planner.predict(z, result.action))
         latency = time.perf_counter() - t0
         new, v = self.advance(reward_mod.acceleration(result.action))

@@ -134,8 +134,13 @@ def _diagnose(args) -> int:
         if policies:
             raise ValueError(f"--diagnose looks inside the planners' attention; {', '.join(policies)} drive "
                              "without one")
+        if args.summit:
+            raise ValueError("--diagnose reads the project maps' routes: the main set or, with --stress, the "
+                             "stress set (not --summit)")
+        crowd = protocol.crowd_pairs(_parse_crowd(args.stress_crowd)) if args.stress else ()
         config = protocol.ProtocolConfig(planners=planners, runs=args.runs, steps=args.steps, trials=args.trials,
-                                         seed_base=args.seed_base, checkpoint=args.checkpoint, split=args.split)
+                                         seed_base=args.seed_base, checkpoint=args.checkpoint, split=args.split,
+                                         crowd=crowd, name="stress" if args.stress else "main")
         jobs = protocol.make_jobs(config, protocol.project_scenes([m.strip() for m in args.maps.split(",")]))
         bar = None
         if not args.no_progress:
@@ -166,7 +171,7 @@ def _diagnose(args) -> int:
         print(json.dumps(short(row) if short else row))
     settings = dict(diagnose=args.diagnose, planners=list(planners), runs=args.runs, steps=args.steps,
                     trials=args.trials, maps=args.maps, seed_base=args.seed_base, checkpoint=args.checkpoint,
-                    every=args.every, split=args.split)
+                    every=args.every, split=args.split, crowd=dict(crowd))
     if args.diagnose == "belief":
         print(belief_check.plot_reliability(result, out.with_suffix(".png")))
     if args.diagnose == "critic":

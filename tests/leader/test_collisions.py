@@ -122,3 +122,17 @@ def test_the_command_writes_collisions_json_on_the_training_routes(tmp_path, cap
     assert set(saved["planners"][0]["classes"]) == set(col.CLASSES)
     line = json.loads(capsys.readouterr().out.splitlines()[0])
     assert line["planner"] == "oracle" and "classes" in line
+
+
+def test_the_diagnosis_runs_the_stress_crowd_when_asked(tmp_path):
+    from leader.evaluation import protocol
+    from leader_cli.commands import eval as eval_cmd
+
+    args = ["--diagnose", "collisions", "--planners", "uniform", "--runs", "1", "--steps", "2", "--trials", "3",
+            "--maps", "straight", "--split", "train", "--no-progress"]
+    assert eval_cmd.main(args + ["--stress", "--out", str(tmp_path / "s")]) == 0
+    saved = json.loads((tmp_path / "s" / "collisions.json").read_text())
+    assert saved["settings"]["crowd"] == protocol.STRESS_CROWD
+    assert eval_cmd.main(args + ["--out", str(tmp_path / "m")]) == 0
+    assert json.loads((tmp_path / "m" / "collisions.json").read_text())["settings"]["crowd"] == {}
+    assert eval_cmd.main(args + ["--summit", "--out", str(tmp_path / "x")]) == 2
