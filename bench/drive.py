@@ -3,12 +3,16 @@
     python bench/drive.py                       # everything (about 15-25 minutes on 2 cores)
     python bench/drive.py --parts model,realtime
     python bench/drive.py --parts profile
+    python bench/drive.py --parts model-parts       # where a model step's time goes, kernel by kernel
     python bench/drive.py --parts compare --episodes 30 --trials 50 --steps 120 --workers 2
 
 Prints JSON lines:
 
 - ``bench=model``: scenario-steps per second of the driving model with 20
   agents (one core, inside numba);
+- ``bench=model_parts`` (only when asked for): microseconds per model step,
+  the whole step and its kernels (``sim2d.motion``) added one by one, on
+  2,000 recorded steps of the default policy;
 - ``bench=profile`` (only when asked for): where a fixed-trial decision's
   time goes, per phase of the search;
 - ``bench=realtime``: trials and belief nodes per decision, and decision
@@ -90,6 +94,105 @@ def bench_model(repeat: int) -> dict:
         run(states, data, 200_000)
         best = max(best, 200_000 / (time.perf_counter() - t0))
     return dict(bench="model", agents=int(z.exo_valid.sum()), scenario_steps_per_s=round(best))
+
+
+def bench_model_parts(repeat: int, steps: int = 2000) -> dict:
+    """Where a driving model step's time goes [us per step], over ``steps`` recorded steps of the
+    default policy from the magic decision's scenarios: the whole step, and the kernels of
+    :mod:`sim2d.motion` added one by one on the same inputs (the rest of the step is its noise,
+    its observation key and the copies back)."""
+    import math
+
+    import numba
+
+    from leader.driving import model as dm
+    from sim2d import gamma, layout, motion
+
+    @numba.njit(cache=False)
+    def record(states, data, n):
+        rows = np.empty((n, states.shape[1]))
+        acts = np.empty(n, np.int64)
+        row = states[0].copy()
+        k = 0
+        for t in range(n):
+            if t % 20 == 0:
+                row[:] = states[k % states.shape[0]]
+                k += 1
+            rows[t] = row
+            acts[t] = dm.default_action(row, 0, 0.5, data)
+            _, _, done = dm.step(row, acts[t], (t * 0.6180339887) % 1.0, data)
+            if done:
+                row[:] = states[k % states.shape[0]]
+                k += 1
+        return rows, acts
+
+    @numba.njit(cache=False)
+    def load(state, data):
+        # The first loop of dm.step without the noise: the state row into the scratch arrays.
+        inp, tmp = data.inputs, data.scratch
+        seen = 0
+        for i in range(inp.valid.shape[0]):
+            b = dm.EXO_START + i * dm.EXO_DIM
+            tmp.xy[i, 0], tmp.xy[i, 1] = state[b + dm.A_X], state[b + dm.A_Y]
+            tmp.heading[i], tmp.speed[i] = state[b + dm.A_H], state[b + dm.A_V]
+            tmp.progress[i], tmp.intent[i] = state[b + dm.A_S], int(state[b + dm.A_INTENT])
+            tmp.noise[i, 0] = tmp.noise[i, 1] = 0.0
+            tmp.sees_now[i] = inp.sees_ego[i]
+            if inp.sees_ego[i] and inp.params.yield_cos > -1.0:
+                dx, dy = state[layout.EGO_X] - tmp.xy[i, 0], state[layout.EGO_Y] - tmp.xy[i, 1]
+                d = math.hypot(dx, dy)
+                if d > 1e-9 and dx * math.cos(tmp.heading[i]) + dy * math.sin(tmp.heading[i]) < inp.params.yield_cos * d:
+                    tmp.sees_now[i] = False
+            seen += tmp.sees_now[i]
+        return seen
+
+    @numba.njit(cache=False)
+    def run(rows, acts, data, part, reps):
+        inp, tmp = data.inputs, data.scratch
+        row = rows[0].copy()
+        ego = rows[0][:dm.EXO_START].copy()
+        total = 0.0
+        for _ in range(reps):
+            for t in range(rows.shape[0]):
+                if part == 0:
+                    row[:] = rows[t]
+                    total += dm.step(row, acts[t], (t * 0.6180339887) % 1.0, data)[0]
+                    continue
+                total += load(rows[t], data)
+                if part == 1:
+                    continue
+                ego[:] = rows[t][:dm.EXO_START]
+                motion.choose_controls(tmp.xy, tmp.heading, tmp.speed, inp.kind, inp.length, inp.width, inp.valid,
+                                       tmp.sees_now, inp.ego_resp, inp.pref_speed, inp.cand_points, inp.cand_n,
+                                       tmp.intent, tmp.progress, ego, inp.ego_length, inp.ego_width, inp.types,
+                                       inp.gp, inp.resp, inp.sp, inp.params.ds, tmp.noise, tmp.no_grid, tmp.no_grid,
+                                       tmp.vel, tmp.pref_vel, tmp.path_dir, tmp.path_off, tmp.vstar, tmp.ctrl)
+                if part >= 3:
+                    total += motion.advance(ego, inp.ego_length, inp.ego_width, 0.0, inp.route, inp.params.route_n,
+                                            tmp.xy, tmp.heading, tmp.speed, inp.kind, inp.length, inp.width,
+                                            inp.valid, tmp.ctrl, inp.types, inp.sp, inp.params.ds, tmp.collided)
+                if part >= 4:
+                    motion.update_progress(tmp.xy, tmp.speed, inp.valid, inp.cand_points, inp.cand_n, tmp.intent,
+                                           tmp.progress, inp.sp, inp.params.ds)
+        return total
+
+    planner, z, b = _magic_decision(10)
+    states, _ = planner.start_states(z, b, b, np.random.default_rng(0))
+    data = planner.model_data(z)
+    rows, acts = record(states, data, steps)
+    names = ("step", "load", "load+choose_controls", "load+choose+advance", "load+choose+advance+progress")
+    cost = {}
+    for part, name in enumerate(names):
+        run(rows, acts, data, part, 1)
+        best = math.inf
+        for _ in range(repeat):
+            t0 = time.process_time()
+            run(rows, acts, data, part, 5)
+            best = min(best, (time.process_time() - t0) / (5 * steps) * 1e6)
+        cost[name] = round(best, 2)
+    attending = sum(load(r, data) for r in rows) / steps
+    return dict(bench="model_parts", agents=int(z.exo_valid.sum()), steps=steps, us_per_step=cost,
+                agents_attending_to_the_ego=round(float(attending), 2))
 
 
 def bench_profile(trials: int) -> dict:
@@ -183,6 +286,8 @@ def main(argv=None) -> int:
     parts = a.parts.split(",")
     if "model" in parts:
         print(json.dumps(bench_model(a.repeat)), flush=True)
+    if "model-parts" in parts:
+        print(json.dumps(bench_model_parts(a.repeat)), flush=True)
     if "profile" in parts:
         print(json.dumps(bench_profile(a.profile_trials)), flush=True)
     if "realtime" in parts:
