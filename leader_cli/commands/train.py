@@ -41,11 +41,41 @@ def run(args) -> int:
         note = None if config.export else first_run_note()
         if note:
             print(f"leader train: {note}, before the first progress line ...", file=sys.stderr, flush=True)
-        result = train(config, print_fn=lambda s: print(s, file=sys.stderr, flush=True))
+        with _terminate_as_interrupt() as terminated:
+            result = train(config, print_fn=lambda s: print(s, file=sys.stderr, flush=True))
     except (CheckpointError, ValueError) as exc:
         print(f"leader train: {exc}", file=sys.stderr)
         return 2
-    return 130 if isinstance(result, dict) and result.get("interrupted") else 0
+    if isinstance(result, dict) and result.get("interrupted"):
+        return 143 if terminated else 130
+    return 0
+
+
+class _terminate_as_interrupt:
+    """SIGTERM (a cluster's scheduler, ``kill``) stops the run as Ctrl-C does: a last checkpoint, then
+    exit status 143 instead of 130. Truthy once the signal came."""
+
+    def __enter__(self):
+        import signal
+
+        self.came = False
+        self._previous = signal.getsignal(signal.SIGTERM)
+
+        def handler(signum, frame):
+            self.came = True
+            raise KeyboardInterrupt
+
+        signal.signal(signal.SIGTERM, handler)
+        return self
+
+    def __exit__(self, *exc):
+        import signal
+
+        signal.signal(signal.SIGTERM, self._previous)
+        return False
+
+    def __bool__(self):
+        return self.came
 
 
 def _absolute_scene_paths(maps: str) -> str:

@@ -162,9 +162,11 @@ def test_kill_and_resume_repeats_the_uninterrupted_run(tmp_path):
 
 
 @pytest.mark.slow
-def test_ctrl_c_checkpoints_and_resumes(tmp_path):
-    """SIGINT to a running ``leader train`` with an actor process: it stops with exit status 130,
-    writes a checkpoint at least as far as the last one, leaves no process behind, and resumes."""
+@pytest.mark.parametrize("sig, status", [(signal.SIGINT, 130), (signal.SIGTERM, 143)])
+def test_ctrl_c_checkpoints_and_resumes(tmp_path, sig, status):
+    """SIGINT (Ctrl-C) or SIGTERM (a scheduler's stop) to a running ``leader train`` with an actor process:
+    it stops with exit status 130 (143), writes a checkpoint at least as far as the last one, leaves no
+    process behind, and resumes."""
     run = tmp_path / "run"
     args = tiny_args(out=run, backend="process", total_steps=400, checkpoint_steps=20)
     proc = subprocess.Popen([*train_command(), *args], stderr=subprocess.PIPE, text=True)
@@ -174,9 +176,9 @@ def test_ctrl_c_checkpoints_and_resumes(tmp_path):
         time.sleep(0.05)
     assert proc.poll() is None, "the run finished before it could be interrupted"
     _, before = load_checkpoint(ckpt)
-    proc.send_signal(signal.SIGINT)
+    proc.send_signal(sig)
     _, err = proc.communicate(timeout=120)
-    assert proc.returncode == 130, err[-2000:]
+    assert proc.returncode == status, err[-2000:]
     assert "interrupted: checkpoint written to" in err and "--resume" in err
     _, after = load_checkpoint(ckpt)
     assert 0 < before["counters"]["env_steps"] <= after["counters"]["env_steps"] < 400
