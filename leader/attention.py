@@ -13,6 +13,15 @@ ones. The IS-DESPOT planner samples start states from ``q`` and corrects with
 - :class:`BeliefAttention`: q = b, plain DESPOT sampling from the belief.
 - The learned generator (``leader.learning``) implements the same interface.
 
+An attention may also attend over each agent's behaviour towards the ego
+(yields, does not see it, does not yield; the model's ``BEHAVIOURS``): it then
+has ``behaviour_q(b_beh, z)``, (N, 3) from the behaviour belief (N, 3), and the
+planner samples the pair (intention, behaviour). :class:`BehaviourAttention`
+adds it to any attention: uniform over the three, the behaviour belief
+itself, or (``ttc``) uniform for the agents that may meet the ego within the
+TTC horizon and the belief for the rest. Without it the planner's agents all
+yield.
+
 The planners by name: :data:`PLANNERS` is the one registry of the attentions
 that the command line, the evaluation, the tables and the browser view offer
 (their names, labels and constructors); :func:`make_attention` makes one.
@@ -188,6 +197,47 @@ class TTCAttention:
         return normalise(self.scores(obs), valid)
 
 
+BEHAVIOUR_PROPOSALS = ("uniform", "belief", "ttc")
+"""How :class:`BehaviourAttention` draws the behaviours (see the module)."""
+
+
+class BehaviourAttention:
+    """An attention over intentions, plus a proposal over each agent's behaviour towards the ego.
+
+    Args:
+        base: the attention over intentions (its ``q`` is this one's).
+        proposal: ``uniform`` (each behaviour 1/3), ``belief`` (the behaviour belief), or ``ttc``
+            (uniform for each agent with a finite time to collision on some valid intention within
+            :class:`TTCConfig`'s horizon, the belief for the others).
+        name: the planner's name.
+    """
+
+    def __init__(self, base, proposal: str, name: str):
+        if proposal not in BEHAVIOUR_PROPOSALS:
+            raise ValueError(f"behaviour proposal must be one of {', '.join(BEHAVIOUR_PROPOSALS)}, not {proposal!r}")
+        self.base, self.proposal, self.name = base, proposal, name
+        self._ttc = TTCAttention() if proposal == "ttc" else None
+
+    def reset(self) -> None:
+        self.base.reset()
+
+    def __call__(self, belief: np.ndarray, obs) -> np.ndarray:
+        return self.base(belief, obs)
+
+    def behaviour_q(self, behaviour_belief: np.ndarray, obs) -> np.ndarray:
+        """(N, B) proposal over each agent's behaviours from the behaviour belief (N, B); empty slots zero."""
+        b = np.asarray(behaviour_belief, dtype=np.float64)
+        valid = np.broadcast_to(obs.exo_valid[:, None], b.shape)
+        uniform = np.ones_like(b)
+        if self.proposal == "uniform":
+            return normalise(uniform, valid)
+        if self.proposal == "belief":
+            return normalise(b, valid)
+        floor = 1.0 / self._ttc.config.max_ttc
+        near = ((self._ttc.scores(obs) > floor) & obs.path_valid).any(axis=1)
+        return normalise(np.where(near[:, None], uniform, b), valid)
+
+
 # ---------------------------------------------------------------------- the planners by name
 def _uniform(seed: int = 0, checkpoint=None) -> UniformAttention:
     return UniformAttention()
@@ -199,6 +249,18 @@ def _ttc(seed: int = 0, checkpoint=None) -> TTCAttention:
 
 def _belief(seed: int = 0, checkpoint=None) -> BeliefAttention:
     return BeliefAttention()
+
+
+def _uniform_beh(seed: int = 0, checkpoint=None) -> BehaviourAttention:
+    return BehaviourAttention(UniformAttention(), "uniform", "uniform_beh")
+
+
+def _ttc_beh(seed: int = 0, checkpoint=None) -> BehaviourAttention:
+    return BehaviourAttention(TTCAttention(), "ttc", "ttc_beh")
+
+
+def _belief_beh(seed: int = 0, checkpoint=None) -> BehaviourAttention:
+    return BehaviourAttention(BeliefAttention(), "belief", "belief_beh")
 
 
 @dataclass(frozen=True)
@@ -274,6 +336,9 @@ PLANNERS: tuple[PlannerSpec, ...] = (
     PlannerSpec("ttc", "DESPOT-TTC", "leader.attention:_ttc"),
     PlannerSpec("belief", "DESPOT-Belief (q = b)", "leader.attention:_belief", in_view=False),
     PlannerSpec("leader", "LEADER", "leader.learning.shipped:load_learned_attention"),
+    PlannerSpec("uniform_beh", "DESPOT-Uniform + behaviours", "leader.attention:_uniform_beh", in_view=False),
+    PlannerSpec("ttc_beh", "DESPOT-TTC + behaviours", "leader.attention:_ttc_beh", in_view=False),
+    PlannerSpec("belief_beh", "DESPOT-Belief + behaviours (q = b)", "leader.attention:_belief_beh", in_view=False),
     PlannerSpec("oracle", "Oracle (true intentions: a ceiling)", "leader.evaluation.oracle:OracleAttention",
                 evaluation_only=True, in_view=False, episode="leader.evaluation.oracle:OracleEpisode"),
     PlannerSpec("oracle_yield", "Oracle+ (true intentions and yielding: a ceiling)",

@@ -21,6 +21,7 @@ import numpy as np
 
 from leader.belief import BeliefConfig, IntentionBelief
 from leader.despot.config import PlannerConfig
+from leader.driving import model as dm
 from leader.driving import reward as reward_mod
 from leader.driving.observe import observe
 from leader.driving.planner import LEADER_PLANNER, DrivingPlanner
@@ -85,6 +86,8 @@ class StepRecord:
         collisions: new ego-exo collisions during the step.
         ego_xy: (2,) ego position after the step [m].
         speed: ego speed after the step [m/s].
+        behaviour: (N, B) the behaviour belief and (N, B) the attention's proposal over the
+            agents' behaviours towards the ego, where the attention attends over them; else None.
     """
 
     t: int
@@ -99,6 +102,7 @@ class StepRecord:
     collisions: int
     ego_xy: np.ndarray
     speed: float
+    behaviour: tuple[np.ndarray, np.ndarray] | None = None
 
 
 # One compiled planner per simulator settings and search shape, shared by episodes.
@@ -208,6 +212,10 @@ class Episode(WorldLoop):
         self.plan_rng = np.random.default_rng(self.plan_seed)
         self.planner = planner_for(self.sim, config)
         self.belief = IntentionBelief(config.sim.max_candidates, config.belief)
+        # A belief over each agent's behaviour towards the ego, for an attention that attends over it.
+        self.behaviour_belief = (IntentionBelief(dm.NUM_BEHAVIOURS, dataclasses.replace(config.belief,
+                                                                                         natural_prior=True))
+                                 if getattr(attention, "behaviour_q", None) is not None else None)
         self.attention.reset()
         self.records: list[StepRecord] = []
 
@@ -220,6 +228,15 @@ class Episode(WorldLoop):
         """What the planner's model takes each agent's attention to the ego to be: None, every agent
         attends and yields (the ego cannot observe it; only the evaluation's ceiling says otherwise)."""
         return None
+
+    def update_behaviour_belief(self, z: DrivingObs) -> np.ndarray:
+        """The behaviour belief (N, B) after observation ``z``: it starts at the crowd's rates
+        (:func:`leader.driving.planner.behaviour_prior`) and weighs each behaviour by how well its
+        one-step prediction matched the agent's motion (the intention belief's likelihood)."""
+        n = z.num_slots
+        valid = np.repeat(z.exo_valid[:, None], dm.NUM_BEHAVIOURS, axis=1)
+        prior = np.broadcast_to(self.planner.behaviour_prior, valid.shape)
+        return self.behaviour_belief.update(z.exo_id, np.zeros(n, np.int64), valid, z.exo_pose(), prior=prior)
 
     def update_belief(self, z: DrivingObs) -> np.ndarray:
         """The intention belief b (N, M) after observation ``z``."""
@@ -234,17 +251,25 @@ class Episode(WorldLoop):
         z = self.observe()
         b, q = self.belief_and_attention(z)
         yielding = self.model_yielding()
-        if yielding is None:
-            result = self.planner.plan(z, b, q, self.plan_rng)
-        else:
+        behaviour = None
+        if yielding is not None:
             result = self.planner.plan(z, b, q, self.plan_rng, yielding)
+        elif self.behaviour_belief is not None:
+            b_beh = self.update_behaviour_belief(z)
+            behaviour = (b_beh, self.attention.behaviour_q(b_beh, z))
+            result = self.planner.plan(z, b, q, self.plan_rng, behaviour=behaviour)
+        else:
+            result = self.planner.plan(z, b, q, self.plan_rng)
         self.belief.predict(z.exo_id, self.planner.predict(z, result.action))
+        if behaviour is not None:
+            likeliest = np.argmax(b, axis=1)
+            self.behaviour_belief.predict(z.exo_id, self.planner.predict_behaviours(z, result.action, likeliest))
         latency = time.perf_counter() - t0
         new, v = self.advance(reward_mod.acceleration(result.action))
         reward = reward_mod.reward(v, self.config.sim.ego_v_max, result.action, new > 0)
         rec = StepRecord(t=len(self.records), belief=b, obs=z, q=q, action=int(result.action),
                          value=float(result.value), trials=int(result.trials), latency_s=latency, reward=reward,
-                         collisions=new, ego_xy=self.ego_xy, speed=v)
+                         collisions=new, ego_xy=self.ego_xy, speed=v, behaviour=behaviour)
         self.records.append(rec)
         return rec
 

@@ -6,8 +6,11 @@ State row (float64), ``state_dim(N) = EXO_START + N * EXO_DIM``:
   x, y [m], heading [rad], speed [m/s], progress along the reference path [m],
   steering [rad]), the same layout as the world's ego (whose box is here data);
 - per exo slot ``i`` at ``EXO_START + i * EXO_DIM``: x, y, heading, speed,
-  progress along its intention path [m], and the intention (the index of the
-  candidate path it follows: the hidden part of the state) (``A_*``).
+  progress along its intention path [m], the intention (the index of the
+  candidate path it follows) and the behaviour towards the ego (``BEHAVIOURS``:
+  as the inputs say, by default attending and yielding fully; not attending;
+  attending but yielding only ``Params.nonyield_share``) (``A_*``). The
+  intention and the behaviour are the hidden part of the state.
 
 Data (:class:`Data`, what the search passes to every call): ``inputs``
 (:class:`Inputs`, read only) holds the reference path, each slot's candidate
@@ -55,8 +58,16 @@ from sim2d import crowd as crowd_mod
 
 EXO_START = layout.EGO_MOTION_DIM
 """Slot of the first agent's entries in a state row (the ego's come first)."""
-A_X, A_Y, A_H, A_V, A_S, A_INTENT = range(6)
-EXO_DIM = 6
+A_X, A_Y, A_H, A_V, A_S, A_INTENT, A_BEHAVIOUR = range(7)
+EXO_DIM = 7
+
+YIELDS, INATTENTIVE, NONYIELDING = range(3)
+"""An agent's behaviour towards the ego (a state's ``A_BEHAVIOUR``): ``YIELDS`` as the inputs say
+(``Inputs.sees_ego``, ``Inputs.ego_resp``: by default it attends and yields fully); ``INATTENTIVE``
+does not see the ego (the crowd's ``p_inattentive``); ``NONYIELDING`` sees it and takes only
+``Params.nonyield_share`` of the avoidance (the crowd's ``p_nonyielding``)."""
+BEHAVIOURS = ("yields", "inattentive", "nonyielding")
+NUM_BEHAVIOURS = 3
 
 
 class Params(NamedTuple):
@@ -82,6 +93,8 @@ class Params(NamedTuple):
     """Agents yield to the ego only when it lies within the angle of this cosine of their heading (< -1: always)."""
     terminal: float
     """The planner's own charge on a collision on top of the reward's: 1 / (1 - discount)."""
+    nonyield_share: float
+    """Share of the avoidance towards the ego that a ``NONYIELDING`` agent takes (the crowd's)."""
 
 
 class Inputs(NamedTuple):
@@ -143,6 +156,8 @@ class Scratch(NamedTuple):
     """(0,) int64: no neighbour grid, the motion kernels test all pairs."""
     sees_now: np.ndarray
     """(N,) bool"""
+    resp_now: np.ndarray
+    """(N,) each agent's share of the avoidance towards the ego under its behaviour"""
     speed: np.ndarray
     """(N,)"""
     progress: np.ndarray
@@ -210,7 +225,7 @@ def step(state, action, rand, data):
     prm = inp.params
     valid = inp.valid
     xy, heading, speed, progress, intent = tmp.xy, tmp.heading, tmp.speed, tmp.progress, tmp.intent
-    sees_now, noise = tmp.sees_now, tmp.noise
+    sees_now, resp_now, noise = tmp.sees_now, tmp.resp_now, tmp.noise
     n = valid.shape[0]
     accel = reward_mod.acceleration(action)
     seed = np.uint64(int(rand * 9007199254740992.0))
@@ -227,14 +242,16 @@ def step(state, action, rand, data):
         # An agent yields to the ego when it sees it and the ego lies ahead of
         # it, within the yield cone; crossing and merging agents keep to their
         # intention (cos <= -1: every agent that sees the ego yields, as in sim2d).
-        sees_now[i] = inp.sees_ego[i]
-        if inp.sees_ego[i] and prm.yield_cos > -1.0:
+        behaviour = int(state[b + A_BEHAVIOUR])
+        sees_now[i] = inp.sees_ego[i] and behaviour != INATTENTIVE
+        resp_now[i] = prm.nonyield_share if behaviour == NONYIELDING else inp.ego_resp[i]
+        if sees_now[i] and prm.yield_cos > -1.0:
             dx, dy = state[layout.EGO_X] - xy[i, 0], state[layout.EGO_Y] - xy[i, 1]
             d = math.hypot(dx, dy)
             if d > 1e-9 and (dx * math.cos(heading[i]) + dy * math.sin(heading[i])) < prm.yield_cos * d:
                 sees_now[i] = False
     ego = state[:EXO_START]
-    motion.choose_controls(xy, heading, speed, inp.kind, inp.length, inp.width, valid, sees_now, inp.ego_resp,
+    motion.choose_controls(xy, heading, speed, inp.kind, inp.length, inp.width, valid, sees_now, resp_now,
                            inp.pref_speed, inp.cand_points, inp.cand_n, intent, progress, ego, inp.ego_length,
                            inp.ego_width, inp.types, inp.gp, inp.resp, inp.sp, prm.ds, noise, tmp.no_grid, tmp.no_grid,
                            tmp.vel, tmp.pref_vel, tmp.path_dir, tmp.path_off, tmp.vstar, tmp.ctrl)
@@ -354,7 +371,8 @@ def upper_bound(state, depth, discount, data):
 # ---------------------------------------------------------------- data
 def model_params(route_n: int, ds: float, v_max: float, *, noise: bool = True, obs_res: float = 1.0,
                  headway: float = 3.0, standoff: float = 3.0, corridor: float = 2.0,
-                 yield_cone_deg: float | None = 30.0, discount: float = 0.95) -> Params:
+                 yield_cone_deg: float | None = 30.0, discount: float = 0.95,
+                 nonyield_share: float = 0.2) -> Params:
     """The model's scalars for one decision.
 
     Args:
@@ -368,13 +386,15 @@ def model_params(route_n: int, ds: float, v_max: float, *, noise: bool = True, o
         yield_cone_deg: agents yield to the ego only when it lies within this
             angle of their heading [deg]; None: always (as in sim2d).
         discount: the planner's discount (sets the terminal value of a collision).
+        nonyield_share: share of the avoidance towards the ego a ``NONYIELDING`` agent takes
+            (the crowd's ``nonyielding_share``).
     """
     if not 0.0 <= discount < 1.0:
         raise ValueError(f"model_params: discount must lie in [0, 1) for a finite terminal value, not {discount!r}")
     cone = -2.0 if yield_cone_deg is None else math.cos(math.radians(yield_cone_deg))
     return Params(route_n=int(route_n), ds=float(ds), v_max=float(v_max), noise=bool(noise), obs_res=float(obs_res),
                   headway=float(headway), standoff=float(standoff), corridor=float(corridor), yield_cos=float(cone),
-                  terminal=1.0 / (1.0 - float(discount)))
+                  terminal=1.0 / (1.0 - float(discount)), nonyield_share=float(nonyield_share))
 
 
 def empty_data(num_slots: int, num_intentions: int, path_points: int, route_points: int) -> Data:
@@ -389,6 +409,7 @@ def empty_data(num_slots: int, num_intentions: int, path_points: int, route_poin
     scratch = Scratch(
         xy=np.zeros((n, 2)), vel=np.zeros((n, 2)), heading=np.zeros(n), pref_vel=np.zeros((n, 2)),
         vstar=np.zeros((n, 2)), ctrl=np.zeros((n, 2)), collided=np.zeros(n, np.bool_),
-        no_grid=np.zeros(0, np.int64), sees_now=np.zeros(n, np.bool_), speed=np.zeros(n), progress=np.zeros(n),
+        no_grid=np.zeros(0, np.int64), sees_now=np.zeros(n, np.bool_), resp_now=np.ones(n), speed=np.zeros(n),
+        progress=np.zeros(n),
         intent=np.zeros(n, np.int64), noise=np.zeros((n, 2)), path_dir=np.zeros((n, 2)), path_off=np.zeros(n))
     return Data(inputs, scratch)

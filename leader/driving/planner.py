@@ -3,6 +3,14 @@
 At each decision the K scenarios' start states are the observed ego and
 agents with one intention per agent sampled from the attention q; each
 scenario weighs prod_i b_i(theta_i) / q_i(theta_i), normalised (IS-DESPOT).
+
+Where the attention also attends over the agents' behaviours towards the ego
+(:data:`leader.driving.model.BEHAVIOURS`: yields, does not see the ego, does
+not yield), each agent's hidden variable is the pair (intention, behaviour):
+its belief is b_i(theta) times the behaviour belief (which starts at the
+crowd's rates, :func:`behaviour_prior`), its proposal q_i(theta) times the
+attention's behaviour proposal, and the weights take both ratios. Without it
+every scenario's agents yield as the model's inputs say.
 """
 
 from __future__ import annotations
@@ -89,6 +97,7 @@ class DrivingPlanner:
         if (c.max_candidates, c.path_points) != self._data.inputs.cand_points.shape[1:3]:
             raise ValueError("the simulator's candidate paths do not fit this planner")
         self.sim = sim
+        self.behaviour_prior = behaviour_prior(sim.crowd)
         inputs = self._data.inputs._replace(types=np.array(sim.types), gp=np.array(sim.gp), resp=np.array(sim.resp),
                                             sp=np.array(sim.sp), ego_length=float(c.ego_length),
                                             ego_width=float(c.ego_width))
@@ -117,7 +126,8 @@ class DrivingPlanner:
             # keeps the speed it has (so a stopped car stays stopped).
             pref_speed=np.maximum(obs.exo_speed, 0.0).astype(np.float64),
             params=dm.model_params(len(obs.ego_path), c.ds, c.ego_v_max, noise=self.noise,
-                                   yield_cone_deg=self.yield_cone_deg, discount=self.config.discount))
+                                   yield_cone_deg=self.yield_cone_deg, discount=self.config.discount,
+                                   nonyield_share=self.sim.crowd.nonyielding_share))
         if yielding is not None:
             sees, resp = yielding
             if np.shape(sees) != (n,) or np.shape(resp) != (n,):
@@ -126,9 +136,15 @@ class DrivingPlanner:
                                      ego_resp=np.ascontiguousarray(resp, dtype=np.float64))
         return self._data._replace(inputs=inputs)
 
-    def start_states(self, obs: DrivingObs, belief: np.ndarray, q: np.ndarray,
-                     rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
-        """K start states with intentions drawn from q, and their weights p/q."""
+    def start_states(self, obs: DrivingObs, belief: np.ndarray, q: np.ndarray, rng: np.random.Generator,
+                     behaviour: tuple[np.ndarray, np.ndarray] | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """K start states with intentions drawn from q, and their weights p/q.
+
+        ``behaviour``: (belief, proposal), each (N, NUM_BEHAVIOURS), over every agent's behaviour
+        towards the ego; the pair (intention, behaviour) is then drawn from the product of the two
+        proposals and weighed by the product of the two ratios. None: every agent's behaviour is
+        ``YIELDS`` (the model's inputs), and the draws are those of the intentions alone.
+        """
         k = self.config.num_scenarios
         n, m = obs.path_valid.shape
         valid = obs.exo_valid & obs.path_valid.any(axis=1)
@@ -145,19 +161,69 @@ class DrivingPlanner:
         p = _rows(belief[idx], mask)
         # A defensive mixture keeps q positive wherever b is, as the weights need.
         qq = _rows((1.0 - Q_FLOOR) * _rows(q[idx], mask) + Q_FLOOR * _rows(np.ones_like(p), mask), mask)
-        values, weights = importance.sample_independent(p, k, rng, qq)
+        if behaviour is None:
+            values, weights = importance.sample_independent(p, k, rng, qq)
+            kinds = np.zeros_like(values)
+        else:
+            pb, qb = (np.asarray(x, dtype=np.float64) for x in behaviour)
+            if pb.shape != (n, dm.NUM_BEHAVIOURS) or qb.shape != (n, dm.NUM_BEHAVIOURS):
+                raise ValueError(f"behaviour belief and proposal must be ({n}, {dm.NUM_BEHAVIOURS}), "
+                                 f"not {pb.shape} and {qb.shape}")
+            every = np.ones((len(idx), dm.NUM_BEHAVIOURS), np.bool_)
+            pb = _rows(pb[idx], every)
+            qb = _rows((1.0 - Q_FLOOR) * _rows(qb[idx], every) + Q_FLOOR / dm.NUM_BEHAVIOURS, every)
+            # One variable per agent: (intention, behaviour) flattened intention-major.
+            joint = importance.sample_independent(_outer(p, pb), k, rng, _outer(qq, qb))
+            values, kinds = np.divmod(joint[0], dm.NUM_BEHAVIOURS)
+            weights = joint[1]
         for j, i in enumerate(idx):
             b = dm.EXO_START + i * dm.EXO_DIM
             rows[:, b + dm.A_INTENT] = values[:, j]
             rows[:, b + dm.A_S] = obs.path_s[i, values[:, j]]
+            rows[:, b + dm.A_BEHAVIOUR] = kinds[:, j]
         return rows, weights
 
     def plan(self, obs: DrivingObs, belief: np.ndarray, q: np.ndarray, rng: np.random.Generator,
-             yielding: tuple[np.ndarray, np.ndarray] | None = None) -> SearchResult:
+             yielding: tuple[np.ndarray, np.ndarray] | None = None,
+             behaviour: tuple[np.ndarray, np.ndarray] | None = None) -> SearchResult:
         """One decision: the action (ACC / CUR / DEC), V-hat and the search's statistics
-        (``yielding``: see :meth:`model_data`)."""
-        states, weights = self.start_states(obs, belief, q, rng)
+        (``yielding``: see :meth:`model_data`; ``behaviour``: see :meth:`start_states`)."""
+        if yielding is not None and behaviour is not None:
+            raise ValueError("plan: give the agents' yielding (known) or a belief over their behaviour, not both")
+        states, weights = self.start_states(obs, belief, q, rng, behaviour)
         return self.planner.search(states, weights, rng, self.model_data(obs, yielding))
+
+    def predict_behaviours(self, obs: DrivingObs, action: int, intent: np.ndarray) -> np.ndarray:
+        """Each behaviour's one-step prediction of every agent's pose (for the behaviour belief).
+
+        One noiseless step of the model per behaviour, every agent on intention ``intent`` (N,)
+        (its likeliest, say) and on that behaviour (an agent's own behaviour changes only its own
+        velocity's constraint towards the ego, so all agents are predicted at once).
+
+        Returns:
+            (N, NUM_BEHAVIOURS, 3) predicted x, y [m], heading [rad]; invalid slots copy the current pose.
+        """
+        n = obs.num_slots
+        data = self.model_data(obs)
+        data = data._replace(inputs=data.inputs._replace(params=data.inputs.params._replace(noise=False)))
+        valid = obs.exo_valid & obs.path_valid.any(axis=1)
+        theta = np.where(obs.path_valid[np.arange(n), intent], intent, np.argmax(obs.path_valid, axis=1))
+        base = np.zeros(dm.state_dim(n))
+        _set_ego(base, obs)
+        cols = dm.EXO_START + np.arange(n) * dm.EXO_DIM
+        base[cols + dm.A_X], base[cols + dm.A_Y] = obs.exo_xy[:, 0], obs.exo_xy[:, 1]
+        base[cols + dm.A_H], base[cols + dm.A_V] = obs.exo_heading, obs.exo_speed
+        base[cols + dm.A_INTENT] = theta
+        base[cols + dm.A_S] = obs.path_s[np.arange(n), theta]
+        out = np.repeat(obs.exo_pose()[:, None, :], dm.NUM_BEHAVIOURS, axis=1)
+        for k in range(dm.NUM_BEHAVIOURS):
+            row = base.copy()
+            row[cols + dm.A_BEHAVIOUR] = k
+            dm.step(row, int(action), 0.5, data)
+            out[valid, k, 0] = row[cols + dm.A_X][valid]
+            out[valid, k, 1] = row[cols + dm.A_Y][valid]
+            out[valid, k, 2] = row[cols + dm.A_H][valid]
+        return out
 
     def predict(self, obs: DrivingObs, action: int) -> np.ndarray:
         """Each intention's one-step prediction of every agent's pose (for the belief).
@@ -191,6 +257,23 @@ class DrivingPlanner:
             out[ok, k, 1] = row[cols + dm.A_Y][ok]
             out[ok, k, 2] = row[cols + dm.A_H][ok]
         return out
+
+
+def behaviour_prior(crowd) -> np.ndarray:
+    """(NUM_BEHAVIOURS,) the crowd's rates of its agents' behaviours towards the ego (yields, inattentive,
+    non-yielding), from a :class:`sim2d.crowd.CrowdConfig`: an agent is inattentive with
+    ``p_inattentive``; an attentive one yields little with ``p_nonyielding``.
+
+    The rates are the scene's settings, which the ego knows as it knows the map (as it knows the
+    crowd's natural distribution over intentions); which agent behaves how it never observes.
+    """
+    a, y = float(crowd.p_inattentive), float(crowd.p_nonyielding)
+    return np.array([(1.0 - a) * (1.0 - y), a, (1.0 - a) * y])
+
+
+def _outer(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Rows of the joint (V, M * B) from per-row (V, M) and (V, B) distributions, index m * B + b."""
+    return (a[:, :, None] * b[:, None, :]).reshape(a.shape[0], -1)
 
 
 def _set_ego(rows: np.ndarray, obs: DrivingObs) -> None:
