@@ -277,7 +277,8 @@ def run_job(job: Job) -> dict:
     from leader.attention import planner
 
     extra = {}
-    learned = job.planner == "leader" or planner(job.planner).policy
+    spec = planner(job.planner)
+    learned = spec.learned or spec.policy
     if learned:
         import torch
 

@@ -11,6 +11,7 @@ import dataclasses
 import hashlib
 from pathlib import Path
 
+from leader.attention import BehaviourAttention
 from leader.learning.checkpoint import CheckpointError, load_checkpoint, save_checkpoint
 from leader.learning.learned_attention import LearnedAttention
 from leader.learning.learner import load_generator
@@ -35,6 +36,13 @@ def load_learned_attention(checkpoint=None, seed: int = 0, deterministic: bool =
     path = _checkpoint_file(checkpoint)
     tensors, meta = load_checkpoint(path)
     return LearnedAttention(load_generator(tensors, meta, str(path), mix=mix), seed=seed, deterministic=deterministic)
+
+
+def load_learned_attention_with_behaviours(checkpoint=None, seed: int = 0):
+    """The learned attention over intentions of ``checkpoint``, with the behaviour belief as the proposal
+    over each agent's behaviour towards the ego (:class:`leader.attention.BehaviourAttention`): the
+    generator has no output for the behaviours, so it leaves them to the belief."""
+    return BehaviourAttention(load_learned_attention(checkpoint, seed=seed), "belief", "leader_beh")
 
 
 def save_with_mix(dst, mix: float, checkpoint=None) -> Path:

@@ -190,3 +190,12 @@ def test_an_episode_with_behaviour_attention_records_and_updates_its_belief():
     plain = Episode(scene, route, make_attention("uniform"), DriveConfig(max_steps=2).with_trials(20), seed=2,
                     crowd=crowd)
     assert plain.step().behaviour is None
+
+
+def test_the_learned_attention_with_behaviours_keeps_its_q_and_names_its_checkpoint():
+    from leader.attention import planner
+    from leader.learning.learned_attention import LearnedAttention
+
+    a = make_attention("leader_beh", seed=1)
+    assert isinstance(a.base, LearnedAttention) and a.proposal == "belief"
+    assert planner("leader_beh").learned and planner("leader").learned and not planner("uniform_beh").learned
