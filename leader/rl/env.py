@@ -368,7 +368,8 @@ class DriveEnv(gym.Env):
         actions: ``"continuous"`` or ``"discrete"``.
         drive: the closed loop's settings (episode length, agent slots, the simulator).
         obs: the observation's scales and look-ahead.
-        crowd: overrides of the scene's crowd settings, or None for the route's own.
+        crowd: crowd settings merged onto each route's own (``CrowdConfig`` fields), or None for the
+            route's own.
         render_mode: None or ``"rgb_array"``.
         render_size: the frame's width and height [px].
         render_window: the width of the frame's view [m].
@@ -421,9 +422,10 @@ class DriveEnv(gym.Env):
         else:
             route = self.routes[int(self.np_random.integers(len(self.routes)))]
         episode_seed = int(seed) if seed is not None else int(self.np_random.integers(2**31 - 1))
-        crowd = crowd_config(self.crowd or self.scene.crowd_for(route))
+        table = {**self.scene.crowd_for(route), **self.crowd} if self.crowd else None
+        crowd = crowd_config(table or self.scene.crowd_for(route))
         sim = self._sims.get(crowd)
-        self.loop = WorldLoop(self.scene, route, self.drive, seed=episode_seed, crowd=self.crowd, sim=sim)
+        self.loop = WorldLoop(self.scene, route, self.drive, seed=episode_seed, crowd=table, sim=sim)
         self._sims[crowd] = self.loop.sim
         info = dict(map=self.scene.name, route=route.name, seed=episode_seed, ego_xy=self.loop.ego_xy)
         return self._observe(), info

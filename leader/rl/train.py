@@ -77,6 +77,9 @@ class RLConfig:
     total_steps: int = _f(0, "stop once the run has this many environment steps in all (0: no limit)",
                           runtime=True)
     max_episode_steps: int = _f(240, "episode length cap [decisions, 3 per second]")
+    crowd: str = _f("", "crowd settings merged onto every route's own, NAME=VALUE,... (sim2d.crowd.CrowdConfig "
+                        "fields) or stress (the stress set's p_inattentive, p_cut_in, p_nonyielding, "
+                        "p_cross = 0.3); empty: each route's own crowd")
     seed: int = _f(1, "root seed of the networks, the replay sampling and every episode")
     n_critics: int = _f(5, "esac: critics in the ensemble (N); smbpo has SAC's two")
     abort_threshold: float = _f(-200.0, "the Leave-No-Trace abort brakes when the ensemble minimum of Q of the "
@@ -119,6 +122,14 @@ class RLConfig:
             raise ValueError(f"n_critics must be at least 2 (an ensemble), not {self.n_critics}")
         if not (self.hours > 0 and 0 < self.gamma < 1 and self.lr > 0):
             raise ValueError("hours and lr must be positive and gamma in (0, 1)")
+        self.crowd_overrides  # a bad --crowd fails here, naming the item
+
+    @property
+    def crowd_overrides(self) -> dict:
+        """``crowd`` as {name: value}, merged onto every route's crowd table (empty: the routes' own)."""
+        from sim2d.crowd import parse_overrides
+
+        return parse_overrides(self.crowd, "--crowd")
 
     @property
     def map_list(self) -> list[str]:
@@ -135,7 +146,8 @@ class RLConfig:
 
 def resolve_config(given: dict) -> RLConfig:
     """The config of a run from the options typed (``--resume``: the run's own, runtime fields aside)."""
-    return leader_train.resolve_config(given, RLConfig, legacy={})
+    # Runs saved before --crowd existed drove each route's own crowd.
+    return leader_train.resolve_config(given, RLConfig, legacy=dict(crowd=""))
 
 
 def make_vec_env(config: RLConfig):
@@ -145,7 +157,9 @@ def make_vec_env(config: RLConfig):
     from leader.rl.env import DriveEnv
 
     drive = DriveConfig(max_steps=config.max_episode_steps)
-    return DummyVecEnv([lambda m=m: DriveEnv(map=m, split=config.split, drive=drive) for m in config.map_list])
+    crowd = config.crowd_overrides or None
+    return DummyVecEnv([lambda m=m: DriveEnv(map=m, split=config.split, drive=drive, crowd=crowd)
+                        for m in config.map_list])
 
 
 def make_model(config: RLConfig, env):

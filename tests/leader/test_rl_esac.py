@@ -15,6 +15,7 @@ from leader.rl import esac
 from leader.rl import train as rl_train
 from leader.rl.env import DriveEnv
 from leader_cli import main as cli
+from sim2d import crowd as crowd_mod
 
 TINY = rl_train.RLConfig(maps="straight", total_steps=160, learning_starts=40, batch=16, hidden=16, n_critics=3,
                          buffer_size=400, max_episode_steps=30, quiet=True, log_seconds=0.0)
@@ -102,3 +103,22 @@ def test_a_learner_writes_no_sb3_folder_in_the_temporary_folder(algo, tmp_path, 
     model.learn(total_timesteps=30)
     assert model.logger.name_to_value.get("train/critic_loss") is not None  # values still recorded
     assert not list(tmp_path.glob("SB3-*"))
+
+
+def test_crowd_settings_reach_every_environment_merged_onto_each_route():
+    config = rl_train.RLConfig(maps="straight,magic", crowd="stress")
+    venv = rl_train.make_vec_env(config)
+    venv.seed(3)
+    venv.reset()
+    for env in venv.envs:
+        env = env.unwrapped
+        own = crowd_mod.CrowdConfig.from_table(env.scene.crowd_for(env.scene.route(env.loop.route.name)))
+        got = env.loop.sim.crowd
+        for name, value in crowd_mod.STRESS_OVERRIDES.items():
+            assert getattr(got, name) == value
+        assert (got.num_cars, got.num_pedestrians) == (own.num_cars, own.num_pedestrians)
+    plain = rl_train.make_vec_env(rl_train.RLConfig(maps="straight"))
+    plain.reset()
+    assert plain.envs[0].unwrapped.loop.sim.crowd.p_inattentive == crowd_mod.CrowdConfig().p_inattentive
+    with pytest.raises(ValueError, match="--crowd: 'p_cross=lots'"):
+        rl_train.RLConfig(crowd="p_cross=lots")
