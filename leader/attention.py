@@ -289,6 +289,8 @@ class PlannerSpec:
         episode: ``"module:attribute"`` of the closed-loop episode class the planner needs, where
             it is not the plain :class:`leader.driving.loop.Episode` (the true-intention ceiling
             replaces the belief, so it needs its own); None: the plain one.
+        base: the planner this one extends with behaviour hypotheses (``uniform`` for
+            ``uniform_beh``): the tables pair the two run by run; None: none.
         learned: its attention loads learned weights (``checkpoint``), which the evaluation names by
             their digest in each run's line.
         policy: not an attention but a driving policy (an RL baseline): the entry point makes a
@@ -304,6 +306,7 @@ class PlannerSpec:
     evaluation_only: bool = False
     in_view: bool = True
     episode: str | None = None
+    base: str | None = None
     learned: bool = False
     policy: bool = False
 
@@ -339,11 +342,15 @@ PLANNERS: tuple[PlannerSpec, ...] = (
     PlannerSpec("ttc", "DESPOT-TTC", "leader.attention:_ttc"),
     PlannerSpec("belief", "DESPOT-Belief (q = b)", "leader.attention:_belief", in_view=False),
     PlannerSpec("leader", "LEADER", "leader.learning.shipped:load_learned_attention", learned=True),
-    PlannerSpec("uniform_beh", "DESPOT-Uniform + behaviours", "leader.attention:_uniform_beh", in_view=False),
-    PlannerSpec("ttc_beh", "DESPOT-TTC + behaviours", "leader.attention:_ttc_beh", in_view=False),
-    PlannerSpec("belief_beh", "DESPOT-Belief + behaviours (q = b)", "leader.attention:_belief_beh", in_view=False),
+    PlannerSpec("uniform_beh", "DESPOT-Uniform + behaviours", "leader.attention:_uniform_beh", in_view=False,
+                base="uniform"),
+    PlannerSpec("ttc_beh", "DESPOT-TTC + behaviours", "leader.attention:_ttc_beh", in_view=False,
+                base="ttc"),
+    PlannerSpec("belief_beh", "DESPOT-Belief + behaviours (q = b)", "leader.attention:_belief_beh", in_view=False,
+                base="belief"),
     PlannerSpec("leader_beh", "LEADER + behaviours (q = b over them)",
-                "leader.learning.shipped:load_learned_attention_with_behaviours", in_view=False, learned=True),
+                "leader.learning.shipped:load_learned_attention_with_behaviours", in_view=False, learned=True,
+                base="leader"),
     PlannerSpec("oracle", "Oracle (true intentions: a ceiling)", "leader.evaluation.oracle:OracleAttention",
                 evaluation_only=True, in_view=False, episode="leader.evaluation.oracle:OracleEpisode"),
     PlannerSpec("oracle_yield", "Oracle+ (true intentions and yielding: a ceiling)",

@@ -199,6 +199,7 @@ def markdown(rows: list[dict], title: str = "Results") -> str:
     if "oracle" in planners:
         out += headroom(stats) + [""]
     out += ["### Per map", "", _table(stats, maps, planners, with_map=True), ""]
+    out += behaviour_pairs(rows, planners)
     if "leader" in planners:
         others = [p for p in planners if p != "leader"]
         if others:
@@ -213,6 +214,23 @@ def markdown(rows: list[dict], title: str = "Results") -> str:
             out += headline(stats, baselines=[b for b in ("uniform", "ttc") if b in others] or others)
             out.append("")
     return "\n".join(out)
+
+
+def behaviour_pairs(rows: list[dict], planners: list[str]) -> list[str]:
+    """Markdown lines: each planner with behaviour hypotheses minus the planner it extends
+    (``PlannerSpec.base``), run by run; none where the table holds no such pair."""
+    known = {p.name for p in attention.PLANNERS}
+    pairs = [(p, attention.planner(p).base) for p in planners if p in known and attention.planner(p).base in planners]
+    if not pairs:
+        return []
+    head = ["Planner", "minus", "Pairs"] + [t for m, t, _, _ in COLUMNS if m in PAIRED]
+    out = ["### With behaviour hypotheses minus without, run by run (same seed, route and run index)", "",
+           "| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for a, b in pairs:
+        d = paired(rows, a, b)
+        out.append("| " + " | ".join([label(a), label(b), str(d["pairs"])]
+                                     + [fmt(d[m], d[m + "_2sem"]) for m in PAIRED]) + " |")
+    return out + [""]
 
 
 def csv_text(rows: list[dict]) -> str:

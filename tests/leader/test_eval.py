@@ -172,6 +172,18 @@ def test_table_aggregation_by_hand(tmp_path):
     assert {r["scope"] for r in got} == {"all", "magic", "meskel"}
 
 
+def test_tables_pair_each_planner_with_behaviours_with_its_base():
+    rows = [row("belief", "magic", "test-0", k, reward=-10.0 - k) for k in range(3)]
+    rows += [row("belief_beh", "magic", "test-0", k, reward=-8.0 - 2 * k) for k in range(3)]
+    rows += [row("ttc_beh", "magic", "test-0", 0, reward=-1.0)]  # its base is not in the table
+    md = tables.markdown(rows, "Hand")
+    lines = [x for x in md.splitlines() if x.startswith("| DESPOT-Belief + behaviours")]
+    # belief_beh - belief per run: +2, +1, 0 -> mean 1, 2 SEM 2 / sqrt(3) = 1.15.
+    assert lines[-1].startswith("| DESPOT-Belief + behaviours (q = b) | DESPOT-Belief (q = b) | 3 | 1.0 ± 1.2 |")
+    assert "| DESPOT-TTC + behaviours | DESPOT-TTC |" not in md
+    assert "With behaviour hypotheses" not in tables.markdown(rows[:3], "Hand")
+
+
 def test_format_and_interval_verdicts():
     assert tables.fmt(-2.4437, 0.1123) == "-2.44 ± 0.11"
     assert tables.fmt(102.12, 5.2) == "102.1 ± 5.2"
