@@ -137,8 +137,10 @@ def bench_model_parts(repeat: int, steps: int = 2000) -> dict:
             tmp.heading[i], tmp.speed[i] = state[b + dm.A_H], state[b + dm.A_V]
             tmp.progress[i], tmp.intent[i] = state[b + dm.A_S], int(state[b + dm.A_INTENT])
             tmp.noise[i, 0] = tmp.noise[i, 1] = 0.0
-            tmp.sees_now[i] = inp.sees_ego[i]
-            if inp.sees_ego[i] and inp.params.yield_cos > -1.0:
+            behaviour = int(state[b + dm.A_BEHAVIOUR])
+            tmp.sees_now[i] = inp.sees_ego[i] and behaviour != dm.INATTENTIVE
+            tmp.resp_now[i] = inp.params.nonyield_share if behaviour == dm.NONYIELDING else inp.ego_resp[i]
+            if tmp.sees_now[i] and inp.params.yield_cos > -1.0:
                 dx, dy = state[layout.EGO_X] - tmp.xy[i, 0], state[layout.EGO_Y] - tmp.xy[i, 1]
                 d = math.hypot(dx, dy)
                 if d > 1e-9 and dx * math.cos(tmp.heading[i]) + dy * math.sin(tmp.heading[i]) < inp.params.yield_cos * d:
@@ -163,7 +165,7 @@ def bench_model_parts(repeat: int, steps: int = 2000) -> dict:
                     continue
                 ego[:] = rows[t][:dm.EXO_START]
                 motion.choose_controls(tmp.xy, tmp.heading, tmp.speed, inp.kind, inp.length, inp.width, inp.valid,
-                                       tmp.sees_now, inp.ego_resp, inp.pref_speed, inp.cand_points, inp.cand_n,
+                                       tmp.sees_now, tmp.resp_now, inp.pref_speed, inp.cand_points, inp.cand_n,
                                        tmp.intent, tmp.progress, ego, inp.ego_length, inp.ego_width, inp.types,
                                        inp.gp, inp.resp, inp.sp, inp.params.ds, tmp.noise, tmp.no_grid, tmp.no_grid,
                                        tmp.vel, tmp.pref_vel, tmp.path_dir, tmp.path_off, tmp.vstar, tmp.ctrl)

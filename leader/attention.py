@@ -197,7 +197,7 @@ class TTCAttention:
         return normalise(self.scores(obs), valid)
 
 
-BEHAVIOUR_PROPOSALS = ("uniform", "belief", "ttc")
+BEHAVIOUR_PROPOSALS = ("uniform", "belief", "ttc", "ttc_top")
 """How :class:`BehaviourAttention` draws the behaviours (see the module)."""
 
 
@@ -206,9 +206,12 @@ class BehaviourAttention:
 
     Args:
         base: the attention over intentions (its ``q`` is this one's).
-        proposal: ``uniform`` (each behaviour 1/3), ``belief`` (the behaviour belief), or ``ttc``
+        proposal: ``uniform`` (each behaviour 1/3), ``belief`` (the behaviour belief), ``ttc``
             (uniform for each agent with a finite time to collision on some valid intention within
-            :class:`TTCConfig`'s horizon, the belief for the others).
+            :class:`TTCConfig`'s horizon, the belief for the others) or ``ttc_top`` (uniform for the
+            one agent of the shortest such time, the belief for all others: the weights of K
+            scenarios are products over the agents, so oversampling many agents at once leaves
+            few scenarios that count).
         name: the planner's name.
     """
 
@@ -216,7 +219,7 @@ class BehaviourAttention:
         if proposal not in BEHAVIOUR_PROPOSALS:
             raise ValueError(f"behaviour proposal must be one of {', '.join(BEHAVIOUR_PROPOSALS)}, not {proposal!r}")
         self.base, self.proposal, self.name = base, proposal, name
-        self._ttc = TTCAttention() if proposal == "ttc" else None
+        self._ttc = TTCAttention() if proposal in ("ttc", "ttc_top") else None
 
     def reset(self) -> None:
         self.base.reset()
@@ -234,7 +237,10 @@ class BehaviourAttention:
         if self.proposal == "belief":
             return normalise(b, valid)
         floor = 1.0 / self._ttc.config.max_ttc
-        near = ((self._ttc.scores(obs) > floor) & obs.path_valid).any(axis=1)
+        score = np.where(obs.path_valid & obs.exo_valid[:, None], self._ttc.scores(obs), 0.0).max(axis=1)
+        near = score > floor
+        if self.proposal == "ttc_top" and near.any():
+            near = np.arange(len(score)) == int(np.argmax(score))
         return normalise(np.where(near[:, None], uniform, b), valid)
 
 
@@ -261,6 +267,10 @@ def _ttc_beh(seed: int = 0, checkpoint=None) -> BehaviourAttention:
 
 def _belief_beh(seed: int = 0, checkpoint=None) -> BehaviourAttention:
     return BehaviourAttention(BeliefAttention(), "belief", "belief_beh")
+
+
+def _critical_beh(seed: int = 0, checkpoint=None) -> BehaviourAttention:
+    return BehaviourAttention(BeliefAttention(), "ttc_top", "critical_beh")
 
 
 @dataclass(frozen=True)
@@ -348,6 +358,8 @@ PLANNERS: tuple[PlannerSpec, ...] = (
                 base="ttc"),
     PlannerSpec("belief_beh", "DESPOT-Belief + behaviours (q = b)", "leader.attention:_belief_beh", in_view=False,
                 base="belief"),
+    PlannerSpec("critical_beh", "DESPOT-Belief + behaviours, the most critical agent oversampled",
+                "leader.attention:_critical_beh", in_view=False, base="belief_beh"),
     PlannerSpec("leader_beh", "LEADER + behaviours (q = b over them)",
                 "leader.learning.shipped:load_learned_attention_with_behaviours", in_view=False, learned=True,
                 base="leader"),

@@ -224,7 +224,7 @@ def behaviour_pairs(rows: list[dict], planners: list[str]) -> list[str]:
     if not pairs:
         return []
     head = ["Planner", "minus", "Pairs"] + [t for m, t, _, _ in COLUMNS if m in PAIRED]
-    out = ["### With behaviour hypotheses minus without, run by run (same seed, route and run index)", "",
+    out = ["### Each planner minus the one it extends (behaviour hypotheses), run by run (same seed, route and run index)", "",
            "| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for a, b in pairs:
         d = paired(rows, a, b)

@@ -170,6 +170,26 @@ def test_behaviour_proposals():
         BehaviourAttention(UniformAttention(), "sometimes", "x")
 
 
+def test_the_critical_proposal_oversamples_one_agent_only():
+    obs = crossing_obs()
+    for field in ("paths", "path_num_points", "path_valid", "exo_heading", "exo_speed", "exo_xy"):
+        getattr(obs, field)[1] = getattr(obs, field)[0]
+    obs.exo_valid[1] = True
+    obs.exo_id[1] = 8
+    obs.exo_xy[1] += (4.0, 0.0)
+    obs.paths[1] += (4.0, 0.0)
+    bb = np.zeros((N, 3))
+    bb[:2] = (0.9, 0.05, 0.05)
+    score = np.where(obs.path_valid, TTCAttention().scores(obs), 0.0)[:2].max(axis=1)
+    assert score.min() > 1.0 / 30.0 and score[0] != score[1]  # both may meet the ego, one sooner
+    every = make_attention("ttc_beh").behaviour_q(bb, obs)
+    np.testing.assert_allclose(every[:2], 1 / 3)
+    one = make_attention("critical_beh").behaviour_q(bb, obs)
+    top = int(np.argmax(score))
+    np.testing.assert_allclose(one[top], 1 / 3)
+    np.testing.assert_allclose(one[1 - top], bb[1 - top])
+
+
 def test_an_episode_with_behaviour_attention_records_and_updates_its_belief():
     scene = project_scene("magic")
     route = scene.route(0, "train")

@@ -181,7 +181,7 @@ def test_tables_pair_each_planner_with_behaviours_with_its_base():
     # belief_beh - belief per run: +2, +1, 0 -> mean 1, 2 SEM 2 / sqrt(3) = 1.15.
     assert lines[-1].startswith("| DESPOT-Belief + behaviours (q = b) | DESPOT-Belief (q = b) | 3 | 1.0 ± 1.2 |")
     assert "| DESPOT-TTC + behaviours | DESPOT-TTC |" not in md
-    assert "With behaviour hypotheses" not in tables.markdown(rows[:3], "Hand")
+    assert "the one it extends" not in tables.markdown(rows[:3], "Hand")
 
 
 def test_format_and_interval_verdicts():
