@@ -53,15 +53,21 @@ def test_uniform_and_belief():
 def test_registry_names_labels_and_constructors():
     from leader import attention
 
-    assert attention.planner_names() == ("uniform", "ttc", "belief", "leader")
+    assert attention.planner_names() == ("uniform", "ttc", "belief", "leader", "uniform_beh", "ttc_beh",
+                                         "belief_beh", "critical_beh", "leader_beh")
     assert [attention.planner(n).label for n in ("uniform", "ttc", "leader")] == [
         "DESPOT-Uniform", "DESPOT-TTC", "LEADER"]
     # The evaluation-only entries are the two ceilings; the names above leave them out.
     assert [p.name for p in attention.PLANNERS if p.evaluation_only] == ["oracle", "oracle_yield"]
-    for name, kind in (("uniform", UniformAttention), ("ttc", TTCAttention), ("belief", BeliefAttention)):
+    for name, kind in (("uniform", UniformAttention), ("ttc", TTCAttention), ("belief", BeliefAttention),
+                       ("uniform_beh", attention.BehaviourAttention), ("critical_beh", attention.BehaviourAttention)):
         att = attention.make_attention(name, seed=4, checkpoint=None)
         assert isinstance(att, kind) and att.name == name
-    with pytest.raises(ValueError, match="unknown planner 'astrologer': choose from uniform, ttc, belief, leader"):
+    # Each planner with behaviour hypotheses names the one it extends.
+    assert {p.name: p.base for p in attention.PLANNERS if p.base} == {
+        "uniform_beh": "uniform", "ttc_beh": "ttc", "belief_beh": "belief", "critical_beh": "belief_beh",
+        "leader_beh": "leader"}
+    with pytest.raises(ValueError, match="unknown planner 'astrologer': choose from uniform, ttc, belief, leader, uniform_beh"):
         attention.make_attention("astrologer")
     with pytest.raises(ValueError, match="entry_point must be 'module:attribute'"):
         attention.PlannerSpec("x", "X", "leader.attention")
