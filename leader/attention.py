@@ -18,9 +18,10 @@ An attention may also attend over each agent's behaviour towards the ego
 has ``behaviour_q(b_beh, z)``, (N, 3) from the behaviour belief (N, 3), and the
 planner samples the pair (intention, behaviour). :class:`BehaviourAttention`
 adds it to any attention: uniform over the three, the behaviour belief
-itself, or (``ttc``) uniform for the agents that may meet the ego within the
-TTC horizon and the belief for the rest. Without it the planner's agents all
-yield.
+itself, (``ttc``) uniform for the agents that may meet the ego within the
+TTC horizon and the belief for the rest, or (``critical``) uniform for the
+one agent of the shortest time to collision only. Without it the planner's
+agents all yield.
 
 The planners by name: :data:`PLANNERS` is the one registry of the attentions
 that the command line, the evaluation, the tables and the browser view offer
@@ -197,7 +198,7 @@ class TTCAttention:
         return normalise(self.scores(obs), valid)
 
 
-BEHAVIOUR_PROPOSALS = ("uniform", "belief", "ttc", "ttc_top")
+BEHAVIOUR_PROPOSALS = ("uniform", "belief", "ttc", "critical")
 """How :class:`BehaviourAttention` draws the behaviours (see the module)."""
 
 
@@ -208,7 +209,7 @@ class BehaviourAttention:
         base: the attention over intentions (its ``q`` is this one's).
         proposal: ``uniform`` (each behaviour 1/3), ``belief`` (the behaviour belief), ``ttc``
             (uniform for each agent with a finite time to collision on some valid intention within
-            :class:`TTCConfig`'s horizon, the belief for the others) or ``ttc_top`` (uniform for the
+            :class:`TTCConfig`'s horizon, the belief for the others) or ``critical`` (uniform for the
             one agent of the shortest such time, the belief for all others: the weights of K
             scenarios are products over the agents, so oversampling many agents at once leaves
             few scenarios that count).
@@ -219,7 +220,7 @@ class BehaviourAttention:
         if proposal not in BEHAVIOUR_PROPOSALS:
             raise ValueError(f"behaviour proposal must be one of {', '.join(BEHAVIOUR_PROPOSALS)}, not {proposal!r}")
         self.base, self.proposal, self.name = base, proposal, name
-        self._ttc = TTCAttention() if proposal in ("ttc", "ttc_top") else None
+        self._ttc = TTCAttention() if proposal in ("ttc", "critical") else None
 
     def reset(self) -> None:
         self.base.reset()
@@ -239,7 +240,7 @@ class BehaviourAttention:
         floor = 1.0 / self._ttc.config.max_ttc
         score = np.where(obs.path_valid & obs.exo_valid[:, None], self._ttc.scores(obs), 0.0).max(axis=1)
         near = score > floor
-        if self.proposal == "ttc_top" and near.any():
+        if self.proposal == "critical" and near.any():
             near = np.arange(len(score)) == int(np.argmax(score))
         return normalise(np.where(near[:, None], uniform, b), valid)
 
@@ -270,7 +271,7 @@ def _belief_beh(seed: int = 0, checkpoint=None) -> BehaviourAttention:
 
 
 def _critical_beh(seed: int = 0, checkpoint=None) -> BehaviourAttention:
-    return BehaviourAttention(BeliefAttention(), "ttc_top", "critical_beh")
+    return BehaviourAttention(BeliefAttention(), "critical", "critical_beh")
 
 
 @dataclass(frozen=True)
