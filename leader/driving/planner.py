@@ -204,25 +204,14 @@ class DrivingPlanner:
             (N, NUM_BEHAVIOURS, 3) predicted x, y [m], heading [rad]; invalid slots copy the current pose.
         """
         n = obs.num_slots
-        data = self.model_data(obs)
-        data = data._replace(inputs=data.inputs._replace(params=data.inputs.params._replace(noise=False)))
+        data = self._noiseless_data(obs)
         valid = obs.exo_valid & obs.path_valid.any(axis=1)
         theta = np.where(obs.path_valid[np.arange(n), intent], intent, np.argmax(obs.path_valid, axis=1))
-        base = np.zeros(dm.state_dim(n))
-        _set_ego(base, obs)
-        cols = dm.EXO_START + np.arange(n) * dm.EXO_DIM
-        base[cols + dm.A_X], base[cols + dm.A_Y] = obs.exo_xy[:, 0], obs.exo_xy[:, 1]
-        base[cols + dm.A_H], base[cols + dm.A_V] = obs.exo_heading, obs.exo_speed
-        base[cols + dm.A_INTENT] = theta
-        base[cols + dm.A_S] = obs.path_s[np.arange(n), theta]
         out = np.repeat(obs.exo_pose()[:, None, :], dm.NUM_BEHAVIOURS, axis=1)
         for k in range(dm.NUM_BEHAVIOURS):
-            row = base.copy()
-            row[cols + dm.A_BEHAVIOUR] = k
+            row = _observed_row(obs, theta, k)
             dm.step(row, int(action), 0.5, data)
-            out[valid, k, 0] = row[cols + dm.A_X][valid]
-            out[valid, k, 1] = row[cols + dm.A_Y][valid]
-            out[valid, k, 2] = row[cols + dm.A_H][valid]
+            out[valid, k] = _poses(row, n)[valid]
         return out
 
     def predict(self, obs: DrivingObs, action: int) -> np.ndarray:
@@ -237,26 +226,39 @@ class DrivingPlanner:
             current pose.
         """
         n, m = obs.path_valid.shape
-        data = self.model_data(obs)
-        data = data._replace(inputs=data.inputs._replace(params=data.inputs.params._replace(noise=False)))
-        base = np.zeros(dm.state_dim(n))
-        _set_ego(base, obs)
+        data = self._noiseless_data(obs)
         first = np.argmax(obs.path_valid, axis=1)
         out = np.repeat(obs.exo_pose()[:, None, :], m, axis=1)
-        cols = dm.EXO_START + np.arange(n) * dm.EXO_DIM
         for k in range(m):
-            row = base.copy()
-            theta = np.where(obs.path_valid[:, k], k, first)
-            row[cols + dm.A_X], row[cols + dm.A_Y] = obs.exo_xy[:, 0], obs.exo_xy[:, 1]
-            row[cols + dm.A_H], row[cols + dm.A_V] = obs.exo_heading, obs.exo_speed
-            row[cols + dm.A_INTENT] = theta
-            row[cols + dm.A_S] = obs.path_s[np.arange(n), theta]
+            row = _observed_row(obs, np.where(obs.path_valid[:, k], k, first), dm.YIELDS)
             dm.step(row, int(action), 0.5, data)
             ok = obs.path_valid[:, k]
-            out[ok, k, 0] = row[cols + dm.A_X][ok]
-            out[ok, k, 1] = row[cols + dm.A_Y][ok]
-            out[ok, k, 2] = row[cols + dm.A_H][ok]
+            out[ok, k] = _poses(row, n)[ok]
         return out
+
+    def _noiseless_data(self, obs: DrivingObs) -> dm.Data:
+        data = self.model_data(obs)
+        return data._replace(inputs=data.inputs._replace(params=data.inputs.params._replace(noise=False)))
+
+
+def _observed_row(obs: DrivingObs, theta: np.ndarray, behaviour: int) -> np.ndarray:
+    """A state row of the observed ego and agents, every agent on intention ``theta`` (N,) and ``behaviour``."""
+    n = obs.num_slots
+    row = np.zeros(dm.state_dim(n))
+    _set_ego(row, obs)
+    cols = dm.EXO_START + np.arange(n) * dm.EXO_DIM
+    row[cols + dm.A_X], row[cols + dm.A_Y] = obs.exo_xy[:, 0], obs.exo_xy[:, 1]
+    row[cols + dm.A_H], row[cols + dm.A_V] = obs.exo_heading, obs.exo_speed
+    row[cols + dm.A_INTENT] = theta
+    row[cols + dm.A_S] = obs.path_s[np.arange(n), theta]
+    row[cols + dm.A_BEHAVIOUR] = behaviour
+    return row
+
+
+def _poses(row: np.ndarray, n: int) -> np.ndarray:
+    """(n, 3) every agent's x, y [m] and heading [rad] in a state row."""
+    cols = dm.EXO_START + np.arange(n) * dm.EXO_DIM
+    return np.stack([row[cols + dm.A_X], row[cols + dm.A_Y], row[cols + dm.A_H]], axis=1)
 
 
 def behaviour_prior(crowd) -> np.ndarray:
