@@ -4,6 +4,7 @@
     python bench/drive.py --parts model,realtime
     python bench/drive.py --parts profile
     python bench/drive.py --parts model-parts       # where a model step's time goes, kernel by kernel
+    python bench/drive.py --parts rollouts          # full against light rollouts, side by side
     python bench/drive.py --parts compare --episodes 30 --trials 50 --steps 120 --workers 2
 
 Prints JSON lines:
@@ -15,8 +16,13 @@ Prints JSON lines:
   2,000 recorded steps of the default policy;
 - ``bench=profile`` (only when asked for): where a fixed-trial decision's
   time goes, per phase of the search;
+- ``bench=rollouts`` (only when asked for): the full model's rollouts against
+  the light ones (``DriveConfig.light_rollouts``: agents avoid the ego, not
+  each other) on the magic decision's scenarios, interleaved: microseconds per
+  rollout step and trials in a 0.3 s search, and their ratios;
 - ``bench=realtime``: trials and belief nodes per decision, and decision
-  latency mean / p99 at the reference 0.3 s budget, over one episode;
+  latency mean / p99 at the reference 0.3 s budget, over one episode (with
+  ``--light-rollouts``, the light rollouts');
 - ``bench=compare``: per planner (DESPOT-Uniform, DESPOT-TTC, q = b), the
   metrics' means and two standard deviations of the mean over the episodes,
   spread evenly over the 5 training routes of magic, meskel and highway, at a
@@ -210,7 +216,62 @@ def bench_profile(trials: int) -> dict:
     return {"bench": "profile", "map": "magic", "planner": "ttc", "agents": int(z.exo_valid.sum()), **out}
 
 
-def bench_realtime(steps: int, budget: float) -> dict:
+def bench_rollouts(repeat: int, budget: float = 0.3, searches: int = 8) -> dict:
+    """Full against light rollouts on the magic decision, interleaved so that both see the same load."""
+    import dataclasses
+    import math
+
+    import numba
+
+    from leader.driving import model as dm
+
+    @numba.njit(cache=False)
+    def many(states, rand, prand, data, reps, depth):
+        row = np.empty(states.shape[1])
+        total, steps = 0.0, 0
+        for _ in range(reps):
+            for k in range(states.shape[0]):
+                row[:] = states[k]
+                value, n = dm.rollout(row, 1, rand[k], prand[k], data, 0.95, depth)
+                total += value
+                steps += n
+        return total, steps
+
+    planner, z, b = _magic_decision(10)
+    rng = np.random.default_rng(0)
+    states, weights = planner.start_states(z, b, b, rng)
+    depth = planner.config.rollout_depth
+    rand, prand = rng.random((len(states), depth + 1)), rng.random((len(states), depth + 1))
+    base = planner.model_data(z)
+    data = {light: base._replace(inputs=base.inputs._replace(params=base.inputs.params._replace(
+        light_rollouts=light))) for light in (False, True)}
+    us = {False: math.inf, True: math.inf}
+    for light in (False, True):
+        many(states, rand, prand, data[light], 1, depth)
+    for _ in range(repeat):
+        for light in (False, True):
+            t0 = time.process_time()
+            _, steps = many(states, rand, prand, data[light], 40, depth)
+            us[light] = min(us[light], (time.process_time() - t0) / steps * 1e6)
+    search = planner.planner
+    search.config = dataclasses.replace(search.config, max_trials=None, time_per_move=budget)
+    trials = {False: [], True: []}
+    for k in range(searches + 1):
+        for light in (False, True):
+            s_rng = np.random.default_rng(k)
+            st, w = planner.start_states(z, b, b, s_rng)
+            result = search.search(st, w, s_rng, data[light])
+            if k:  # the first search of each loads the compiled search
+                trials[light].append(result.trials)
+    full, light = float(np.mean(trials[False])), float(np.mean(trials[True]))
+    return dict(bench="rollouts", map="magic", agents=int(z.exo_valid.sum()), rollout_depth=depth,
+                us_per_rollout_step=dict(full=round(us[False], 2), light=round(us[True], 2)),
+                step_speedup=round(us[False] / us[True], 2), budget_s=budget, searches=searches,
+                trials_per_search=dict(full=round(full, 1), light=round(light, 1)),
+                trials_ratio=round(light / full, 2))
+
+
+def bench_realtime(steps: int, budget: float, light_rollouts: bool = False) -> dict:
     import dataclasses
 
     from leader.attention import make_attention
@@ -219,7 +280,8 @@ def bench_realtime(steps: int, budget: float) -> dict:
 
     scene = project_scene("magic")
     route = scene.route(0, "train")
-    cfg = dataclasses.replace(DriveConfig(max_steps=steps), goal_tolerance=0.0).with_time(budget)
+    cfg = dataclasses.replace(DriveConfig(max_steps=steps, light_rollouts=light_rollouts),
+                              goal_tolerance=0.0).with_time(budget)
     ep = Episode(scene, route, make_attention("ttc"), cfg, seed=1)
     ep.step()  # first decision pays for loading the compiled search
     while not ep.done:
@@ -227,7 +289,8 @@ def bench_realtime(steps: int, budget: float) -> dict:
     recs = ep.records[1:]
     lat = np.array([r.latency_s for r in recs])
     trials = np.array([r.trials for r in recs])
-    return dict(bench="realtime", map="magic", planner="ttc", budget_s=budget, decisions=len(recs),
+    return dict(bench="realtime", map="magic", planner="ttc", light_rollouts=light_rollouts, budget_s=budget,
+                decisions=len(recs),
                 trials_per_decision=float(trials.mean()), latency_mean_s=round(float(lat.mean()), 4),
                 latency_p99_s=round(float(np.percentile(lat, 99)), 4),
                 within_budget_plus_10pct=bool(np.percentile(lat, 99) <= 1.1 * budget))
@@ -284,6 +347,7 @@ def main(argv=None) -> int:
     p.add_argument("--steps", type=int, default=120, help="decisions per episode in the comparison")
     p.add_argument("--workers", type=int, default=2)
     p.add_argument("--profile-trials", type=int, default=300, help="trials of the profiled decision")
+    p.add_argument("--light-rollouts", action="store_true", help="realtime: with the light rollouts")
     a = p.parse_args(argv)
     parts = a.parts.split(",")
     if "model" in parts:
@@ -292,8 +356,10 @@ def main(argv=None) -> int:
         print(json.dumps(bench_model_parts(a.repeat)), flush=True)
     if "profile" in parts:
         print(json.dumps(bench_profile(a.profile_trials)), flush=True)
+    if "rollouts" in parts:
+        print(json.dumps(bench_rollouts(a.repeat, a.budget)), flush=True)
     if "realtime" in parts:
-        print(json.dumps(bench_realtime(a.realtime_steps, a.budget)), flush=True)
+        print(json.dumps(bench_realtime(a.realtime_steps, a.budget, a.light_rollouts)), flush=True)
     if "compare" in parts:
         for row in bench_compare(a.planners.split(","), a.episodes, a.trials, a.steps, a.workers):
             print(json.dumps(row), flush=True)

@@ -43,6 +43,9 @@ class DriveConfig:
         planner: the IS-DESPOT settings (K, depth, budget, ...).
         belief: the intention belief's likelihood.
         sim: the simulator's settings.
+        light_rollouts: the planner's default-policy rollouts step a crowd whose agents avoid
+            the ego but not each other (:func:`leader.driving.model.rollout`: about 1.5 times
+            as fast a rollout step with 20 agents); the search tree's steps stay the full model.
     """
 
     max_steps: int = 240
@@ -51,6 +54,7 @@ class DriveConfig:
     planner: PlannerConfig = LEADER_PLANNER
     belief: BeliefConfig = BeliefConfig()
     sim: world_mod.SimConfig = world_mod.SimConfig()
+    light_rollouts: bool = False
 
     def __post_init__(self):
         if self.max_steps < 1 or self.num_slots < 1:
@@ -111,10 +115,11 @@ _PLANNERS: dict = {}
 
 def planner_for(sim: world_mod.Simulator, config: DriveConfig) -> DrivingPlanner:
     """A planner for ``sim``'s world, compiled once per settings and reused by later episodes."""
-    key = (config.sim, config.num_slots, config.planner)
+    key = (config.sim, config.num_slots, config.planner, config.light_rollouts)
     planner = _PLANNERS.get(key)
     if planner is None:
-        planner = _PLANNERS[key] = DrivingPlanner(sim, config.planner, config.num_slots)
+        planner = _PLANNERS[key] = DrivingPlanner(sim, config.planner, config.num_slots,
+                                                  light_rollouts=config.light_rollouts)
     planner.bind(sim)
     return planner
 

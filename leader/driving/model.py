@@ -95,6 +95,9 @@ class Params(NamedTuple):
     """The planner's own charge on a collision on top of the reward's: 1 / (1 - discount)."""
     nonyield_share: float
     """Share of the avoidance towards the ego that a ``NONYIELDING`` agent takes (the crowd's)."""
+    light_rollouts: bool
+    """Default-policy rollouts step a lighter crowd: each agent avoids the ego but no other agent
+    (:func:`rollout`); the tree's own steps are always the full model."""
 
 
 class Inputs(NamedTuple):
@@ -154,6 +157,9 @@ class Scratch(NamedTuple):
     """(N,) bool"""
     no_grid: np.ndarray
     """(0,) int64: no neighbour grid, the motion kernels test all pairs."""
+    empty_grid: np.ndarray
+    """(2,) int64 zeros: a neighbour grid of one empty bucket, in which no agent finds another
+    (the light rollouts' crowd)."""
     sees_now: np.ndarray
     """(N,) bool"""
     resp_now: np.ndarray
@@ -221,6 +227,50 @@ def step(state, action, rand, data):
         :mod:`leader.driving.reward` plus ``params.terminal`` on a collision,
         which ends the scenario.
     """
+    return _transition(state, action, rand, data, False)
+
+
+@numba.njit(cache=True, nogil=True)
+def rollout(state, depth, rand, prand, data, discount, rollout_depth):
+    """The default policy's discounted return over at most ``rollout_depth`` steps (the search's
+    ``rollout``; see :mod:`leader.despot.model`), and the steps it took.
+
+    Without ``params.light_rollouts`` this is the search's own loop (``default_action``, then
+    ``step``) bit for bit. With it each step's agents avoid the ego but not each other (GAMMA with
+    no other agent as a neighbour: O(N) instead of O(N^2) per step); everything else (the ego, the
+    paths, the noise, the bodies and the exact collision test) is the full model's. The return is
+    then an estimate of the full model's, not equal to it.
+
+    Args:
+        state: (state_dim(N),) float64 row, overwritten.
+        depth: the index of the rollout's first step from the root.
+        rand, prand: the scenario's rows of the search's random tables (column ``depth + t``
+            drives step t: its transition, its policy).
+        data: :class:`Data`.
+        discount: the search's per-step discount.
+        rollout_depth: the most steps [steps].
+
+    Returns:
+        (discounted return [reward units], steps taken).
+    """
+    alone = data.inputs.params.light_rollouts
+    value = 0.0
+    scale = 1.0
+    for t in range(rollout_depth):
+        col = depth + t
+        action = default_action(state, col, prand[col], data)
+        reward, _, terminal = _transition(state, action, rand[col], data, alone)
+        value += scale * reward
+        scale *= discount
+        if terminal:
+            return value, t + 1
+    return value, rollout_depth
+
+
+@numba.njit(cache=True, nogil=True)
+def _transition(state, action, rand, data, alone):
+    """One step (:func:`step`'s arguments and returns); with ``alone`` each agent avoids the ego
+    but no other agent (an empty neighbour grid), as :func:`rollout`'s light crowd."""
     inp, tmp = data.inputs, data.scratch
     prm = inp.params
     valid = inp.valid
@@ -251,9 +301,10 @@ def step(state, action, rand, data):
             if d > 1e-9 and (dx * math.cos(heading[i]) + dy * math.sin(heading[i])) < prm.yield_cos * d:
                 sees_now[i] = False
     ego = state[:EXO_START]
+    grid = tmp.empty_grid if alone else tmp.no_grid
     motion.choose_controls(xy, heading, speed, inp.kind, inp.length, inp.width, valid, sees_now, resp_now,
                            inp.pref_speed, inp.cand_points, inp.cand_n, intent, progress, ego, inp.ego_length,
-                           inp.ego_width, inp.types, inp.gp, inp.resp, inp.sp, prm.ds, noise, tmp.no_grid, tmp.no_grid,
+                           inp.ego_width, inp.types, inp.gp, inp.resp, inp.sp, prm.ds, noise, grid, tmp.no_grid,
                            tmp.vel, tmp.pref_vel, tmp.path_dir, tmp.path_off, tmp.vstar, tmp.ctrl)
     hits = motion.advance(ego, inp.ego_length, inp.ego_width, accel, inp.route, prm.route_n, xy, heading, speed,
                           inp.kind, inp.length, inp.width, valid, tmp.ctrl, inp.types, inp.sp, prm.ds, tmp.collided)
@@ -372,7 +423,7 @@ def upper_bound(state, depth, discount, data):
 def model_params(route_n: int, ds: float, v_max: float, *, noise: bool = True, obs_res: float = 1.0,
                  headway: float = 3.0, standoff: float = 3.0, corridor: float = 2.0,
                  yield_cone_deg: float | None = 30.0, discount: float = 0.95,
-                 nonyield_share: float = 0.2) -> Params:
+                 nonyield_share: float = 0.2, light_rollouts: bool = False) -> Params:
     """The model's scalars for one decision.
 
     Args:
@@ -388,13 +439,16 @@ def model_params(route_n: int, ds: float, v_max: float, *, noise: bool = True, o
         discount: the planner's discount (sets the terminal value of a collision).
         nonyield_share: share of the avoidance towards the ego a ``NONYIELDING`` agent takes
             (the crowd's ``nonyielding_share``).
+        light_rollouts: the default policy's rollouts step agents that avoid only the ego
+            (:func:`rollout`).
     """
     if not 0.0 <= discount < 1.0:
         raise ValueError(f"model_params: discount must lie in [0, 1) for a finite terminal value, not {discount!r}")
     cone = -2.0 if yield_cone_deg is None else math.cos(math.radians(yield_cone_deg))
     return Params(route_n=int(route_n), ds=float(ds), v_max=float(v_max), noise=bool(noise), obs_res=float(obs_res),
                   headway=float(headway), standoff=float(standoff), corridor=float(corridor), yield_cos=float(cone),
-                  terminal=1.0 / (1.0 - float(discount)), nonyield_share=float(nonyield_share))
+                  terminal=1.0 / (1.0 - float(discount)), nonyield_share=float(nonyield_share),
+                  light_rollouts=bool(light_rollouts))
 
 
 def empty_data(num_slots: int, num_intentions: int, path_points: int, route_points: int) -> Data:
@@ -409,7 +463,7 @@ def empty_data(num_slots: int, num_intentions: int, path_points: int, route_poin
     scratch = Scratch(
         xy=np.zeros((n, 2)), vel=np.zeros((n, 2)), heading=np.zeros(n), pref_vel=np.zeros((n, 2)),
         vstar=np.zeros((n, 2)), ctrl=np.zeros((n, 2)), collided=np.zeros(n, np.bool_),
-        no_grid=np.zeros(0, np.int64), sees_now=np.zeros(n, np.bool_), resp_now=np.ones(n), speed=np.zeros(n),
+        no_grid=np.zeros(0, np.int64), empty_grid=np.zeros(2, np.int64), sees_now=np.zeros(n, np.bool_), resp_now=np.ones(n), speed=np.zeros(n),
         progress=np.zeros(n),
         intent=np.zeros(n, np.int64), noise=np.zeros((n, 2)), path_dir=np.zeros((n, 2)), path_off=np.zeros(n))
     return Data(inputs, scratch)

@@ -40,7 +40,7 @@ Q_FLOOR = 1e-3
 def make_model(num_slots: int, num_intentions: int, path_points: int) -> Model:
     """The driving model with zero-filled data of the given sizes."""
     return Model(name="driving", num_actions=reward.NUM_ACTIONS, state_dim=dm.state_dim(num_slots), step=dm.step,
-                 default_action=dm.default_action, upper_bound=dm.upper_bound,
+                 default_action=dm.default_action, upper_bound=dm.upper_bound, rollout=dm.rollout,
                  data=dm.empty_data(num_slots, num_intentions, path_points, 8))
 
 
@@ -73,16 +73,20 @@ class DrivingPlanner:
         yield_cone_deg: agents yield to the ego only when it lies within this
             angle of their heading (see :mod:`leader.driving.model`); None:
             always, as in the simulator.
+        light_rollouts: the search's default-policy rollouts step a crowd whose agents
+            avoid the ego but not each other (:func:`leader.driving.model.rollout`); the
+            tree's steps stay the full model.
     """
 
     def __init__(self, sim, config: PlannerConfig = LEADER_PLANNER, num_slots: int = 20, noise: bool = True,
-                 yield_cone_deg: float | None = 30.0):
+                 yield_cone_deg: float | None = 30.0, light_rollouts: bool = False):
         c = sim.config
         self.sim = sim
         self.config = config
         self.num_slots = num_slots
         self.noise = noise
         self.yield_cone_deg = yield_cone_deg
+        self.light_rollouts = bool(light_rollouts)
         self.model = make_model(num_slots, c.max_candidates, c.path_points)
         self.planner = Planner(self.model, config)
         self._data = dm.empty_data(num_slots, c.max_candidates, c.path_points, 8)
@@ -127,7 +131,8 @@ class DrivingPlanner:
             pref_speed=np.maximum(obs.exo_speed, 0.0).astype(np.float64),
             params=dm.model_params(len(obs.ego_path), c.ds, c.ego_v_max, noise=self.noise,
                                    yield_cone_deg=self.yield_cone_deg, discount=self.config.discount,
-                                   nonyield_share=self.sim.crowd.nonyielding_share))
+                                   nonyield_share=self.sim.crowd.nonyielding_share,
+                                   light_rollouts=self.light_rollouts))
         if yielding is not None:
             sees, resp = yielding
             if np.shape(sees) != (n,) or np.shape(resp) != (n,):

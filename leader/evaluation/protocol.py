@@ -114,6 +114,8 @@ class ProtocolConfig:
             ``leader train-rl`` checkpoints or run folders), sorted by planner.
         split: which routes of each scene (``test``: the held-out ones).
         name: the set's name in the log (``main``, ``stress``, ``summit``).
+        light_rollouts: every planner's rollouts step the light crowd
+            (:attr:`leader.driving.loop.DriveConfig.light_rollouts`).
     """
 
     planners: tuple[str, ...] = ("uniform", "ttc", "leader")
@@ -126,6 +128,7 @@ class ProtocolConfig:
     rl_checkpoints: tuple[tuple[str, str], ...] = ()
     split: str = "test"
     name: str = "main"
+    light_rollouts: bool = False
 
     def __post_init__(self):
         if not self.planners:
@@ -160,6 +163,8 @@ class ProtocolConfig:
                         checkpoint=self.checkpoint, split=self.split)
         if self.rl_checkpoints:  # only then, so that the logs of attention planners read as before
             settings["rl_checkpoints"] = dict(self.rl_checkpoints)
+        if self.light_rollouts:  # only then, so that the logs before it read as before
+            settings["light_rollouts"] = True
         return settings
 
     def checkpoint_of(self, planner: str) -> str | None:
@@ -185,6 +190,7 @@ class Job:
     crowd: tuple[tuple[str, float], ...] = ()
     checkpoint: str | None = None
     set_name: str = "main"
+    light_rollouts: bool = False
 
     @property
     def key(self) -> tuple[str, str, str, int]:
@@ -208,7 +214,8 @@ def make_jobs(config: ProtocolConfig, scenes: list[SceneRef]) -> list[Job]:
         for planner in config.planners:
             jobs.append(Job(planner=planner, scene=scene, route=route, run=k, seed=config.seed_base + k,
                             steps=config.steps, trials=config.trials, crowd=config.crowd,
-                            checkpoint=config.checkpoint_of(planner), set_name=config.name))
+                            checkpoint=config.checkpoint_of(planner), set_name=config.name,
+                            light_rollouts=config.light_rollouts))
     return jobs
 
 
@@ -230,7 +237,7 @@ def job_episode(job: Job, steps: int):
     scene = job.scene.load()
     route = scene.route(job.route)
     crowd = {**scene.crowd_for(route), **dict(job.crowd)} if job.crowd else None
-    config = DriveConfig(max_steps=steps).with_trials(job.trials)
+    config = DriveConfig(max_steps=steps, light_rollouts=job.light_rollouts).with_trials(job.trials)
     spec = planner(job.planner)
     if spec.policy:
         from leader.rl.policy import PolicyEpisode
