@@ -83,6 +83,7 @@ class ActorSpec:
             means (1: the one search; more: the critic check reads less search noise).
         crowd: crowd settings merged onto every route's own, as (name, value) pairs (none: the routes'
             own crowds).
+        light_rollouts: the planner's light rollouts (:attr:`leader.driving.loop.DriveConfig.light_rollouts`).
     """
 
     maps: tuple[str, ...]
@@ -96,6 +97,7 @@ class ActorSpec:
     holdout_every: int = 0
     holdout_replans: int = 1
     crowd: tuple[tuple[str, float], ...] = ()
+    light_rollouts: bool = False
 
     def __post_init__(self):
         unknown = [a for a in self.alternatives if a not in ALTERNATIVES]
@@ -205,7 +207,7 @@ class PlannerActor:
         self._cf_noise = torch.Generator().manual_seed(int(rng.integers(2**31 - 1)))
         self._replan_seed = int(rng.integers(2**31 - 1))
         config = dataclasses.replace(DriveConfig().with_trials(self.spec.trials),
-                                     max_steps=self.spec.max_episode_steps)
+                                     max_steps=self.spec.max_episode_steps, light_rollouts=self.spec.light_rollouts)
         self.attention = _ActorAttention(self.learned, warmup)
         scene = self.scenes[map_name]
         crowd = {**scene.crowd_for(route), **dict(self.spec.crowd)} if self.spec.crowd else None

@@ -94,6 +94,8 @@ class TrainConfig:
     total_steps: int = _f(0, "stop once the run has this many planner decisions in all (0: no limit)",
                           runtime=True)
     trials: int = _f(50, "planner trial budget per decision (the actors plan with a fixed budget)")
+    light_rollouts: bool = _f(False, "the actors' planners roll out a crowd whose agents avoid the ego but not "
+                                     "each other (faster rollouts; the search tree keeps the full model)")
     max_episode_steps: int = _f(240, "episode length cap [decisions, 3 per second]")
     seed: int = _f(1, "root seed of the networks, the replay sampling and every episode")
     warmup_steps: int = _f(3000, "decisions planned with uniform attention while only the critic trains")
@@ -208,7 +210,8 @@ class TrainConfig:
                              value_scale=self.value_scale, warm_start=self.warm_start)
 
 
-LEGACY = dict(mix=0.0, warm_start="none", counterfactual_every=0, gate_generator=False, holdout_replans=1, crowd="")
+LEGACY = dict(mix=0.0, warm_start="none", counterfactual_every=0, gate_generator=False, holdout_replans=1, crowd="",
+              light_rollouts=False)
 """For each field that runs saved before it existed lack: what those runs did. A resumed run's
 config.json takes its missing fields from here (the other fields of an old run are all saved, or,
 like holdout_every, do nothing without one of these), so an old run resumes doing what it did."""
@@ -417,7 +420,8 @@ class Trainer:
                                     max_episode_steps=config.max_episode_steps, net=net, seed=config.seed,
                                     counterfactual_every=config.counterfactual_every,
                                     alternatives=config.alternatives, holdout_every=config.holdout_every,
-                                    holdout_replans=config.holdout_replans, crowd=config.crowd_overrides)
+                                    holdout_replans=config.holdout_replans, crowd=config.crowd_overrides,
+                                    light_rollouts=config.light_rollouts)
         self.deterministic = config.actor_backend == "inprocess"
         self.backend = actors_mod.make_actors(config.actor_backend, spec, config.actors,
                                               self.counters["actor_episodes"], config.ray_address)

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import json
 import sys
 
@@ -28,6 +30,8 @@ def register(subparsers) -> None:
     budget.add_argument("--trials", type=int, default=None, help="fixed trial budget per decision instead")
     flags.add_field(p, drive, "max_steps", "episode length cap in decisions (default {default})", flag="--steps",
                     default=None)
+    flags.add_field(p, drive, "light_rollouts", "the planner's rollouts step a crowd whose agents avoid the ego "
+                    "but not each other (faster rollouts; the search tree keeps the full model)")
     p.add_argument("--checkpoint", default=None, help="LEADER checkpoint (default: the shipped one)")
     p.add_argument("--mix", type=float, default=None,
                    help="with --planner leader: the belief's share in q, q = (1 - MIX) q_G + MIX b, instead of "
@@ -51,7 +55,8 @@ def run(args) -> int:
     except MapError as exc:
         print(f"leader drive: {exc}", file=sys.stderr)
         return 2
-    config = api.drive_config(args.steps, args.trials, args.time)
+    config = dataclasses.replace(api.drive_config(args.steps, args.trials, args.time),
+                                 light_rollouts=args.light_rollouts)
     if args.mix is None:
         attention = make_attention(args.planner, seed=args.seed, checkpoint=args.checkpoint)
     elif args.planner != "leader":

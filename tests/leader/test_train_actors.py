@@ -228,3 +228,13 @@ def test_train_config_reads_its_crowd_option():
         with pytest.raises(ValueError, match="--crowd") as err:
             train_mod.TrainConfig(crowd=bad)
         assert words in str(err.value)
+
+
+def test_actors_plan_with_the_light_rollouts_when_asked():
+    import dataclasses
+
+    for light in (False, True):
+        actor = actors_mod.PlannerActor(dataclasses.replace(SPEC, light_rollouts=light), 0)
+        actor.run(num_steps=1, warmup=True, weights=weights(), version=0)
+        assert actor.episode.planner.light_rollouts is light
+    assert train_mod.LEGACY["light_rollouts"] is False  # runs saved before it planned with the full model
