@@ -25,11 +25,15 @@ import numpy as np
 from sim2d import world as world_mod
 
 FORMAT = "leader-viz-replay"
-VERSION = 1
+VERSION = 2
+"""Version 2 added each agent's behaviour belief and proposal; version 1 files load with them empty."""
+READABLE = (1, 2)
 
 # Fields per exo-agent (ragged across frames), per frame (stacked), and the scalars.
 _EXO_FIELDS = ("exo_id", "exo_kind", "exo_xy", "exo_heading", "exo_speed", "exo_length", "exo_width")
-_OBS_FIELDS = ("obs_id", "obs_valid", "paths", "path_num_points", "path_valid", "belief", "q")
+_OBS_FIELDS = ("obs_id", "obs_valid", "paths", "path_num_points", "path_valid", "belief", "q", "behaviour_belief",
+               "behaviour_q")
+_SINCE_V2 = ("behaviour_belief", "behaviour_q")
 _SCALAR_FIELDS = ("t", "action", "value", "trials", "latency_s", "reward", "collisions", "speed_after")
 
 
@@ -47,6 +51,10 @@ class Frame:
         paths: (N, M, P, 2) float32 candidate paths of the observed agents [m].
         path_num_points: (N, M) points in use; path_valid: (N, M) bool.
         belief: (N, M) b; q: (N, M) attention (zeros at the start frame).
+        behaviour_belief, behaviour_q: (N, B) each agent's belief over its behaviour towards the
+            ego and the attention's proposal over it (:data:`leader.driving.model.BEHAVIOURS`:
+            yields, inattentive, non-yielding), for planners that attend over behaviours; zeros
+            for the others and at the start frame.
         action: 0 ACC, 1 CUR, 2 DEC (-1 at the start frame).
         value: the planner's V-hat; trials: search trials; latency_s: decision time [s].
         reward, collisions, speed_after: what the step scored, and the ego speed after it [m/s].
@@ -68,6 +76,8 @@ class Frame:
     path_valid: np.ndarray
     belief: np.ndarray
     q: np.ndarray
+    behaviour_belief: np.ndarray
+    behaviour_q: np.ndarray
     action: int = -1
     value: float = 0.0
     trials: int = 0
@@ -83,6 +93,11 @@ class Frame:
     @property
     def is_decision(self) -> bool:
         return self.action >= 0
+
+    @property
+    def has_behaviours(self) -> bool:
+        """Whether the planner attended over the agents' behaviours at this decision."""
+        return bool(self.behaviour_q.any())
 
     def observed_slot(self, agent_id: int) -> int:
         """The observation slot of ``agent_id``, or -1 if it is not observed."""
@@ -100,13 +115,20 @@ def world_part(state: world_mod.WorldState) -> dict:
                 exo_length=exo.length[v].astype(np.float64), exo_width=exo.width[v].astype(np.float64))
 
 
+def _no_behaviours(num_slots: int) -> np.ndarray:
+    from leader.driving.model import NUM_BEHAVIOURS
+
+    return np.zeros((num_slots, NUM_BEHAVIOURS))
+
+
 def start_frame(episode) -> Frame:
     """The frame of an episode's current state before its next decision (no attention yet)."""
     z = episode.observe()
     zeros = np.zeros(z.path_valid.shape)
     return Frame(t=-1, **world_part(episode.state), obs_id=z.exo_id.copy(), obs_valid=z.exo_valid.copy(),
                  paths=z.paths.astype(np.float32), path_num_points=z.path_num_points.astype(np.int64),
-                 path_valid=z.path_valid & z.exo_valid[:, None], belief=zeros, q=zeros.copy())
+                 path_valid=z.path_valid & z.exo_valid[:, None], belief=zeros, q=zeros.copy(),
+                 behaviour_belief=_no_behaviours(z.num_slots), behaviour_q=_no_behaviours(z.num_slots))
 
 
 def step_frame(episode) -> Frame:
@@ -114,10 +136,15 @@ def step_frame(episode) -> Frame:
     world = world_part(episode.state)
     rec = episode.step()
     z = rec.obs
+    if rec.behaviour is None:
+        b_beh, q_beh = _no_behaviours(z.num_slots), _no_behaviours(z.num_slots)
+    else:
+        b_beh, q_beh = (np.array(a, dtype=np.float64) for a in rec.behaviour)
     return Frame(t=rec.t, **world, obs_id=z.exo_id.copy(), obs_valid=z.exo_valid.copy(),
                  paths=z.paths.astype(np.float32), path_num_points=z.path_num_points.astype(np.int64),
                  path_valid=z.path_valid & z.exo_valid[:, None], belief=np.array(rec.belief, dtype=np.float64),
-                 q=np.array(rec.q, dtype=np.float64), action=rec.action, value=rec.value, trials=rec.trials,
+                 q=np.array(rec.q, dtype=np.float64), behaviour_belief=b_beh, behaviour_q=q_beh,
+                 action=rec.action, value=rec.value, trials=rec.trials,
                  latency_s=rec.latency_s, reward=rec.reward, collisions=rec.collisions, speed_after=rec.speed)
 
 
@@ -166,9 +193,14 @@ def load_replay(path: str | os.PathLike) -> Replay:
     """Read a replay file written by :func:`save_replay` (no pickle)."""
     with np.load(path, allow_pickle=False) as data:
         meta = json.loads(str(data["meta"]))
-        if meta.get("format") != FORMAT or meta.get("version") != VERSION:
-            raise ValueError(f"{path}: not a {FORMAT} file of version {VERSION}")
+        if meta.get("format") != FORMAT or meta.get("version") not in READABLE:
+            raise ValueError(f"{path}: not a {FORMAT} file of version {', '.join(map(str, READABLE))}")
         arrays = {k: data[k] for k in data.files}
+    if meta["version"] == 1:  # before the behaviours: none recorded
+        from leader.driving.model import NUM_BEHAVIOURS
+
+        empty = np.zeros(arrays["obs_id"].shape + (NUM_BEHAVIOURS,))
+        arrays.update({name: empty for name in _SINCE_V2})
     start = arrays["exo_start"]
     names = {f.name for f in fields(Frame)}
     frames = []

@@ -49,7 +49,29 @@ def belief_attention_html(frame: Frame | None, agent_id: int | None) -> str:
     return ("<div style='font-size:0.85em'>"
             f"<b>Agent {agent_id}</b> (slot {slot}): belief b (grey) and attention q (rank colour)"
             "<table style='width:100%;border-collapse:collapse'>"
-            "<tr><th></th><th>b</th><th></th><th>q</th><th></th></tr>" + "".join(rows) + "</table></div>")
+            "<tr><th></th><th>b</th><th></th><th>q</th><th></th></tr>" + "".join(rows) + "</table>"
+            + _behaviour_rows(frame, slot) + "</div>")
+
+
+def _behaviour_rows(frame: Frame, slot: int) -> str:
+    """The agent's belief over its behaviour towards the ego beside the attention's proposal over it,
+    for planners that attend over behaviours (else nothing)."""
+    if not frame.has_behaviours:
+        return ""
+    from leader.driving.model import BEHAVIOURS
+
+    rows = []
+    for k, name in enumerate(BEHAVIOURS):
+        b, q = frame.behaviour_belief[slot, k], frame.behaviour_q[slot, k]
+        # Sampled more often than believed: the planner attends to this behaviour.
+        colour = _rgb(palette.MOST_ATTENDED) if q > b + 1e-9 else "#888"
+        rows.append(
+            f"<tr><td style='padding-right:4px'>{html.escape(name)}</td>"
+            f"<td style='width:36%'>{_bar(b, '#888')}</td><td style='font-size:0.8em'>{b:.2f}</td>"
+            f"<td style='width:36%'>{_bar(q, colour)}</td><td style='font-size:0.8em'>{q:.2f}</td></tr>")
+    return ("<div style='margin-top:4px'>towards the ego: belief (grey) and proposal (coloured where it "
+            "samples more often than believed)</div><table style='width:100%;border-collapse:collapse'>"
+            + "".join(rows) + "</table>")
 
 
 def legend_html() -> str:

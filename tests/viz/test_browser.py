@@ -242,3 +242,25 @@ def test_view_only_page_has_no_controls(browser):
     finally:
         page.close()
         app.close()
+
+
+def test_page_shows_the_behaviour_belief_and_proposal(browser):
+    """A planner with behaviour hypotheses: the highlighted agent's panel lists its behaviours
+    towards the ego, belief beside proposal."""
+    config = SessionConfig(map="magic", route="train-0", planner="DESPOT-Belief + behaviours (q = b)", seed=1,
+                           time_per_move=None, trials=5, max_steps=100)
+    app = VizApp.live(config, port=free_port())
+    page = browser.new_page(viewport=VIEWPORT)
+    try:
+        app.session.set_speed(4.0)
+        app.start()
+        page.goto(app.url)
+        assert app.session.wait_for(4, timeout=180)
+        app.session.pause()
+        frame = app.session.current()
+        assert frame.has_behaviours and app.highlight_id is not None
+        page.get_by_text("towards the ego").wait_for(timeout=60_000)
+        page.get_by_text("inattentive").first.wait_for(timeout=10_000)
+    finally:
+        page.close()
+        app.close()

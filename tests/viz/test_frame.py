@@ -90,3 +90,55 @@ def test_figures_accumulate(episode_frames):
     np.testing.assert_allclose(figs["time"], np.arange(4) / 3.0)
     html = panel.belief_attention_html(frames[1], int(frames[1].obs_id[np.flatnonzero(frames[1].obs_valid)[0]]))
     assert "<table" in html and "script" not in html
+
+
+@pytest.fixture(scope="module")
+def behaviour_frames():
+    label = "DESPOT-Belief + behaviours (q = b)"
+    episode, used, _ = make_episode(SessionConfig(map="straight", planner=label, time_per_move=None, trials=5,
+                                                  max_steps=50))
+    assert used == label
+    return episode, [frame_mod.start_frame(episode)] + [frame_mod.step_frame(episode) for _ in range(3)]
+
+
+def test_frames_carry_the_behaviour_belief_and_proposal(behaviour_frames, episode_frames):
+    episode, frames = behaviour_frames
+    start, first = frames[0], frames[1]
+    assert not start.has_behaviours and first.has_behaviours
+    b_beh, q_beh = episode.records[0].behaviour
+    np.testing.assert_array_equal(first.behaviour_belief, b_beh)
+    np.testing.assert_array_equal(first.behaviour_q, q_beh)
+    slot = int(np.flatnonzero(first.obs_valid)[0])
+    assert first.behaviour_belief[slot].sum() == pytest.approx(1.0)
+    agent = int(first.obs_id[slot])
+    html = panel.belief_attention_html(first, agent)
+    assert "towards the ego" in html and "inattentive" in html and "script" not in html
+    # A planner without behaviours: none recorded, none shown.
+    _, plain = episode_frames
+    assert not plain[1].has_behaviours and not plain[1].behaviour_q.any()
+    assert "towards the ego" not in panel.belief_attention_html(plain[1], int(plain[1].obs_id[slot]))
+
+
+def test_behaviours_survive_the_replay_and_old_replays_still_load(behaviour_frames, tmp_path):
+    episode, frames = behaviour_frames
+    route = episode.state.route[:episode.state.route_n]
+    path = frame_mod.save_replay(tmp_path / "beh", frames, route, {"map": "straight"})
+    replay = frame_mod.load_replay(path)
+    for a, b in zip(frames[1:], replay.frames):
+        np.testing.assert_array_equal(a.behaviour_belief, b.behaviour_belief)
+        np.testing.assert_array_equal(a.behaviour_q, b.behaviour_q)
+    # A version-1 file (written before the behaviours): the same frames, no behaviours.
+    with np.load(path, allow_pickle=False) as data:
+        arrays = {k: data[k] for k in data.files if not k.startswith("behaviour_")}
+    meta = json.loads(str(arrays["meta"]))
+    arrays["meta"] = np.array(json.dumps(dict(meta, version=1)))
+    old = tmp_path / "old.npz"
+    np.savez_compressed(old, **arrays)
+    loaded = frame_mod.load_replay(old)
+    assert len(loaded.frames) == 3 and not any(f.has_behaviours for f in loaded.frames)
+    np.testing.assert_array_equal(loaded.frames[0].q, replay.frames[0].q)
+    assert loaded.frames[0].behaviour_belief.shape == frames[1].behaviour_belief.shape
+    arrays["meta"] = np.array(json.dumps(dict(meta, version=7)))
+    np.savez_compressed(old, **arrays)
+    with pytest.raises(ValueError, match="version 1, 2"):
+        frame_mod.load_replay(old)
