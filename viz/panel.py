@@ -53,6 +53,10 @@ def belief_attention_html(frame: Frame | None, agent_id: int | None) -> str:
             + _behaviour_rows(frame, slot) + "</div>")
 
 
+ATTENDED_MARGIN = 0.02
+"""A behaviour's proposal above its belief by more than this is drawn in colour."""
+
+
 def _behaviour_rows(frame: Frame, slot: int) -> str:
     """The agent's belief over its behaviour towards the ego beside the attention's proposal over it,
     for planners that attend over behaviours (else nothing)."""
@@ -63,8 +67,9 @@ def _behaviour_rows(frame: Frame, slot: int) -> str:
     rows = []
     for k, name in enumerate(BEHAVIOURS):
         b, q = frame.behaviour_belief[slot, k], frame.behaviour_q[slot, k]
-        # Sampled more often than believed: the planner attends to this behaviour.
-        colour = _rgb(palette.MOST_ATTENDED) if q > b + 1e-9 else "#888"
+        # Sampled clearly more often than believed (not by the proposal's small floor alone): the
+        # planner attends to this behaviour.
+        colour = _rgb(palette.MOST_ATTENDED) if q > b + ATTENDED_MARGIN else "#888"
         rows.append(
             f"<tr><td style='padding-right:4px'>{html.escape(name)}</td>"
             f"<td style='width:36%'>{_bar(b, '#888')}</td><td style='font-size:0.8em'>{b:.2f}</td>"
