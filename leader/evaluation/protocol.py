@@ -297,7 +297,11 @@ def run_job(job: Job) -> dict:
     t0 = time.perf_counter()
     metrics = job_episode(job, job.steps).run()
     wall = time.perf_counter() - t0
-    if learned:
+    if spec.policy:
+        from leader.rl.policy import checkpoint_file
+
+        extra["checkpoint_sha256"] = checkpoint_digest(str(checkpoint_file(job.checkpoint, job.planner)))
+    elif learned:
         extra["checkpoint_sha256"] = checkpoint_digest(job.checkpoint)
     return dict(set=job.set_name, planner=job.planner, map=job.scene.key, route=job.route, run=job.run,
                 seed=job.seed, max_steps=job.steps, trials=job.trials, **metrics.to_dict(),

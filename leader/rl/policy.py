@@ -60,8 +60,23 @@ class RLPolicy:
         return action
 
 
-def checkpoint_file(checkpoint: str | os.PathLike) -> Path:
-    """The checkpoint file of a path that is one, or of a run folder (its ``last.pt``)."""
+SHIPPED = "shipped"
+"""The checkpoint name of an algorithm's shipped policy (what an evaluation log records for it, so that
+the log reads the same on every machine and clone)."""
+
+
+def checkpoint_file(checkpoint: str | os.PathLike, algo: str | None = None) -> Path:
+    """The checkpoint file of a path that is one, of a run folder (its ``last.pt``), or, for
+    :data:`SHIPPED`, ``algo``'s shipped policy.
+
+    Raises:
+        leader.learning.checkpoint.CheckpointError: :data:`SHIPPED` where no policy ships for ``algo``.
+    """
+    if str(checkpoint) == SHIPPED:
+        path = shipped_policy(algo) if algo else None
+        if path is None:
+            raise CheckpointError(Path(f"<{algo}>"), f"no {algo} policy ships in {SHIPPED_DIR}: give a checkpoint")
+        return path
     path = Path(checkpoint)
     return path / train_mod.CHECKPOINT if path.is_dir() else path
 
@@ -84,7 +99,7 @@ def load_policy(algo: str, checkpoint: str | os.PathLike | None) -> RLPolicy:
         raise CheckpointError(Path(f"<{algo}>"), f"the {algo} planner drives a trained policy: give its "
                                                  f"checkpoint (leader eval --rl-checkpoint {algo}=RUN/last.pt "
                                                  f"or an exported FILE)")
-    path = checkpoint_file(checkpoint)
+    path = checkpoint_file(checkpoint, algo)
     state, meta = train_mod.read_policy(path)
     config = train_mod.saved_config(path, meta)
     if config.algo != algo:

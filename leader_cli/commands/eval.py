@@ -193,7 +193,8 @@ def _diagnose(args) -> int:
 
 def rl_checkpoints_of(args) -> tuple[tuple[str, str], ...]:
     """``--rl-checkpoint NAME=PATH,...`` as sorted (name, path) pairs, with the shipped policy
-    (``leader/rl/data/ALGO.pt``) of every RL planner listed without one, where one ships."""
+    (``leader/rl/data/ALGO.pt``, recorded as ``shipped``) of every RL planner listed without one,
+    where one ships."""
     pairs = {}
     for item in filter(None, (s.strip() for s in (args.rl_checkpoint or "").split(","))):
         name, sep, path = item.partition("=")
@@ -207,12 +208,11 @@ def rl_checkpoints_of(args) -> tuple[tuple[str, str], ...]:
     policies = {p.name for p in attention.PLANNERS if p.policy}
     listed = [p for p in planners_of(args) if p not in pairs and p in policies]
     if listed:
-        from leader.rl.policy import shipped_policy
+        from leader.rl.policy import SHIPPED, shipped_policy
 
         for name in listed:
-            path = shipped_policy(name)
-            if path is not None:
-                pairs[name] = str(path)
+            if shipped_policy(name) is not None:
+                pairs[name] = SHIPPED
     return tuple(sorted(pairs.items()))
 
 

@@ -159,9 +159,15 @@ def test_the_shipped_policy_is_the_default_of_an_rl_planner_listed_without_one()
     if shipped is None:
         pytest.skip("no ESAC policy ships in leader/rl/data")
     args = SimpleNamespace(rl_checkpoint=None, planners="uniform,esac", diagnose=None)
-    assert eval_cmd.rl_checkpoints_of(args) == (("esac", str(shipped)),)
+    # Recorded by name, not by this clone's path, so that a log reads (and resumes) the same anywhere.
+    assert eval_cmd.rl_checkpoints_of(args) == (("esac", "shipped"),)
     given = SimpleNamespace(rl_checkpoint="esac=elsewhere.pt", planners="uniform,esac", diagnose=None)
     assert eval_cmd.rl_checkpoints_of(given) == (("esac", "elsewhere.pt"),)
     assert shipped_policy("no-such-algo") is None
     policy = load_policy("esac", shipped)
     assert policy.algo == "esac"
+    assert load_policy("esac", "shipped").path == shipped
+    from leader.learning.checkpoint import CheckpointError
+
+    with pytest.raises(CheckpointError, match="no no-such-algo policy ships"):
+        load_policy("no-such-algo", "shipped")
