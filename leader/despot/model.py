@@ -34,7 +34,9 @@ whose contents mean nothing between calls:
     (column ``depth + t`` drives step t) and ``state`` may be overwritten. It
     must return what the search's own loop would (``default_action``, then
     ``step``, until terminal, summing discounted rewards in that order), only
-    faster: a closed form, or work shared between calls in scratch buffers.
+    faster: a closed form, or work shared between calls in scratch buffers;
+    unless its data asks for a documented approximation (the driving model's
+    ``Params.light_rollouts``).
 
 All of them must be module-level ``@numba.njit(cache=True)`` functions: the
 search is compiled once per model by generating a module that imports them by
