@@ -46,3 +46,20 @@ def stopped_car_ahead(ep, s_car):
     exo.pref_speed[i] = 0.0
     exo.sees_ego[i] = False
     return i
+
+
+def magic_decision(steps: int = 30):
+    """A busy decision: magic's route train-0 after ``steps`` steps of a standing ego (20 agents observed
+    at 30). Returns the simulator and the observation."""
+    from leader.driving.observe import observe
+    from sim2d import world as world_mod
+    from sim2d.scene import project_scene
+
+    scene = project_scene("magic")
+    route = scene.route(0, "train")
+    sim = world_mod.Simulator(scene.lane_graph(), world_mod.SimConfig(), scene.crowd_for(route))
+    streams = world_mod.make_streams(1)
+    state = sim.reset(scene.route_path(route), streams)
+    for _ in range(steps):
+        sim.step_inplace(state, 0.0, streams)
+    return sim, observe(state, sim.config.ds)

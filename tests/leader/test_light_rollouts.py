@@ -11,11 +11,9 @@ import pytest
 from leader.attention import UniformAttention
 from leader.driving import model as dm
 from leader.driving.loop import DriveConfig, planner_for
-from leader.driving.observe import observe
 from leader.driving.planner import LEADER_PLANNER, DrivingPlanner
 from leader.evaluation import protocol
-from sim2d import world as world_mod
-from sim2d.scene import project_scene
+from scene_factory import magic_decision
 
 DISCOUNT = LEADER_PLANNER.discount
 
@@ -23,14 +21,7 @@ DISCOUNT = LEADER_PLANNER.discount
 @pytest.fixture(scope="module")
 def magic():
     """A decision on magic 30 steps in: 20 agents, several of them near each other."""
-    scene = project_scene("magic")
-    route = scene.route(0, "train")
-    sim = world_mod.Simulator(scene.lane_graph(), world_mod.SimConfig(), scene.crowd_for(route))
-    streams = world_mod.make_streams(1)
-    state = sim.reset(scene.route_path(route), streams)
-    for _ in range(30):
-        sim.step_inplace(state, 0.0, streams)
-    z = observe(state, sim.config.ds)
+    sim, z = magic_decision()
     return sim, z, UniformAttention()(None, z)
 
 

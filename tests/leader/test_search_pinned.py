@@ -56,19 +56,10 @@ def test_benchmark_search_is_pinned(name, trials, seed):
 @pytest.fixture(scope="module")
 def magic_decision():
     from leader.attention import TTCAttention, UniformAttention
-    from leader.driving.observe import observe
     from leader.driving.planner import LEADER_PLANNER, DrivingPlanner
-    from sim2d import world as world_mod
-    from sim2d.scene import project_scene
+    from scene_factory import magic_decision as busy_decision
 
-    scene = project_scene("magic")
-    route = scene.route(0, "train")
-    sim = world_mod.Simulator(scene.lane_graph(), world_mod.SimConfig(), scene.crowd_for(route))
-    streams = world_mod.make_streams(1)
-    state = sim.reset(scene.route_path(route), streams)
-    for _ in range(30):
-        sim.step_inplace(state, 0.0, streams)
-    z = observe(state, sim.config.ds)
+    sim, z = busy_decision()
     planner = DrivingPlanner(sim, dataclasses.replace(LEADER_PLANNER, time_per_move=None, max_trials=100))
     b = UniformAttention()(None, z)
     return planner, z, b, TTCAttention()(b, z)
