@@ -254,17 +254,26 @@ class Episode(WorldLoop):
             raise RuntimeError("the episode is over")
         t0 = time.perf_counter()
         z = self.observe()
-        b, q = self.belief_and_attention(z)
         yielding = self.model_yielding()
         behaviour = None
-        if yielding is not None:
-            result = self.planner.plan(z, b, q, self.plan_rng, yielding)
-        elif self.behaviour_belief is not None:
+        attend = getattr(self.attention, "attend", None)
+        if yielding is None and self.behaviour_belief is not None and attend is not None:
+            # An attention that proposes intentions and behaviours at once (a generator over both).
+            b = self.update_belief(z)
             b_beh = self.update_behaviour_belief(z)
-            behaviour = (b_beh, self.attention.behaviour_q(b_beh, z))
+            q, q_beh = attend(b, b_beh, z)
+            behaviour = (b_beh, q_beh)
             result = self.planner.plan(z, b, q, self.plan_rng, behaviour=behaviour)
         else:
-            result = self.planner.plan(z, b, q, self.plan_rng)
+            b, q = self.belief_and_attention(z)
+            if yielding is not None:
+                result = self.planner.plan(z, b, q, self.plan_rng, yielding)
+            elif self.behaviour_belief is not None:
+                b_beh = self.update_behaviour_belief(z)
+                behaviour = (b_beh, self.attention.behaviour_q(b_beh, z))
+                result = self.planner.plan(z, b, q, self.plan_rng, behaviour=behaviour)
+            else:
+                result = self.planner.plan(z, b, q, self.plan_rng)
         self.belief.predict(z.exo_id, self.planner.predict(z, result.action))
         if behaviour is not None:
             likeliest = np.argmax(b, axis=1)

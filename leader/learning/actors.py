@@ -144,7 +144,13 @@ class ActorResult:
 
 
 class _ActorAttention:
-    """The generator's attention, or uniform q while keeping the generator's history (warm-up)."""
+    """The generator's attention, or uniform q while keeping the generator's history (warm-up).
+
+    With a generator over behaviours too, :meth:`attend` gives both; in warm-up the behaviour
+    proposal is the behaviour belief (a uniform one would oversample every agent's rare behaviours
+    at once, and the scenarios' weights are products over the agents). :attr:`generator_q` is G's
+    q of the step, (N, M), or with behaviours (N, M + B).
+    """
 
     name = "actor"
 
@@ -153,6 +159,7 @@ class _ActorAttention:
 
         self.learned = learned
         self.uniform = UniformAttention() if uniform else None
+        self.behaviour_q = self._behaviour_q if learned.behaviour_q is not None else None
 
     def reset(self) -> None:
         self.learned.reset()
@@ -160,6 +167,39 @@ class _ActorAttention:
     def __call__(self, belief, obs):
         self.generator_q = q = self.learned(belief, obs)
         return self.uniform(belief, obs) if self.uniform is not None else q
+
+    def attend(self, belief, behaviour_belief, obs):
+        q, q_beh = self.learned.attend(belief, behaviour_belief, obs)
+        self.generator_q = np.concatenate([q, q_beh], axis=1)
+        if self.uniform is None:
+            return q, q_beh
+        return self.uniform(belief, obs), behaviour_proposal(behaviour_belief, obs)
+
+    def _behaviour_q(self, behaviour_belief, obs):
+        raise RuntimeError("the actors' attention gives its behaviour proposal through attend()")
+
+
+def behaviour_proposal(behaviour_belief: np.ndarray, obs) -> np.ndarray:
+    """The behaviour belief as a proposal: normalised on the observed agents, zero elsewhere."""
+    from leader.attention import normalise
+
+    b = np.asarray(behaviour_belief, dtype=np.float64)
+    return normalise(b, np.broadcast_to(obs.exo_valid[:, None], b.shape))
+
+
+def joint_q(rec) -> np.ndarray:
+    """A decision's q as the learner sees it: (N, M), or with behaviours (N, M + B), the behaviour
+    proposal after the intentions."""
+    return rec.q if rec.behaviour is None else np.concatenate([rec.q, rec.behaviour[1]], axis=1)
+
+
+def plan_with(planner, rec, q: np.ndarray, rng: np.random.Generator):
+    """Decision ``rec`` planned under ``q`` (N, M), or (N, M + B): intentions, then the behaviour
+    proposal, with the decision's behaviour belief."""
+    m = rec.q.shape[1]
+    if q.shape[1] == m:
+        return planner.plan(rec.obs, rec.belief, q, rng)
+    return planner.plan(rec.obs, rec.belief, q[:, :m], rng, behaviour=(rec.behaviour[0], q[:, m:]))
 
 
 class PlannerActor:
@@ -252,14 +292,16 @@ class PlannerActor:
             rec = ep.step()
             decisions += 1
             plans += 1
-            b = encode_belief(rec.belief, rec.obs)
+            num_behaviours = self.spec.net.num_behaviours
+            b = encode_belief(rec.belief, rec.obs, rec.behaviour[0] if num_behaviours else None)
             z = encode_obs(rec.obs)
-            mask = intention_mask(rec.obs)
+            mask = intention_mask(rec.obs, num_behaviours)
+            q_rec = joint_q(rec)
             h_gen = self.learned.h_before
             h_critic = self._h_critic
             _, self._h_critic = self.critic(torch.from_numpy(b)[None], torch.from_numpy(z)[None],
-                                            torch.from_numpy(np.asarray(rec.q, np.float32))[None], h_critic)
-            row = dict(b=b, z=z, mask=mask, q=rec.q, value=rec.value, h_gen=h_gen[0].numpy(),
+                                            torch.from_numpy(np.asarray(q_rec, np.float32))[None], h_critic)
+            row = dict(b=b, z=z, mask=mask, q=q_rec, value=rec.value, h_gen=h_gen[0].numpy(),
                        h_critic=h_critic[0].numpy(), q_ttc=self._warm_start_target(rec))
             alts = []
             if due:
@@ -302,14 +344,23 @@ class PlannerActor:
         if extra == 0:
             return rows
         streams = [np.random.SeedSequence([self._replan_seed, t, r]) for r in range(1, extra + 1)]
-        return [dict(r, value=(r["value"] + sum(planner.plan(rec.obs, rec.belief, r["q"], np.random.default_rng(s)).value
+        return [dict(r, value=(r["value"] + sum(plan_with(planner, rec, r["q"], np.random.default_rng(s)).value
                                                 for s in streams)) / (extra + 1)) for r in rows]
 
     def _warm_start_target(self, rec) -> np.ndarray:
-        """DESPOT-TTC's q at a warm-up episode's step (the warm start's target); zeros after warm-up."""
+        """DESPOT-TTC's q at a warm-up episode's step (the warm start's target; with behaviours, the
+        behaviour belief after it); zeros after warm-up."""
         if self._episode_info["phase"] != "warmup":
-            return np.zeros_like(rec.q)
-        return self._ttc(rec.belief, rec.obs)
+            return np.zeros_like(joint_q(rec))
+        return self._with_behaviours(self._ttc(rec.belief, rec.obs), rec)
+
+    @staticmethod
+    def _with_behaviours(q: np.ndarray, rec) -> np.ndarray:
+        """A hand-made q over intentions (N, M), with the behaviour belief as its behaviour proposal
+        where the decision has behaviours."""
+        if rec.behaviour is None:
+            return q
+        return np.concatenate([q, behaviour_proposal(rec.behaviour[0], rec.obs)], axis=1)
 
     def alternatives(self, rec, b: np.ndarray, z: np.ndarray, mask: np.ndarray, h_gen: torch.Tensor,
                      ttc_q: np.ndarray | None = None) -> list[np.ndarray]:
@@ -320,30 +371,31 @@ class PlannerActor:
         from leader.attention import UniformAttention
 
         generator_q = self.attention.generator_q
+        real = joint_q(rec)
         out = []
         for kind in self.spec.alternatives:
             if kind == "uniform":
-                q = UniformAttention()(rec.belief, rec.obs)
+                q = self._with_behaviours(UniformAttention()(rec.belief, rec.obs), rec)
             elif kind == "generator":
                 q = generator_q
             elif kind == "ttc":
-                q = self._ttc(rec.belief, rec.obs) if ttc_q is None else ttc_q
+                q = self._with_behaviours(self._ttc(rec.belief, rec.obs), rec) if ttc_q is None else ttc_q
             elif kind == "resample":
                 eps = torch.randn(1, self.spec.net.noise_dim, generator=self._cf_noise)
                 q = self.generator(torch.from_numpy(b)[None], torch.from_numpy(z)[None], eps,
                                    torch.from_numpy(mask)[None], h_gen)[0][0].numpy().astype(np.float64)
             else:  # mix
-                q = 0.5 * generator_q + 0.5 * UniformAttention()(rec.belief, rec.obs)
-            if not np.array_equal(q, rec.q):
+                q = 0.5 * generator_q + 0.5 * self._with_behaviours(UniformAttention()(rec.belief, rec.obs), rec)
+            if not np.array_equal(q, real):
                 out.append(q)
         return out
 
 
 def replan(planner, stream: np.random.Generator, rec, q: np.ndarray):
-    """Decision ``rec`` planned again under ``q`` (N, M) by its episode's ``planner``, from a fresh copy of
-    ``stream``, the planner's generator as it was before the real plan: every alternative draws the real
-    plan's random numbers, and ``stream`` itself is left as it is."""
-    return planner.plan(rec.obs, rec.belief, q, copy.deepcopy(stream))
+    """Decision ``rec`` planned again under ``q`` (N, M; with behaviours N, M + B) by its episode's
+    ``planner``, from a fresh copy of ``stream``, the planner's generator as it was before the real plan:
+    every alternative draws the real plan's random numbers, and ``stream`` itself is left as it is."""
+    return plan_with(planner, rec, q, copy.deepcopy(stream))
 
 
 _DTYPES = {"mask": np.bool_, "group": np.int64, "real": np.bool_}

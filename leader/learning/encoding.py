@@ -3,9 +3,10 @@
 All geometry is expressed in the ego's frame (x ahead, y to the left) and
 scaled to order one. With N agent slots and M intentions per agent:
 
-belief block, ``2 * N * M`` numbers:
+belief block, ``2 * N * M`` numbers (then ``N * B`` where the networks attend over behaviours):
     b[i, m]                      probability of intention m of agent i (0 if invalid)
     valid[i, m]                  1 if that intention exists
+    b_behaviour[i, k]            probability of behaviour k of agent i (0 for an empty slot)
 ego block, ``EGO_FEATURES`` = 7 numbers:
     speed / SPEED_SCALE
     reference path at PATH_PROBES metres ahead of the ego: (x, y) / POS_SCALE each (6)
@@ -54,10 +55,13 @@ def _probe(points: np.ndarray, num_points: np.ndarray, s0: np.ndarray, offsets) 
     return positions_along(points, num_points, s0, np.ones_like(s0), np.asarray(offsets, dtype=np.float64))
 
 
-def encode_belief(belief: np.ndarray, obs: DrivingObs) -> np.ndarray:
-    """(2 N M,) float32: the belief block."""
+def encode_belief(belief: np.ndarray, obs: DrivingObs, behaviour: np.ndarray | None = None) -> np.ndarray:
+    """(2 N M,) float32: the belief block; with ``behaviour`` (N, B), the behaviour belief, (2 N M + N B,)."""
     valid = (obs.path_valid & obs.exo_valid[:, None]).astype(np.float32)
-    return np.concatenate([(np.asarray(belief, dtype=np.float32) * valid).ravel(), valid.ravel()])
+    parts = [(np.asarray(belief, dtype=np.float32) * valid).ravel(), valid.ravel()]
+    if behaviour is not None:
+        parts.append((np.asarray(behaviour, dtype=np.float32) * obs.exo_valid[:, None]).ravel())
+    return np.concatenate(parts)
 
 
 def encode_obs(obs: DrivingObs) -> np.ndarray:
@@ -82,6 +86,10 @@ def encode_obs(obs: DrivingObs) -> np.ndarray:
     return np.concatenate([ego, agents.ravel(), inten.ravel()]).astype(np.float32)
 
 
-def intention_mask(obs: DrivingObs) -> np.ndarray:
-    """(N, M) bool: the intentions the generator may put mass on."""
-    return obs.path_valid & obs.exo_valid[:, None]
+def intention_mask(obs: DrivingObs, num_behaviours: int = 0) -> np.ndarray:
+    """(N, M) bool: the intentions the generator may put mass on; with ``num_behaviours`` B,
+    (N, M + B): then every behaviour of each observed agent."""
+    mask = obs.path_valid & obs.exo_valid[:, None]
+    if not num_behaviours:
+        return mask
+    return np.concatenate([mask, np.repeat(obs.exo_valid[:, None], num_behaviours, axis=1)], axis=1)

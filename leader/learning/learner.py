@@ -122,11 +122,15 @@ class Learner:
         """
         c = self.net_config
         mask = t["mask"]
-        raw = t["q_ttc"] if self.config.warm_start == "ttc" else t["b"][:, : c.q_dim].view(-1, c.num_slots,
-                                                                                           c.num_intentions)
+        raw = t["q_ttc"] if self.config.warm_start == "ttc" else c.belief_q(t["b"])
         raw = torch.where(mask, raw.float().clamp_min(0.0), torch.zeros_like(raw, dtype=torch.float32))
-        counted = raw.sum(dim=-1) > 0
-        target = normalise_on(raw, mask)
+        m = c.num_intentions
+        counted = raw[..., :m].sum(dim=-1) > 0
+        # Each group (the intentions; the behaviours, where G attends over them) normalised apart:
+        # the loss is the sum of the two KLs.
+        target = (normalise_on(raw, mask) if not c.num_behaviours else
+                  torch.cat([normalise_on(raw[..., :m], mask[..., :m]), normalise_on(raw[..., m:], mask[..., m:])],
+                            dim=-1))
         eps = torch.randn(len(mask), c.noise_dim, generator=self.noise)
         q, _ = self.generator.own(t["b"], t["z"], eps, mask, t["h_gen"])
         terms = torch.where(target > 0, target * (torch.log(target.clamp_min(1e-30)) -

@@ -16,6 +16,14 @@ valid intentions. Since q >= mix b, every importance weight p/q = b/q is at
 most ``1 / mix``, and the per-agent effective sample share
 ``1 / sum b^2 / q`` is at least ``mix``: however sure G is, the K scenarios
 keep saying something about the belief. ``mix = 0`` is G alone.
+
+Behaviours (``NetConfig.num_behaviours`` = B > 0). Each agent also has a
+behaviour towards the ego (:data:`leader.driving.model.BEHAVIOURS`), with its
+own belief. Then b's encoding ends with the behaviour belief (N x B), and q is
+per agent the intention attention followed by the behaviour proposal, (N, M +
+B): G's head gives a masked softmax over each of the two groups, each mixed
+with its own belief, and the critic reads both. The planner draws each
+agent's intention and behaviour from the two (their product).
 """
 
 from __future__ import annotations
@@ -43,6 +51,8 @@ class NetConfig:
             (unitless, in [0, 1]; weights p/q are at most 1 / mix). Not a size, but
             part of what G computes, so it is saved with the sizes; checkpoints
             without it load as 0 (G alone).
+        num_behaviours: behaviours per agent B that G attends over as well (0: intentions
+            only, every checkpoint before it; else :data:`leader.driving.model.NUM_BEHAVIOURS`).
     """
 
     num_slots: int = 20
@@ -52,27 +62,44 @@ class NetConfig:
     generator_layers: int = 10
     critic_layers: int = 6
     mix: float = 0.0
+    num_behaviours: int = 0
 
     def __post_init__(self):
         for name in ("num_slots", "num_intentions", "hidden", "generator_layers", "critic_layers"):
             if getattr(self, name) < 1:
                 raise ValueError(f"{name} must be at least 1")
-        if self.noise_dim < 0:
-            raise ValueError("noise_dim must be non-negative")
+        if self.noise_dim < 0 or self.num_behaviours < 0:
+            raise ValueError("noise_dim and num_behaviours must be non-negative")
         if not 0.0 <= self.mix <= 1.0:
             raise ValueError(f"mix must lie in [0, 1], not {self.mix}")
 
     @property
     def b_dim(self) -> int:
-        return belief_dim(self.num_slots, self.num_intentions)
+        """The encoded belief: b and its valid flags, then the behaviour belief (if any)."""
+        return belief_dim(self.num_slots, self.num_intentions) + self.num_slots * self.num_behaviours
 
     @property
     def z_dim(self) -> int:
         return obs_dim(self.num_slots, self.num_intentions)
 
     @property
+    def q_width(self) -> int:
+        """Entries of q per agent: M intentions, then B behaviours."""
+        return self.num_intentions + self.num_behaviours
+
+    @property
     def q_dim(self) -> int:
-        return self.num_slots * self.num_intentions
+        return self.num_slots * self.q_width
+
+    def belief_q(self, b: torch.Tensor) -> torch.Tensor:
+        """(B, N, q_width) the belief in q's layout, from the encoded belief ``b`` (B, b_dim): each
+        agent's intention belief, then its behaviour belief."""
+        n, m = self.num_slots, self.num_intentions
+        intentions = b[:, : n * m].reshape(-1, n, m)
+        if not self.num_behaviours:
+            return intentions
+        start = belief_dim(n, m)
+        return torch.cat([intentions, b[:, start:].reshape(-1, n, self.num_behaviours)], dim=-1)
 
 
 def _mlp(sizes: list[int], last_relu: bool) -> nn.Sequential:
@@ -120,6 +147,23 @@ def normalise_on(x: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
     return torch.where(total > 0, x / torch.where(total > 0, total, torch.ones_like(total)), uniform)
 
 
+def grouped_softmax(logits: torch.Tensor, mask: torch.Tensor, first: int) -> torch.Tensor:
+    """:func:`masked_softmax` over the last axis's first ``first`` entries and over the rest, apart
+    (all of it as one group where ``first`` is the whole axis)."""
+    if first >= logits.shape[-1]:
+        return masked_softmax(logits, mask)
+    return torch.cat([masked_softmax(logits[..., :first], mask[..., :first]),
+                      masked_softmax(logits[..., first:], mask[..., first:])], dim=-1)
+
+
+def grouped_mixture(q: torch.Tensor, belief: torch.Tensor, mask: torch.Tensor, mix: float, first: int) -> torch.Tensor:
+    """:func:`defensive_mixture` of the first ``first`` entries and of the rest, apart."""
+    if mix == 0.0 or first >= q.shape[-1]:
+        return defensive_mixture(q, belief, mask, mix)
+    return torch.cat([defensive_mixture(q[..., :first], belief[..., :first], mask[..., :first], mix),
+                      defensive_mixture(q[..., first:], belief[..., first:], mask[..., first:], mix)], dim=-1)
+
+
 class Generator(nn.Module):
     """G(b, z, eps) -> q, with a GRU cell that carries history within an episode."""
 
@@ -143,27 +187,28 @@ class Generator(nn.Module):
         """
         q, h = self.own(b, z, eps, mask, h)
         c = self.config
-        belief = b[:, : c.q_dim].view(-1, c.num_slots, c.num_intentions)
-        return defensive_mixture(q, belief, mask, c.mix), h
+        return grouped_mixture(q, c.belief_q(b), mask, c.mix, c.num_intentions), h
 
     def own(self, b: torch.Tensor, z: torch.Tensor, eps: torch.Tensor, mask: torch.Tensor,
             h: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """G's own attention q_G (before the mixture with the belief) and the next GRU state.
 
         Args:
-            b: (B, b_dim) encoded belief (``leader.learning.encoding``: b, then the valid flags).
+            b: (B, b_dim) encoded belief (``leader.learning.encoding``: b, then the valid flags,
+                then the behaviour belief where G attends over behaviours).
             z: (B, z_dim) encoded observation.
             eps: (B, noise_dim) standard normal noise.
-            mask: (B, N, M) bool, valid intentions.
+            mask: (B, N, q_width) bool, valid intentions (then valid behaviours: the agent's).
             h: (B, hidden) GRU state.
 
         Returns:
-            q (B, N, M), and the new GRU state (B, hidden).
+            q (B, N, q_width), and the new GRU state (B, hidden).
         """
+        c = self.config
         x = self.body(torch.cat([b, z, eps], dim=-1))
         h = self.gru(x, h)
-        logits = self.head(h).view(-1, self.config.num_slots, self.config.num_intentions)
-        return masked_softmax(logits, mask), h
+        logits = self.head(h).view(-1, c.num_slots, c.q_width)
+        return grouped_softmax(logits, mask, c.num_intentions), h
 
 
 class Critic(nn.Module):
@@ -182,7 +227,7 @@ class Critic(nn.Module):
 
     def forward(self, b: torch.Tensor, z: torch.Tensor, q: torch.Tensor,
                 h: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        """Value (B,) and the new GRU state (B, hidden); q is (B, N, M) or (B, N*M)."""
+        """Value (B,) and the new GRU state (B, hidden); q is (B, N, q_width) or (B, q_dim)."""
         x = self.body(torch.cat([b, z, q.reshape(q.shape[0], -1)], dim=-1))
         h = self.gru(x, h)
         return self.head(h).squeeze(-1), h

@@ -37,8 +37,8 @@ class Sample:
     Attributes:
         b: (b_dim,) encoded belief.
         z: (z_dim,) encoded observation.
-        mask: (N, M) valid intentions.
-        q: (N, M) the attention the planner used.
+        mask: (N, W) valid intentions (W = M, or M + B with behaviours: then the valid behaviours).
+        q: (N, W) the attention the planner used (with behaviours: then its behaviour proposal).
         value: the planner's value estimate V-hat.
         h_gen: (hidden,) generator GRU state before this step.
         h_critic: (hidden,) critic GRU state before this step.
@@ -66,7 +66,7 @@ class ReplayBuffer:
         optional: the optional fields it holds.
     """
 
-    def __init__(self, capacity: int, b_dim: int, z_dim: int, num_slots: int, num_intentions: int, hidden: int,
+    def __init__(self, capacity: int, b_dim: int, z_dim: int, num_slots: int, q_width: int, hidden: int,
                  prefix: str = "replay", grouped: bool = False, optional: tuple[str, ...] = OPTIONAL_FIELDS):
         if capacity < 1:
             raise ValueError("capacity must be at least 1")
@@ -77,7 +77,7 @@ class ReplayBuffer:
         self.prefix = prefix
         self.fields = FIELDS + (GROUP_FIELDS if grouped else ())
         self.optional = tuple(optional)
-        n, m = num_slots, num_intentions
+        n, m = num_slots, q_width
         layout = {"b": ((b_dim,), np.float32), "z": ((z_dim,), np.float32), "mask": ((n, m), np.bool_),
                   "q": ((n, m), np.float32), "value": ((), np.float32), "h_gen": ((hidden,), np.float32),
                   "h_critic": ((hidden,), np.float32), "group": ((), np.int64), "real": ((), np.bool_),

@@ -61,6 +61,7 @@ import numpy as np
 import torch
 
 from leader.despot import importance
+from leader.driving.model import NUM_BEHAVIOURS
 from leader.learning import actors as actors_mod
 from leader.learning import critic_check
 from leader.learning.checkpoint import CheckpointError, load_checkpoint, save_checkpoint
@@ -109,6 +110,10 @@ class TrainConfig:
     generator_layers: int = _f(10, "fully connected layers before the generator's GRU (paper: 10)")
     critic_layers: int = _f(6, "fully connected layers before the critic's GRU (paper: 6)")
     noise_dim: int = _f(16, "size of the generator's noise eps")
+    behaviours: bool = _f(False, "G attends over each agent's behaviour towards the ego (yields, inattentive, "
+                                 "non-yielding) as well as its intention, the critic reads both, and the "
+                                 "actors' planners draw both (see --crowd stress, where those behaviours are "
+                                 "common)")
     mix: float = _f(0.3, "share of the belief in the planner's attention, q = (1 - mix) q_G + mix b: every "
                          "weight p/q is at most 1/mix, every agent's IS sample share at least mix")
     warm_start: str = _f("ttc", "during warm-up also fit G's own q to this attention on the replay states: "
@@ -203,7 +208,8 @@ class TrainConfig:
     def net(self, num_slots: int = 20, num_intentions: int = 6) -> NetConfig:
         return NetConfig(num_slots=num_slots, num_intentions=num_intentions, hidden=self.hidden,
                          noise_dim=self.noise_dim, generator_layers=self.generator_layers,
-                         critic_layers=self.critic_layers, mix=self.mix)
+                         critic_layers=self.critic_layers, mix=self.mix,
+                         num_behaviours=NUM_BEHAVIOURS if self.behaviours else 0)
 
     def learner(self) -> LearnerConfig:
         return LearnerConfig(lr_critic=self.lr_critic, lr_generator=self.lr_generator, batch=self.batch,
@@ -211,7 +217,7 @@ class TrainConfig:
 
 
 LEGACY = dict(mix=0.0, warm_start="none", counterfactual_every=0, gate_generator=False, holdout_replans=1, crowd="",
-              light_rollouts=False)
+              light_rollouts=False, behaviours=False)
 """For each field that runs saved before it existed lack: what those runs did. A resumed run's
 config.json takes its missing fields from here (the other fields of an old run are all saved, or,
 like holdout_every, do nothing without one of these), so an old run resumes doing what it did."""
@@ -347,10 +353,12 @@ def _mean(xs):
 def _ess_shares(samples: dict[str, np.ndarray], net: NetConfig) -> np.ndarray:
     """The per-agent IS sample shares ``1 / sum_theta b^2 / q`` of the samples' q for their b, over the
     contested agents (two or more valid intentions, as ``leader.evaluation.diagnostics`` counts them)."""
-    mask = samples["mask"]
-    b = samples["b"][:, : net.q_dim].reshape(mask.shape)
+    m = net.num_intentions
+    mask = samples["mask"][..., :m]
+    b = samples["b"][:, : net.num_slots * m].reshape(mask.shape)
+    q = samples["q"][..., :m]
     contested = mask.sum(axis=-1) >= 2
-    return importance.ess_share(np.where(mask, b, 0.0)[contested], np.where(mask, samples["q"], 0.0)[contested])
+    return importance.ess_share(np.where(mask, b, 0.0)[contested], np.where(mask, q, 0.0)[contested])
 
 
 def export_checkpoint(src: str | Path, dst: str | Path) -> Path:
@@ -397,17 +405,17 @@ class Trainer:
         # Seeding: one root for the networks (Learner), the replay sampling, and the episodes (actors).
         net = config.net()
         self.learner = Learner(net, config.learner(), seed=config.seed)
-        self.replay = ReplayBuffer(config.buffer_size, net.b_dim, net.z_dim, net.num_slots, net.num_intentions,
+        self.replay = ReplayBuffer(config.buffer_size, net.b_dim, net.z_dim, net.num_slots, net.q_width,
                                    net.hidden)
         self.replay_rng = np.random.default_rng(np.random.SeedSequence([config.seed, 7]))
         # The counterfactual samples (trained on) and the held-out groups (only checked), when on; without
         # q_ttc, since the warm start learns from the on-policy states alone (theirs repeat those).
         counterfactual = config.counterfactual_every > 0
         self.cf_replay = (ReplayBuffer(config.counterfactual_buffer, net.b_dim, net.z_dim, net.num_slots,
-                                       net.num_intentions, net.hidden, prefix="cf_replay", optional=())
+                                       net.q_width, net.hidden, prefix="cf_replay", optional=())
                           if counterfactual else None)
         self.heldout = (ReplayBuffer(config.check_groups * (1 + len(config.alternatives)), net.b_dim, net.z_dim,
-                                     net.num_slots, net.num_intentions, net.hidden, prefix="heldout", grouped=True,
+                                     net.num_slots, net.q_width, net.hidden, prefix="heldout", grouped=True,
                                      optional=())
                         if counterfactual and config.holdout_every else None)
         self.counters = dict(env_steps=0, episodes=0, updates=0, version=0, train_seconds=0.0,
