@@ -219,28 +219,36 @@ def critic_check(jobs, checkpoint=None, every: int = 4, replans: int = 3, progre
 
     from leader.attention import TTCAttention, UniformAttention
     from leader.evaluation.protocol import job_episode
+    from leader.learning.actors import behaviour_proposal, joint_q, plan_with
     from leader.learning.encoding import encode_belief, encode_obs
 
     critic, scale = _load_critic(checkpoint)
     uniform, ttc = UniformAttention(), TTCAttention()
     planned, valued = [], []
+
+    def with_behaviours(q, rec):
+        # A generator over behaviours too: the hand-made q's take the behaviour belief as their proposal.
+        return q if rec.behaviour is None else np.concatenate([q, behaviour_proposal(rec.behaviour[0], rec.obs)], 1)
+
     for job in jobs:
         ep = job_episode(job, job.steps)
         h = critic.initial_state()
         while not ep.done:
             rec = ep.step()
             z, b = rec.obs, rec.belief
-            tb, tz = torch.from_numpy(encode_belief(b, z))[None], torch.from_numpy(encode_obs(z))[None]
+            b_beh = rec.behaviour[0] if rec.behaviour is not None else None
+            tb, tz = torch.from_numpy(encode_belief(b, z, b_beh))[None], torch.from_numpy(encode_obs(z))[None]
+            real = joint_q(rec)
             if rec.t % every == 0:
-                qs = [rec.q, uniform(b, z), ttc(b, z)]
+                qs = [real, with_behaviours(uniform(b, z), rec), with_behaviours(ttc(b, z), rec)]
                 with torch.no_grad():
                     valued.append([scale * float(critic(tb, tz, torch.from_numpy(np.asarray(q, np.float32))[None],
                                                         h)[0]) for q in qs])
                 seeds = [np.random.SeedSequence([job.seed, rec.t, r]) for r in range(replans)]
-                planned.append([[ep.planner.plan(z, b, q, np.random.default_rng(s)).value for s in seeds]
+                planned.append([[plan_with(ep.planner, rec, q, np.random.default_rng(s)).value for s in seeds]
                                 for q in qs])
             with torch.no_grad():
-                _, h = critic(tb, tz, torch.from_numpy(np.asarray(rec.q, np.float32))[None], h)
+                _, h = critic(tb, tz, torch.from_numpy(np.asarray(real, np.float32))[None], h)
         if progress is not None:
             progress(job)
     planned, valued = np.asarray(planned), np.asarray(valued)

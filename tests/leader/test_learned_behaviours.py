@@ -189,3 +189,24 @@ def test_train_config_turns_the_behaviours_on():
     assert train_mod.TrainConfig().net().num_behaviours == 0
     assert train_mod.TrainConfig(behaviours=True).net().num_behaviours == B
     assert train_mod.LEGACY["behaviours"] is False
+
+
+def test_the_critic_diagnosis_reads_a_checkpoint_over_behaviours(tmp_path):
+    """``leader eval --diagnose critic`` replans the decisions of a generator over behaviours too, the
+    hand-made q's with the behaviour belief as their proposal."""
+    import json
+
+    from leader.learning.checkpoint import save_checkpoint
+    from leader_cli.commands import eval as eval_cmd
+
+    net = dataclasses.replace(SPEC_NET, num_slots=20, num_intentions=6)
+    learner = Learner(net, LearnerConfig(), seed=4)
+    checkpoint = save_checkpoint(tmp_path / "beh.pt", learner.tensors(), learner.meta())
+    out = tmp_path / "diag"
+    rc = eval_cmd.main(["--diagnose", "critic", "--checkpoint", str(checkpoint), "--runs", "1", "--steps", "4",
+                        "--every", "2", "--trials", "5", "--maps", "straight", "--no-progress", "--out", str(out)])
+    assert rc == 0
+    summary = json.loads((out / "critic_check.json").read_text())["planners"][0]
+    assert summary["decisions"] == 2
+    raw = np.load(out / "critic_check.npz")
+    assert np.isfinite(raw["planner"]).all() and np.isfinite(raw["critic"]).all()
