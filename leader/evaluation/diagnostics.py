@@ -219,17 +219,12 @@ def critic_check(jobs, checkpoint=None, every: int = 4, replans: int = 3, progre
 
     from leader.attention import TTCAttention, UniformAttention
     from leader.evaluation.protocol import job_episode
-    from leader.learning.actors import behaviour_proposal, joint_q, plan_with
+    from leader.learning.actors import joint_q, plan_with, with_behaviour_belief
     from leader.learning.encoding import encode_belief, encode_obs
 
     critic, scale = _load_critic(checkpoint)
     uniform, ttc = UniformAttention(), TTCAttention()
     planned, valued = [], []
-
-    def with_behaviours(q, rec):
-        # A generator over behaviours too: the hand-made q's take the behaviour belief as their proposal.
-        return q if rec.behaviour is None else np.concatenate([q, behaviour_proposal(rec.behaviour[0], rec.obs)], 1)
-
     for job in jobs:
         ep = job_episode(job, job.steps)
         h = critic.initial_state()
@@ -240,7 +235,8 @@ def critic_check(jobs, checkpoint=None, every: int = 4, replans: int = 3, progre
             tb, tz = torch.from_numpy(encode_belief(b, z, b_beh))[None], torch.from_numpy(encode_obs(z))[None]
             real = joint_q(rec)
             if rec.t % every == 0:
-                qs = [real, with_behaviours(uniform(b, z), rec), with_behaviours(ttc(b, z), rec)]
+                # A generator over behaviours too: the hand-made q's take the behaviour belief as their proposal.
+                qs = [real, with_behaviour_belief(uniform(b, z), rec), with_behaviour_belief(ttc(b, z), rec)]
                 with torch.no_grad():
                     valued.append([scale * float(critic(tb, tz, torch.from_numpy(np.asarray(q, np.float32))[None],
                                                         h)[0]) for q in qs])

@@ -187,6 +187,14 @@ def behaviour_proposal(behaviour_belief: np.ndarray, obs) -> np.ndarray:
     return normalise(b, np.broadcast_to(obs.exo_valid[:, None], b.shape))
 
 
+def with_behaviour_belief(q: np.ndarray, rec) -> np.ndarray:
+    """A hand-made q over intentions (N, M), with the behaviour belief as its behaviour proposal
+    (N, M + B) where decision ``rec`` has behaviours; else ``q`` itself."""
+    if rec.behaviour is None:
+        return q
+    return np.concatenate([q, behaviour_proposal(rec.behaviour[0], rec.obs)], axis=1)
+
+
 def joint_q(rec) -> np.ndarray:
     """A decision's q as the learner sees it: (N, M), or with behaviours (N, M + B), the behaviour
     proposal after the intentions."""
@@ -352,15 +360,7 @@ class PlannerActor:
         behaviour belief after it); zeros after warm-up."""
         if self._episode_info["phase"] != "warmup":
             return np.zeros_like(joint_q(rec))
-        return self._with_behaviours(self._ttc(rec.belief, rec.obs), rec)
-
-    @staticmethod
-    def _with_behaviours(q: np.ndarray, rec) -> np.ndarray:
-        """A hand-made q over intentions (N, M), with the behaviour belief as its behaviour proposal
-        where the decision has behaviours."""
-        if rec.behaviour is None:
-            return q
-        return np.concatenate([q, behaviour_proposal(rec.behaviour[0], rec.obs)], axis=1)
+        return with_behaviour_belief(self._ttc(rec.belief, rec.obs), rec)
 
     def alternatives(self, rec, b: np.ndarray, z: np.ndarray, mask: np.ndarray, h_gen: torch.Tensor,
                      ttc_q: np.ndarray | None = None) -> list[np.ndarray]:
@@ -375,17 +375,17 @@ class PlannerActor:
         out = []
         for kind in self.spec.alternatives:
             if kind == "uniform":
-                q = self._with_behaviours(UniformAttention()(rec.belief, rec.obs), rec)
+                q = with_behaviour_belief(UniformAttention()(rec.belief, rec.obs), rec)
             elif kind == "generator":
                 q = generator_q
             elif kind == "ttc":
-                q = self._with_behaviours(self._ttc(rec.belief, rec.obs), rec) if ttc_q is None else ttc_q
+                q = with_behaviour_belief(self._ttc(rec.belief, rec.obs), rec) if ttc_q is None else ttc_q
             elif kind == "resample":
                 eps = torch.randn(1, self.spec.net.noise_dim, generator=self._cf_noise)
                 q = self.generator(torch.from_numpy(b)[None], torch.from_numpy(z)[None], eps,
                                    torch.from_numpy(mask)[None], h_gen)[0][0].numpy().astype(np.float64)
             else:  # mix
-                q = 0.5 * generator_q + 0.5 * self._with_behaviours(UniformAttention()(rec.belief, rec.obs), rec)
+                q = 0.5 * generator_q + 0.5 * with_behaviour_belief(UniformAttention()(rec.belief, rec.obs), rec)
             if not np.array_equal(q, real):
                 out.append(q)
         return out
