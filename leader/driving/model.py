@@ -463,7 +463,8 @@ def empty_data(num_slots: int, num_intentions: int, path_points: int, route_poin
     scratch = Scratch(
         xy=np.zeros((n, 2)), vel=np.zeros((n, 2)), heading=np.zeros(n), pref_vel=np.zeros((n, 2)),
         vstar=np.zeros((n, 2)), ctrl=np.zeros((n, 2)), collided=np.zeros(n, np.bool_),
-        no_grid=np.zeros(0, np.int64), empty_grid=np.zeros(2, np.int64), sees_now=np.zeros(n, np.bool_), resp_now=np.ones(n), speed=np.zeros(n),
+        no_grid=np.zeros(0, np.int64), empty_grid=np.zeros(2, np.int64), sees_now=np.zeros(n, np.bool_),
+        resp_now=np.ones(n), speed=np.zeros(n),
         progress=np.zeros(n),
         intent=np.zeros(n, np.int64), noise=np.zeros((n, 2)), path_dir=np.zeros((n, 2)), path_off=np.zeros(n))
     return Data(inputs, scratch)

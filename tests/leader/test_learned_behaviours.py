@@ -75,7 +75,8 @@ def test_the_generator_gives_one_distribution_over_intentions_and_one_over_behav
             assert np.all(q[:, MASK[:, :M].nonzero()[0], MASK[:, :M].nonzero()[1]]
                           >= mix * belief[:, MASK[:, :M].nonzero()[0], MASK[:, :M].nonzero()[1]] - 1e-6)
     assert NET.b_dim == 2 * N * M + N * B and NET.q_dim == N * (M + B)
-    np.testing.assert_array_equal(NET.belief_q(torch.from_numpy(b)).numpy()[..., M:], b[:, 2 * N * M:].reshape(-1, N, B))
+    np.testing.assert_array_equal(NET.belief_q(torch.from_numpy(b)).numpy()[..., M:],
+                                  b[:, 2 * N * M:].reshape(-1, N, B))
 
 
 def test_critic_recovers_behaviour_differences_and_the_generator_moves_to_the_best_proposal(one_thread):
