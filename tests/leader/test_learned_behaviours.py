@@ -51,32 +51,31 @@ def true_value(b, q):
 
 
 def generator_q(learner, b, z):
+    return attention_of(learner.generator, b, z)
+
+
+def attention_of(generator, b, z):
     mask = torch.from_numpy(np.broadcast_to(MASK, (len(b), N, M + B)).copy())
     with torch.no_grad():
-        q, _ = learner.generator(torch.from_numpy(b), torch.from_numpy(z), torch.zeros(len(b), NET.noise_dim), mask,
-                                 learner.generator.initial_state(len(b)))
+        q, _ = generator(torch.from_numpy(b), torch.from_numpy(z), torch.zeros(len(b), NET.noise_dim), mask,
+                         generator.initial_state(len(b)))
     return q.numpy()
 
 
 def test_the_generator_gives_one_distribution_over_intentions_and_one_over_behaviours():
     rng = np.random.default_rng(1)
     b, z = states(rng, 16)
+    belief = NET.belief_q(torch.from_numpy(b)).numpy()
     for mix in (0.0, 0.3):
-        gen = Generator(dataclasses.replace(NET, mix=mix))
-        q = generator_q(type("L", (), {"generator": gen})(), b, z)
+        q = attention_of(Generator(dataclasses.replace(NET, mix=mix)), b, z)
         assert q.shape == (16, N, M + B)
         assert np.all(q[:, ~MASK] == 0.0)
         np.testing.assert_allclose(q[..., :M].sum(-1), 1.0, rtol=1e-6)
         np.testing.assert_allclose(q[..., M:].sum(-1), 1.0, rtol=1e-6)
         # The defensive mixture holds for each group: every weight b / q is at most 1 / mix.
-        belief = NET.belief_q(torch.from_numpy(b)).numpy()
-        if mix:
-            assert np.all(q[..., M:] >= mix * belief[..., M:] - 1e-6)
-            assert np.all(q[:, MASK[:, :M].nonzero()[0], MASK[:, :M].nonzero()[1]]
-                          >= mix * belief[:, MASK[:, :M].nonzero()[0], MASK[:, :M].nonzero()[1]] - 1e-6)
+        assert np.all(q[:, MASK] >= mix * belief[:, MASK] - 1e-6)
     assert NET.b_dim == 2 * N * M + N * B and NET.q_dim == N * (M + B)
-    np.testing.assert_array_equal(NET.belief_q(torch.from_numpy(b)).numpy()[..., M:],
-                                  b[:, 2 * N * M:].reshape(-1, N, B))
+    np.testing.assert_array_equal(belief[..., M:], b[:, 2 * N * M:].reshape(-1, N, B))
 
 
 def test_critic_recovers_behaviour_differences_and_the_generator_moves_to_the_best_proposal(one_thread):
