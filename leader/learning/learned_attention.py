@@ -45,6 +45,7 @@ class LearnedAttention:
         self._noise = torch.Generator().manual_seed(self._seed)
         self.h = self.generator.initial_state()
         self.h_before = self.h
+        self.last_behaviour_q = None
 
     def load_weights(self, weights: dict[str, np.ndarray]) -> None:
         """Refresh the generator's weights (what actors do between episodes)."""
