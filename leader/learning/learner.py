@@ -14,7 +14,7 @@ from dataclasses import asdict, dataclass
 import numpy as np
 import torch
 
-from leader.learning.networks import Critic, Generator, NetConfig, normalise_on
+from leader.learning.networks import Critic, Generator, NetConfig, by_group, normalise_on
 
 
 WARM_STARTS = ("none", "ttc", "belief")
@@ -128,9 +128,7 @@ class Learner:
         counted = raw[..., :m].sum(dim=-1) > 0
         # Each group (the intentions; the behaviours, where G attends over them) normalised apart:
         # the loss is the sum of the two KLs.
-        target = (normalise_on(raw, mask) if not c.num_behaviours else
-                  torch.cat([normalise_on(raw[..., :m], mask[..., :m]), normalise_on(raw[..., m:], mask[..., m:])],
-                            dim=-1))
+        target = by_group(normalise_on, m, raw, mask)
         eps = torch.randn(len(mask), c.noise_dim, generator=self.noise)
         q, _ = self.generator.own(t["b"], t["z"], eps, mask, t["h_gen"])
         terms = torch.where(target > 0, target * (torch.log(target.clamp_min(1e-30)) -

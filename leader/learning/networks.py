@@ -147,21 +147,14 @@ def normalise_on(x: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
     return torch.where(total > 0, x / torch.where(total > 0, total, torch.ones_like(total)), uniform)
 
 
-def grouped_softmax(logits: torch.Tensor, mask: torch.Tensor, first: int) -> torch.Tensor:
-    """:func:`masked_softmax` over the last axis's first ``first`` entries and over the rest, apart
-    (all of it as one group where ``first`` is the whole axis)."""
-    if first >= logits.shape[-1]:
-        return masked_softmax(logits, mask)
-    return torch.cat([masked_softmax(logits[..., :first], mask[..., :first]),
-                      masked_softmax(logits[..., first:], mask[..., first:])], dim=-1)
-
-
-def grouped_mixture(q: torch.Tensor, belief: torch.Tensor, mask: torch.Tensor, mix: float, first: int) -> torch.Tensor:
-    """:func:`defensive_mixture` of the first ``first`` entries and of the rest, apart."""
-    if mix == 0.0 or first >= q.shape[-1]:
-        return defensive_mixture(q, belief, mask, mix)
-    return torch.cat([defensive_mixture(q[..., :first], belief[..., :first], mask[..., :first], mix),
-                      defensive_mixture(q[..., first:], belief[..., first:], mask[..., first:], mix)], dim=-1)
+def by_group(fn, first: int, *tensors: torch.Tensor, **kw) -> torch.Tensor:
+    """``fn`` applied to the last axis's first ``first`` entries of every tensor and, apart, to the
+    rest, the two results joined again (one call on the whole where ``first`` is the whole axis):
+    the intentions and the behaviours of q are two distributions per agent."""
+    if first >= tensors[0].shape[-1]:
+        return fn(*tensors, **kw)
+    return torch.cat([fn(*(t[..., :first] for t in tensors), **kw), fn(*(t[..., first:] for t in tensors), **kw)],
+                     dim=-1)
 
 
 class Generator(nn.Module):
@@ -187,7 +180,7 @@ class Generator(nn.Module):
         """
         q, h = self.own(b, z, eps, mask, h)
         c = self.config
-        return grouped_mixture(q, c.belief_q(b), mask, c.mix, c.num_intentions), h
+        return by_group(defensive_mixture, c.num_intentions, q, c.belief_q(b), mask, mix=c.mix), h
 
     def own(self, b: torch.Tensor, z: torch.Tensor, eps: torch.Tensor, mask: torch.Tensor,
             h: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
@@ -208,7 +201,7 @@ class Generator(nn.Module):
         x = self.body(torch.cat([b, z, eps], dim=-1))
         h = self.gru(x, h)
         logits = self.head(h).view(-1, c.num_slots, c.q_width)
-        return grouped_softmax(logits, mask, c.num_intentions), h
+        return by_group(masked_softmax, c.num_intentions, logits, mask), h
 
 
 class Critic(nn.Module):
