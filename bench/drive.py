@@ -5,6 +5,7 @@
     python bench/drive.py --parts profile
     python bench/drive.py --parts model-parts       # where a model step's time goes, kernel by kernel
     python bench/drive.py --parts rollouts          # full against light rollouts, side by side
+    python bench/drive.py --parts realtime --searches 1,2   # one search per decision against two in threads
     python bench/drive.py --parts compare --episodes 30 --trials 50 --steps 120 --workers 2
 
 Prints JSON lines:
@@ -22,7 +23,9 @@ Prints JSON lines:
   rollout step and trials in a 0.3 s search, and their ratios;
 - ``bench=realtime``: trials and belief nodes per decision, and decision
   latency mean / p99 at the reference 0.3 s budget, over one episode (with
-  ``--light-rollouts``, the light rollouts');
+  ``--light-rollouts``, the light rollouts'; with ``--searches 1,2``, one
+  search per decision against two side by side in threads, and the ratio of
+  their trials, ``bench=realtime_ratio``);
 - ``bench=compare``: per planner (DESPOT-Uniform, DESPOT-TTC, q = b), the
   metrics' means and two standard deviations of the mean over the episodes,
   spread evenly over the 5 training routes of magic, meskel and highway, at a
@@ -271,7 +274,7 @@ def bench_rollouts(repeat: int, budget: float = 0.3, searches: int = 8) -> dict:
                 trials_ratio=round(light / full, 2))
 
 
-def bench_realtime(steps: int, budget: float, light_rollouts: bool = False) -> dict:
+def bench_realtime(steps: int, budget: float, light_rollouts: bool = False, searches: int = 1) -> dict:
     import dataclasses
 
     from leader.attention import make_attention
@@ -280,8 +283,9 @@ def bench_realtime(steps: int, budget: float, light_rollouts: bool = False) -> d
 
     scene = project_scene("magic")
     route = scene.route(0, "train")
-    cfg = dataclasses.replace(DriveConfig(max_steps=steps, light_rollouts=light_rollouts),
-                              goal_tolerance=0.0).with_time(budget)
+    base = DriveConfig(max_steps=steps, light_rollouts=light_rollouts)
+    cfg = dataclasses.replace(base, goal_tolerance=0.0,
+                              planner=dataclasses.replace(base.planner, searches=searches)).with_time(budget)
     ep = Episode(scene, route, make_attention("ttc"), cfg, seed=1)
     ep.step()  # first decision pays for loading the compiled search
     while not ep.done:
@@ -290,8 +294,8 @@ def bench_realtime(steps: int, budget: float, light_rollouts: bool = False) -> d
     lat = np.array([r.latency_s for r in recs])
     trials = np.array([r.trials for r in recs])
     return dict(bench="realtime", map="magic", planner="ttc", light_rollouts=light_rollouts, budget_s=budget,
-                decisions=len(recs),
-                trials_per_decision=float(trials.mean()), latency_mean_s=round(float(lat.mean()), 4),
+                searches=searches, decisions=len(recs),
+                trials_per_decision=float(trials.mean()), trials_per_search=round(float(trials.mean()) / searches, 1), latency_mean_s=round(float(lat.mean()), 4),
                 latency_p99_s=round(float(np.percentile(lat, 99)), 4),
                 within_budget_plus_10pct=bool(np.percentile(lat, 99) <= 1.1 * budget))
 
@@ -348,6 +352,9 @@ def main(argv=None) -> int:
     p.add_argument("--workers", type=int, default=2)
     p.add_argument("--profile-trials", type=int, default=300, help="trials of the profiled decision")
     p.add_argument("--light-rollouts", action="store_true", help="realtime: with the light rollouts")
+    p.add_argument("--searches", default="1", help="realtime: independent searches per decision, a comma list "
+                                                   "run one after the other (e.g. 1,2: one search against two "
+                                                   "side by side, with their ratio)")
     a = p.parse_args(argv)
     parts = a.parts.split(",")
     if "model" in parts:
@@ -359,7 +366,14 @@ def main(argv=None) -> int:
     if "rollouts" in parts:
         print(json.dumps(bench_rollouts(a.repeat, a.budget)), flush=True)
     if "realtime" in parts:
-        print(json.dumps(bench_realtime(a.realtime_steps, a.budget, a.light_rollouts)), flush=True)
+        rows = []
+        for searches in (int(s) for s in a.searches.split(",")):
+            rows.append(bench_realtime(a.realtime_steps, a.budget, a.light_rollouts, searches))
+            print(json.dumps(rows[-1]), flush=True)
+        if len(rows) > 1:
+            print(json.dumps(dict(bench="realtime_ratio", searches=[r["searches"] for r in rows],
+                                  trials_ratio=[round(r["trials_per_decision"] / rows[0]["trials_per_decision"], 2)
+                                                for r in rows])), flush=True)
     if "compare" in parts:
         for row in bench_compare(a.planners.split(","), a.episodes, a.trials, a.steps, a.workers):
             print(json.dumps(row), flush=True)

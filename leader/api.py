@@ -59,10 +59,13 @@ def route_of(scene: Scene, route: int | str = 0, split: str = "train") -> Route:
 
 
 def drive_config(steps: int | None = None, trials: int | None = None,
-                 time_per_move: float | None = None) -> DriveConfig:
+                 time_per_move: float | None = None, searches: int | None = None) -> DriveConfig:
     """:class:`DriveConfig` with an episode cap of ``steps`` decisions and a budget of ``trials`` per decision
-    (or ``time_per_move`` seconds); what is not given stays the default."""
+    (or ``time_per_move`` seconds), planned by ``searches`` independent searches side by side
+    (:attr:`leader.despot.config.PlannerConfig.searches`); what is not given stays the default."""
     config = DriveConfig()
+    if searches is not None:
+        config = dataclasses.replace(config, planner=dataclasses.replace(config.planner, searches=int(searches)))
     if steps is not None:
         config = dataclasses.replace(config, max_steps=int(steps))
     if trials is not None and time_per_move is not None:

@@ -49,6 +49,8 @@ class SessionConfig:
         trials: fixed trial budget per decision (used when ``time_per_move`` is None).
         max_steps: episode length cap in decisions.
         checkpoint: LEADER checkpoint (None: the shipped one).
+        searches: independent searches per decision, side by side in threads
+            (:attr:`leader.despot.config.PlannerConfig.searches`).
     """
 
     map: str = "magic"
@@ -59,6 +61,7 @@ class SessionConfig:
     trials: int | None = None
     max_steps: int = 240
     checkpoint: str | None = None
+    searches: int = LEADER_PLANNER.searches
 
     def __post_init__(self):
         if self.planner not in PLANNERS:
@@ -71,6 +74,8 @@ class SessionConfig:
             raise ValueError("trials must be at least 1")
         if self.max_steps < 1:
             raise ValueError("max_steps must be at least 1")
+        if self.searches < 1:
+            raise ValueError("searches must be at least 1")
 
 
 def build_attention(planner: str, seed: int, checkpoint=None):
@@ -100,7 +105,9 @@ def make_episode(config: SessionConfig):
 
     scene = resolve_scene(config.map)
     route = scene.route(config.route)
-    drive = dataclasses.replace(DriveConfig(), max_steps=config.max_steps)
+    base = DriveConfig()
+    drive = dataclasses.replace(base, max_steps=config.max_steps,
+                                planner=dataclasses.replace(base.planner, searches=config.searches))
     drive = drive.with_time(config.time_per_move) if config.time_per_move is not None else drive.with_trials(
         config.trials)
     attention, used, notice = build_attention(config.planner, config.seed, config.checkpoint)

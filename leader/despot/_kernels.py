@@ -125,7 +125,7 @@ def _keep(b_int, states, counts, b, rows, n):
     counts[T.C_STORED] = first + n
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, nogil=True)
 def _init_root(b_int, b_float, scen, src, counts, root_states, weights, rand, prand, data,
                discount, lam, rollout_depth):
     """Reset the tree to one root holding every scenario of positive weight."""
@@ -340,7 +340,7 @@ def _expand(b_int, b_float, q_int, q_float, scen, src, states, counts, b, root_s
     counts[T.C_EXPANSIONS] += 1
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, nogil=True)
 def _run_trials(b_int, b_float, q_int, q_float, scen, src, states, counts, root_states,
                 weights, rand, prand, data, num_actions, depth_limit, rollout_depth, discount, xi, lam,
                 target_gap, max_trials, max_work, hard_work, resume):

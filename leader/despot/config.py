@@ -57,8 +57,16 @@ class PlannerConfig:
     scenarios from the root (the same states, slower); touched only as it
     fills. 0 replays every node."""
 
+    searches: int = 1
+    """Independent searches per decision, run side by side in threads (root
+    parallelisation): each grows its own tree on its own scenarios and random
+    tables for the whole budget, and the answer averages their root actions'
+    bounds. Worth it only with a free core per search and a clock budget; with a
+    trial budget each search runs ``max_trials``. 1: one search, as the C++ DESPOT."""
+
     def __post_init__(self) -> None:
         checks = (
+            (self.searches >= 1, "searches must be at least 1"),
             (self.num_scenarios >= 1, "num_scenarios must be at least 1"),
             (self.depth >= 1, "depth must be at least 1"),
             (self.rollout_depth >= 0, "rollout_depth must be non-negative"),

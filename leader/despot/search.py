@@ -42,6 +42,7 @@ process (parsing eleven files for the driving model) and 0.1 ms after.
 
 from __future__ import annotations
 
+import concurrent.futures
 import dataclasses
 import glob
 import hashlib
@@ -97,10 +98,11 @@ class SearchResult:
     action_upper: np.ndarray
     """(num_actions,) upper bound per root action."""
     trials: int
+    """Trials run (summed over the trees of independent searches, ``PlannerConfig.searches``)."""
     nodes: int
-    """Belief nodes in the tree."""
+    """Belief nodes in the tree (summed, as ``trials``)."""
     expansions: int
-    """Belief nodes expanded (each adds num_actions action nodes)."""
+    """Belief nodes expanded (each adds num_actions action nodes; summed, as ``trials``)."""
     max_depth: int
     """Deepest node a trial reached."""
     time_s: float
@@ -109,7 +111,8 @@ class SearchResult:
     """Why it stopped: "trials", "time", "gap" (root gap under target) or "full"."""
     kernel_s: float = 0.0
     """Wall-clock time inside the trial kernels [s]; the rest of ``time_s`` is
-    the root's set-up (its rollouts) and the per-move Python around them."""
+    the root's set-up (its rollouts) and the per-move Python around them
+    (summed over independent searches, so it may exceed ``time_s``)."""
 
 
 class Planner:
@@ -129,8 +132,10 @@ class Planner:
         self.config = config
         self.kernels = compile_model(model)
         max_rows = int(config.state_memory_mb * 2**20 // (8 * model.state_dim))
-        self.tree = tree_mod.Tree(config.belief_capacity, model.num_actions, config.num_scenarios,
-                                  model.state_dim, max_rows)
+        self.trees = [tree_mod.Tree(config.belief_capacity, model.num_actions, config.num_scenarios,
+                                    model.state_dim, max_rows) for _ in range(config.searches)]
+        self.tree = self.trees[0]
+        self._pool = None
         self._compile_signatures(model.data)
 
     def search(
@@ -144,43 +149,67 @@ class Planner:
 
         Args:
             states: (K, state_dim) float64 start states, sampled from the
-                proposal q (from the belief p itself for plain DESPOT).
-            weights: (K,) importance weights p/q, non-negative, summing to one.
-            rng: the generator the random tables are drawn from.
+                proposal q (from the belief p itself for plain DESPOT); with
+                ``config.searches`` S > 1 also (S, K, state_dim), each search
+                its own K (a 2-D array: every search the same).
+            weights: (K,) importance weights p/q, non-negative, summing to one;
+                (S, K) beside (S, K, state_dim) states.
+            rng: the generator the random tables are drawn from (search 0's
+                first, then search 1's, ...).
             data: the model's data for this search (see
-                :mod:`leader.despot.model`); default ``model.data``.
+                :mod:`leader.despot.model`); default ``model.data``. Searches
+                after the first work on copies of it.
 
         Returns:
-            The chosen action, its value and the search's statistics.
+            The chosen action, its value and the search's statistics; with
+            S > 1 searches the action of highest mean lower bound over their
+            trees, and their trials, nodes and expansions summed.
         """
         t_start = time.perf_counter()
         cfg = self.config
         model = self.model
         data = model.data if data is None else data
+        num = cfg.searches
         states = np.ascontiguousarray(states, dtype=np.float64)
         weights = np.ascontiguousarray(weights, dtype=np.float64)
-        if states.ndim != 2 or states.shape[1] != model.state_dim or states.shape[0] < 1:
-            raise ValueError(
-                f"states must be (K, {model.state_dim}) with K >= 1, got {states.shape}"
-            )
-        if weights.shape != (states.shape[0],):
-            raise ValueError(f"weights must be ({states.shape[0]},), got {weights.shape}")
-        if not np.all(np.isfinite(weights)) or np.any(weights < 0.0):
-            raise ValueError("weights must be finite and non-negative")
-        if abs(weights.sum() - 1.0) > 1e-6:
-            raise ValueError(f"weights must sum to one, they sum to {weights.sum()}")
-
+        if states.ndim == 3 and num > 1:
+            if states.shape[0] != num:
+                raise ValueError(f"states for {num} searches must be ({num}, K, {model.state_dim}), "
+                                 f"got {states.shape}")
+            per_search = list(zip(states, weights if weights.ndim == 2 else [weights] * num))
+        else:
+            per_search = [(states, weights)] * num
+        for st, w in per_search:
+            _check_start(st, w, model.state_dim)
         columns = cfg.depth + cfg.rollout_depth
-        rand = rng.random((states.shape[0], columns))
-        prand = rng.random((states.shape[0], columns))
-        tree = self.tree
+        tables = []
+        for st, _ in per_search:
+            tables.append((rng.random((st.shape[0], columns)), rng.random((st.shape[0], columns))))
+        deadline = None if cfg.time_per_move is None else t_start + cfg.time_per_move
+        jobs = [(tree, st, w, rand, prand, data if s == 0 else _copy_data(data))
+                for s, (tree, (st, w), (rand, prand)) in enumerate(zip(self.trees, per_search, tables))]
+        if num == 1:
+            outcomes = [self._run(*jobs[0], deadline)]
+        else:
+            if self._pool is None:
+                self._pool = concurrent.futures.ThreadPoolExecutor(num - 1, thread_name_prefix="despot")
+            futures = [self._pool.submit(self._run, *job, deadline) for job in jobs[1:]]
+            outcomes = [self._run(*jobs[0], deadline)] + [f.result() for f in futures]
+        elapsed = time.perf_counter() - t_start
+        answers = [self._answer(job[0], job[1], job[2], job[4], job[5], elapsed, stop, kernel_s)
+                   for job, (stop, kernel_s) in zip(jobs, outcomes)]
+        return answers[0] if num == 1 else _combine(answers, elapsed)
+
+    def _run(self, tree, states, weights, rand, prand, data, deadline) -> tuple[str, float]:
+        """Trials on one tree until its budget is spent: (why it stopped, seconds in the kernels)."""
+        cfg = self.config
+        model = self.model
         tree.reserve_scenarios(states.shape[0])
         k = self.kernels
         discount, xi, lam = float(cfg.discount), float(cfg.xi), float(cfg.regularization)
         k._init_root(tree.b_int, tree.b_float, tree.scen, tree.src, tree.counts, states,
                      weights, rand, prand, data, discount, lam, cfg.rollout_depth)
 
-        deadline = None if cfg.time_per_move is None else t_start + cfg.time_per_move
         unlimited = np.iinfo(np.int64).max
         max_work, hard_work = (unlimited, unlimited) if deadline is None else (1, unlimited)
         unit_cost = None  # seconds per scenario expanded
@@ -220,11 +249,9 @@ class Planner:
         if resume >= 0:  # an interrupted trial: keep what it expanded
             tree_mod._backup(tree.b_int, tree.b_float, tree.q_int, tree.q_float, resume,
                              model.num_actions, lam)
-        return self._answer(states, weights, prand, data, time.perf_counter() - t_start, stop,
-                            kernel_s)
+        return stop, kernel_s
 
-    def _answer(self, states, weights, prand, data, elapsed, stop, kernel_s) -> SearchResult:
-        tree = self.tree
+    def _answer(self, tree, states, weights, prand, data, elapsed, stop, kernel_s) -> SearchResult:
         num_actions = self.model.num_actions
         first = int(tree.b_int[0, tree_mod.B_FIRST_CHILD])
         root = tree.b_float[0]
@@ -270,6 +297,65 @@ class Planner:
                  tree.src, tree.states, tree.counts, states, vec, table, table, data, 0, 0, 0, 0.0,
                  0.0, 0.0, 0.0, 0, 0, 0, 0)
         _compile(tree_mod._backup, tree.b_int, tree.b_float, tree.q_int, tree.q_float, 0, 0, 0.0)
+
+
+def _check_start(states: np.ndarray, weights: np.ndarray, state_dim: int) -> None:
+    if states.ndim != 2 or states.shape[1] != state_dim or states.shape[0] < 1:
+        raise ValueError(f"states must be (K, {state_dim}) with K >= 1, got {states.shape}")
+    if weights.shape != (states.shape[0],):
+        raise ValueError(f"weights must be ({states.shape[0]},), got {weights.shape}")
+    if not np.all(np.isfinite(weights)) or np.any(weights < 0.0):
+        raise ValueError("weights must be finite and non-negative")
+    if abs(weights.sum() - 1.0) > 1e-6:
+        raise ValueError(f"weights must sum to one, they sum to {weights.sum()}")
+
+
+def _copy_data(data):
+    """A copy of a model's data whose arrays (scratch buffers among them) are its own.
+
+    Each array keeps its dtype, layout and writeability, so that the search's
+    compiled signature still fits.
+    """
+    if isinstance(data, np.ndarray):
+        out = data.copy()
+        out.flags.writeable = data.flags.writeable
+        return out
+    if isinstance(data, tuple):
+        items = [_copy_data(v) for v in data]
+        return type(data)(*items) if hasattr(data, "_fields") else tuple(items)
+    return data
+
+
+def _combine(answers: list[SearchResult], elapsed: float) -> SearchResult:
+    """One answer from independent searches: their root bounds averaged, their work summed.
+
+    A search whose root never expanded has no action bounds; it is left out of
+    the average (all of them without bounds: the first one's fallback).
+    """
+    rooted = [a for a in answers if np.all(np.isfinite(a.action_lower))]
+    if rooted:
+        action_lower = np.mean([a.action_lower for a in rooted], axis=0)
+        action_upper = np.mean([a.action_upper for a in rooted], axis=0)
+        action = int(np.argmax(action_lower))
+        value = float(action_lower[action])
+    else:
+        first = answers[0]
+        action_lower, action_upper, action, value = first.action_lower, first.action_upper, first.action, first.value
+    return SearchResult(
+        action=action,
+        value=value,
+        lower=float(np.mean([a.lower for a in answers])),
+        upper=float(np.mean([a.upper for a in answers])),
+        action_lower=action_lower,
+        action_upper=action_upper,
+        trials=sum(a.trials for a in answers),
+        nodes=sum(a.nodes for a in answers),
+        expansions=sum(a.expansions for a in answers),
+        max_depth=max(a.max_depth for a in answers),
+        time_s=elapsed,
+        stop=answers[0].stop,
+        kernel_s=sum(a.kernel_s for a in answers),
+    )
 
 
 def _compile(dispatcher, *args) -> None:

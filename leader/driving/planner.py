@@ -195,7 +195,11 @@ class DrivingPlanner:
         (``yielding``: see :meth:`model_data`; ``behaviour``: see :meth:`start_states`)."""
         if yielding is not None and behaviour is not None:
             raise ValueError("plan: give the agents' yielding (known) or a belief over their behaviour, not both")
-        states, weights = self.start_states(obs, belief, q, rng, behaviour)
+        drawn = [self.start_states(obs, belief, q, rng, behaviour) for _ in range(self.config.searches)]
+        if len(drawn) == 1:
+            states, weights = drawn[0]
+        else:  # each of the independent searches on start states of its own
+            states, weights = np.stack([d[0] for d in drawn]), np.stack([d[1] for d in drawn])
         return self.planner.search(states, weights, rng, self.model_data(obs, yielding))
 
     def predict_behaviours(self, obs: DrivingObs, action: int, intent: np.ndarray) -> np.ndarray:

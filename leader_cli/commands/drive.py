@@ -31,6 +31,9 @@ def register(subparsers) -> None:
                     default=None)
     flags.add_field(p, drive, "light_rollouts", "the planner's rollouts step a crowd whose agents avoid the ego "
                     "but not each other (faster rollouts; the search tree keeps the full model)")
+    flags.add_field(p, drive.planner, "searches", "independent searches per decision, side by side in threads, "
+                    "their root bounds averaged (worth it with a free core for each; default {default})",
+                    default=None)
     p.add_argument("--checkpoint", default=None, help="LEADER checkpoint (default: the shipped one)")
     p.add_argument("--mix", type=float, default=None,
                    help="with --planner leader: the belief's share in q, q = (1 - MIX) q_G + MIX b, instead of "
@@ -54,7 +57,12 @@ def run(args) -> int:
     except MapError as exc:
         print(f"leader drive: {exc}", file=sys.stderr)
         return 2
-    config = dataclasses.replace(api.drive_config(args.steps, args.trials, args.time),
+    try:
+        base = api.drive_config(args.steps, args.trials, args.time, args.searches)
+    except ValueError as exc:
+        print(f"leader drive: {exc}", file=sys.stderr)
+        return 2
+    config = dataclasses.replace(base,
                                  light_rollouts=args.light_rollouts)
     if args.mix is None:
         attention = make_attention(args.planner, seed=args.seed, checkpoint=args.checkpoint)

@@ -41,6 +41,8 @@ def register(subparsers) -> None:
     flags.add_field(budget, config, "trials", "fixed trial budget per decision instead")
     flags.add_field(p, config, "max_steps", "episode length cap in decisions (default {default})", flag="--steps")
     flags.add_field(p, config, "checkpoint", "LEADER checkpoint (default: the shipped one)")
+    flags.add_field(p, config, "searches", "independent searches per decision, side by side in threads, their root "
+                                           "bounds averaged (worth it with a free core for each; default {default})")
     p.add_argument("--host", default="127.0.0.1",
                    help="address to bind (default 127.0.0.1, this machine only; any other address warns: "
                         "the page has no login)")
@@ -80,7 +82,7 @@ def run(args) -> int:
                 None if args.trials else SessionConfig.time_per_move)
             config = SessionConfig(map=args.map, route=route.name, planner=args.planner, seed=args.seed,
                                    time_per_move=time_per_move, trials=args.trials, max_steps=args.steps,
-                                   checkpoint=args.checkpoint)
+                                   checkpoint=args.checkpoint, searches=args.searches)
             app = VizApp.live(config, host=args.host, port=args.port, record_path=args.record,
                               autoplay=not args.paused, view_only=args.view_only, maps=maps)
     except (MapError, OSError, ValueError, KeyError) as exc:
