@@ -19,6 +19,7 @@ what a run means (steps, trials, crowd, seeds, checkpoint) are kept in
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 import sys
@@ -116,6 +117,8 @@ class ProtocolConfig:
         name: the set's name in the log (``main``, ``stress``, ``summit``).
         light_rollouts: every planner's rollouts step the light crowd
             (:attr:`leader.driving.loop.DriveConfig.light_rollouts`).
+        searches: independent searches per decision, each with the trial budget
+            (:attr:`leader.despot.config.PlannerConfig.searches`).
     """
 
     planners: tuple[str, ...] = ("uniform", "ttc", "leader")
@@ -129,6 +132,7 @@ class ProtocolConfig:
     split: str = "test"
     name: str = "main"
     light_rollouts: bool = False
+    searches: int = 1
 
     def __post_init__(self):
         if not self.planners:
@@ -148,8 +152,8 @@ class ProtocolConfig:
             if attention.planner(p).policy and p not in given:
                 raise ValueError(f"planner {p} drives a trained policy: give its checkpoint with "
                                  f"--rl-checkpoint {p}=RUN/last.pt")
-        if self.runs < 1 or self.steps < 1 or self.trials < 1:
-            raise ValueError("runs, steps and trials must be at least 1")
+        if self.runs < 1 or self.steps < 1 or self.trials < 1 or self.searches < 1:
+            raise ValueError("runs, steps, trials and searches must be at least 1")
         if self.seed_base < 0:
             raise ValueError("seed_base must be non-negative")
         if self.crowd:
@@ -165,6 +169,8 @@ class ProtocolConfig:
             settings["rl_checkpoints"] = dict(self.rl_checkpoints)
         if self.light_rollouts:  # only then, so that the logs before it read as before
             settings["light_rollouts"] = True
+        if self.searches != 1:  # the same
+            settings["searches"] = self.searches
         return settings
 
     def checkpoint_of(self, planner: str) -> str | None:
@@ -191,6 +197,7 @@ class Job:
     checkpoint: str | None = None
     set_name: str = "main"
     light_rollouts: bool = False
+    searches: int = 1
 
     @property
     def key(self) -> tuple[str, str, str, int]:
@@ -215,7 +222,7 @@ def make_jobs(config: ProtocolConfig, scenes: list[SceneRef]) -> list[Job]:
             jobs.append(Job(planner=planner, scene=scene, route=route, run=k, seed=config.seed_base + k,
                             steps=config.steps, trials=config.trials, crowd=config.crowd,
                             checkpoint=config.checkpoint_of(planner), set_name=config.name,
-                            light_rollouts=config.light_rollouts))
+                            light_rollouts=config.light_rollouts, searches=config.searches))
     return jobs
 
 
@@ -238,6 +245,8 @@ def job_episode(job: Job, steps: int):
     route = scene.route(job.route)
     crowd = {**scene.crowd_for(route), **dict(job.crowd)} if job.crowd else None
     config = DriveConfig(max_steps=steps, light_rollouts=job.light_rollouts).with_trials(job.trials)
+    if job.searches != 1:
+        config = dataclasses.replace(config, planner=dataclasses.replace(config.planner, searches=job.searches))
     spec = planner(job.planner)
     if spec.policy:
         from leader.rl.policy import PolicyEpisode

@@ -46,6 +46,8 @@ def add_arguments(p) -> None:
     flags.add_field(p, config, "trials", "IS-DESPOT trials per decision, the same for every planner")
     flags.add_field(p, config, "light_rollouts", "the planners' rollouts step a crowd whose agents avoid the ego "
                     "but not each other (faster rollouts; the search tree keeps the full model)")
+    flags.add_field(p, config, "searches", "independent searches per decision, each with the trial budget, side by "
+                    "side in threads, their root bounds averaged (default {default})")
     p.add_argument("--workers", type=int, default=2, help="worker processes (spawn); 0 runs in this process")
     p.add_argument("--ray-address", default=None,
                    help="run on Ray: 'local' starts a local Ray with --workers CPUs, else a cluster address")
@@ -143,7 +145,7 @@ def _diagnose(args) -> int:
         config = protocol.ProtocolConfig(planners=planners, runs=args.runs, steps=args.steps, trials=args.trials,
                                          seed_base=args.seed_base, checkpoint=args.checkpoint, split=args.split,
                                          crowd=crowd, name="stress" if args.stress else "main",
-                                         light_rollouts=args.light_rollouts)
+                                         light_rollouts=args.light_rollouts, searches=args.searches)
         jobs = protocol.make_jobs(config, protocol.project_scenes([m.strip() for m in args.maps.split(",")]))
         bar = None
         if not args.no_progress:
@@ -305,7 +307,7 @@ def run(args) -> int:
             planners=planners_of(args),
             runs=args.runs, steps=args.steps, trials=args.trials, crowd=protocol.crowd_pairs(crowd),
             seed_base=args.seed_base, checkpoint=args.checkpoint, rl_checkpoints=rl_checkpoints_of(args),
-            split=args.split, name=name, light_rollouts=args.light_rollouts)
+            split=args.split, name=name, light_rollouts=args.light_rollouts, searches=args.searches)
         if args.summit:
             from leader.evaluation import summit
 

@@ -133,3 +133,17 @@ def test_the_driving_planner_gives_each_search_start_states_of_its_own():
     assert not np.array_equal(s0, s1)
     by_hand = planner.planner.search(np.stack([s0, s1]), np.stack([w0, w1]), rng, planner.model_data(z))
     np.testing.assert_array_equal(by_hand.action_lower, runs[0].action_lower)
+
+
+def test_the_protocol_passes_the_searches_on_and_logs_them_only_when_set():
+    from leader.evaluation import protocol
+
+    assert "searches" not in protocol.ProtocolConfig(planners=("uniform",), runs=2).settings()
+    config = protocol.ProtocolConfig(planners=("uniform",), runs=2, searches=2)
+    assert config.settings()["searches"] == 2
+    jobs = protocol.make_jobs(config, protocol.project_scenes(["straight"]))
+    assert jobs and all(job.searches == 2 for job in jobs)
+    episode = protocol.job_episode(jobs[0], 2)
+    assert episode.config.planner.searches == 2 and episode.planner.config.searches == 2
+    with pytest.raises(ValueError, match="searches must be at least 1"):
+        protocol.ProtocolConfig(planners=("uniform",), runs=2, searches=0)
