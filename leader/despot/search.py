@@ -196,8 +196,8 @@ class Planner:
             futures = [self._pool.submit(self._run, *job, deadline) for job in jobs[1:]]
             outcomes = [self._run(*jobs[0], deadline)] + [f.result() for f in futures]
         elapsed = time.perf_counter() - t_start
-        answers = [self._answer(job[0], job[1], job[2], job[4], job[5], elapsed, stop, kernel_s)
-                   for job, (stop, kernel_s) in zip(jobs, outcomes)]
+        answers = [self._answer(tree, st, w, prand, d, elapsed, stop, kernel_s)
+                   for (tree, st, w, _, prand, d), (stop, kernel_s) in zip(jobs, outcomes)]
         return answers[0] if num == 1 else _combine(answers, elapsed)
 
     def _run(self, tree, states, weights, rand, prand, data, deadline) -> tuple[str, float]:
