@@ -36,6 +36,9 @@ class LearnerConfig:
             (before the mixture with b) to this attention by KL(target || q_G)
             per agent: ``ttc`` (the samples' ``q_ttc``, DESPOT-TTC's q), ``belief``
             (b) or ``none``; the minimax game then starts from it.
+        lr_warm_start: the generator's Adam learning rate in the warm start's
+            steps (None: ``lr_generator``); an imitation of a fixed target can
+            take a larger one than the game.
     """
 
     lr_critic: float = 1e-4
@@ -44,10 +47,13 @@ class LearnerConfig:
     value_scale: float = 10.0
     grad_clip: float = 10.0
     warm_start: str = "none"
+    lr_warm_start: float | None = None
 
     def __post_init__(self):
         if not (self.lr_critic > 0 and self.lr_generator > 0 and self.value_scale > 0 and self.grad_clip > 0):
             raise ValueError("learning rates, value_scale and grad_clip must be positive")
+        if self.lr_warm_start is not None and not self.lr_warm_start > 0:
+            raise ValueError(f"lr_warm_start must be positive (or None), not {self.lr_warm_start}")
         if self.batch < 1:
             raise ValueError("batch must be at least 1")
         if self.warm_start not in WARM_STARTS:
@@ -137,7 +143,15 @@ class Learner:
         self.opt_generator.zero_grad()
         loss.backward()
         torch.nn.utils.clip_grad_norm_(self.generator.parameters(), self.config.grad_clip)
+        lr = self.config.lr_warm_start
+        groups = self.opt_generator.param_groups
+        if lr is not None:  # the warm start's own rate for this step, the game's after it
+            for g in groups:
+                g["lr"] = lr
         self.opt_generator.step()
+        if lr is not None:
+            for g in groups:
+                g["lr"] = self.config.lr_generator
         return float(loss.detach())
 
     @torch.no_grad()

@@ -118,6 +118,8 @@ class TrainConfig:
                          "weight p/q is at most 1/mix, every agent's IS sample share at least mix")
     warm_start: str = _f("ttc", "during warm-up also fit G's own q to this attention on the replay states: "
                                 "ttc, belief or none")
+    lr_warm_start: float | None = _f(1e-3, "Adam learning rate of the generator in the warm start's steps (at "
+                                           "the game's 1e-4, 750 warm-up updates left G's q 0.46 nats from b)")
     counterfactual_every: int = _f(3, "plan every this many decisions of an episode again under other q's, "
                                       "from the same (b, z) and random numbers, for the critic (0: off)")
     counterfactual_q: str = _f("uniform,generator,ttc,resample",
@@ -213,11 +215,12 @@ class TrainConfig:
 
     def learner(self) -> LearnerConfig:
         return LearnerConfig(lr_critic=self.lr_critic, lr_generator=self.lr_generator, batch=self.batch,
-                             value_scale=self.value_scale, warm_start=self.warm_start)
+                             value_scale=self.value_scale, warm_start=self.warm_start,
+                             lr_warm_start=self.lr_warm_start)
 
 
 LEGACY = dict(mix=0.0, warm_start="none", counterfactual_every=0, gate_generator=False, holdout_replans=1, crowd="",
-              light_rollouts=False, behaviours=False)
+              light_rollouts=False, behaviours=False, lr_warm_start=None)
 """For each field that runs saved before it existed lack: what those runs did. A resumed run's
 config.json takes its missing fields from here (the other fields of an old run are all saved, or,
 like holdout_every, do nothing without one of these), so an old run resumes doing what it did."""

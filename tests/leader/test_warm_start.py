@@ -78,3 +78,34 @@ def test_no_warm_start_leaves_the_generator_alone_in_warm_up():
     gen0 = [p.detach().clone() for p in learner.generator.parameters()]
     assert set(learner.update(replay.sample(4, rng), train_generator=False)) == {"critic_loss"}
     assert all(torch.equal(a, b) for a, b in zip(gen0, learner.generator.parameters()))
+
+
+def _belief_batch(rng, n=64):
+    """Samples whose b is far from uniform on every agent: the warm start's target when it imitates b."""
+    m = NET.num_intentions
+    b = rng.dirichlet(np.full(m, 0.3), size=(n, NET.num_slots)).astype(np.float32).reshape(n, -1)
+    flags = np.ones((n, NET.b_dim - b.shape[1]), np.float32)  # every agent and intention valid
+    mask = np.ones((n, NET.num_slots, m), bool)
+    return dict(b=np.concatenate([b, flags], axis=1), z=rng.random((n, NET.z_dim)).astype(np.float32), mask=mask,
+                q=np.full((n, NET.num_slots, m), 1 / m, np.float32), value=rng.random(n).astype(np.float32),
+                h_gen=np.zeros((n, NET.hidden), np.float32), h_critic=np.zeros((n, NET.hidden), np.float32))
+
+
+def test_the_warm_start_takes_its_own_learning_rate_and_leaves_the_games():
+    rng = np.random.default_rng(3)
+    s = _belief_batch(rng)
+    target = s["b"][:, :NET.num_slots * NET.num_intentions].reshape(len(s["b"]), NET.num_slots, -1)
+    fits = {}
+    for lr in (None, 1e-3):
+        torch.manual_seed(0)
+        learner = Learner(NET, LearnerConfig(warm_start="belief", lr_generator=1e-4, lr_warm_start=lr, batch=64),
+                          seed=0)
+        for _ in range(300):
+            learner.update(s, train_generator=False)
+        fits[lr] = kl(target, own_q(learner, s)).mean()
+        assert all(g["lr"] == 1e-4 for g in learner.opt_generator.param_groups)
+    # At the game's rate the same updates leave q far from b (0.70 nats when written); at the warm
+    # start's own rate, more than twice as close (0.30).
+    assert fits[1e-3] < fits[None] / 2
+    with np.testing.assert_raises(ValueError):
+        LearnerConfig(lr_warm_start=0.0)
