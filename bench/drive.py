@@ -283,9 +283,8 @@ def bench_realtime(steps: int, budget: float, light_rollouts: bool = False, sear
 
     scene = project_scene("magic")
     route = scene.route(0, "train")
-    base = DriveConfig(max_steps=steps, light_rollouts=light_rollouts)
-    cfg = dataclasses.replace(base, goal_tolerance=0.0,
-                              planner=dataclasses.replace(base.planner, searches=searches)).with_time(budget)
+    cfg = dataclasses.replace(DriveConfig(max_steps=steps, light_rollouts=light_rollouts),
+                              goal_tolerance=0.0).with_searches(searches).with_time(budget)
     ep = Episode(scene, route, make_attention("ttc"), cfg, seed=1)
     ep.step()  # first decision pays for loading the compiled search
     while not ep.done:

@@ -65,7 +65,7 @@ def drive_config(steps: int | None = None, trials: int | None = None,
     (:attr:`leader.despot.config.PlannerConfig.searches`); what is not given stays the default."""
     config = DriveConfig()
     if searches is not None:
-        config = dataclasses.replace(config, planner=dataclasses.replace(config.planner, searches=int(searches)))
+        config = config.with_searches(searches)
     if steps is not None:
         config = dataclasses.replace(config, max_steps=int(steps))
     if trials is not None and time_per_move is not None:

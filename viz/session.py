@@ -105,9 +105,7 @@ def make_episode(config: SessionConfig):
 
     scene = resolve_scene(config.map)
     route = scene.route(config.route)
-    base = DriveConfig()
-    drive = dataclasses.replace(base, max_steps=config.max_steps,
-                                planner=dataclasses.replace(base.planner, searches=config.searches))
+    drive = dataclasses.replace(DriveConfig(), max_steps=config.max_steps).with_searches(config.searches)
     drive = drive.with_time(config.time_per_move) if config.time_per_move is not None else drive.with_trials(
         config.trials)
     attention, used, notice = build_attention(config.planner, config.seed, config.checkpoint)

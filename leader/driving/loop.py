@@ -67,6 +67,11 @@ class DriveConfig:
         return dataclasses.replace(self, planner=dataclasses.replace(self.planner, max_trials=int(trials),
                                                                      time_per_move=None))
 
+    def with_searches(self, searches: int) -> "DriveConfig":
+        """The same settings with ``searches`` independent searches per decision, side by side
+        (:attr:`leader.despot.config.PlannerConfig.searches`)."""
+        return dataclasses.replace(self, planner=dataclasses.replace(self.planner, searches=int(searches)))
+
     def with_time(self, seconds: float) -> "DriveConfig":
         """The same settings with a wall-clock budget per decision [s]."""
         return dataclasses.replace(self, planner=dataclasses.replace(self.planner, time_per_move=float(seconds),

@@ -19,7 +19,6 @@ what a run means (steps, trials, crowd, seeds, checkpoint) are kept in
 
 from __future__ import annotations
 
-import dataclasses
 import json
 import os
 import sys
@@ -244,9 +243,8 @@ def job_episode(job: Job, steps: int):
     scene = job.scene.load()
     route = scene.route(job.route)
     crowd = {**scene.crowd_for(route), **dict(job.crowd)} if job.crowd else None
-    config = DriveConfig(max_steps=steps, light_rollouts=job.light_rollouts).with_trials(job.trials)
-    if job.searches != 1:
-        config = dataclasses.replace(config, planner=dataclasses.replace(config.planner, searches=job.searches))
+    config = DriveConfig(max_steps=steps, light_rollouts=job.light_rollouts).with_trials(job.trials).with_searches(
+        job.searches)
     spec = planner(job.planner)
     if spec.policy:
         from leader.rl.policy import PolicyEpisode
