@@ -120,6 +120,9 @@ class TrainConfig:
                                 "ttc, belief or none")
     lr_warm_start: float | None = _f(1e-3, "Adam learning rate of the generator in the warm start's steps (at "
                                            "the game's 1e-4, 750 warm-up updates left G's q 0.46 nats from b)")
+    warm_start_gated: bool = _f(True, "after warm-up, while the gate holds the generator back, go on fitting "
+                                      "G's own q to the warm start (a generator the critic cannot yet train "
+                                      "stays at its warm start, and closer to it)")
     counterfactual_every: int = _f(3, "plan every this many decisions of an episode again under other q's, "
                                       "from the same (b, z) and random numbers, for the critic (0: off)")
     counterfactual_q: str = _f("uniform,generator,ttc,resample",
@@ -220,7 +223,8 @@ class TrainConfig:
 
 
 LEGACY = dict(mix=0.0, warm_start="none", counterfactual_every=0, gate_generator=False, holdout_replans=1, crowd="",
-              light_rollouts=False, behaviours=False, lr_warm_start=None)
+              light_rollouts=False, behaviours=False, lr_warm_start=None,
+              warm_start_gated=False)
 """For each field that runs saved before it existed lack: what those runs did. A resumed run's
 config.json takes its missing fields from here (the other fields of an old run are all saved, or,
 like holdout_every, do nothing without one of these), so an old run resumes doing what it did."""
@@ -625,8 +629,10 @@ class Trainer:
             batch = self.replay.sample(config.batch, self.replay_rng)
             extra = (self.cf_replay.sample(config.batch, self.replay_rng)
                      if self.cf_replay is not None and len(self.cf_replay) else None)
-            result = self.learner.update(batch, train_generator=self._generator_trains(), critic_extra=extra,
-                                         warm_up=counters["env_steps"] < config.warmup_steps)
+            trains = self._generator_trains()
+            # The warm start's steps: in warm-up, and after it while the gate holds G back (warm_start_gated).
+            warm = counters["env_steps"] < config.warmup_steps or (config.warm_start_gated and not trains)
+            result = self.learner.update(batch, train_generator=trains, critic_extra=extra, warm_up=warm)
             counters["updates"] = self.learner.updates
             if self.heldout is not None and len(self.heldout) and counters["updates"] % config.check_every == 0:
                 counters["critic_check"] = self.check_critic()

@@ -62,7 +62,7 @@ def test_the_check_refuses_bad_groups():
     assert not critic_check.passes(empty, critic_check.GateConfig())
 
 
-def gated_run(tmp_path, passes: bool, monkeypatch):
+def gated_run(tmp_path, passes: bool, monkeypatch, warm_start_gated: bool = False):
     """A tiny run past warm-up whose critic check is a stub that always passes or always fails."""
     calls = []
 
@@ -73,12 +73,14 @@ def gated_run(tmp_path, passes: bool, monkeypatch):
 
     monkeypatch.setattr(train_mod.Trainer, "check_critic", stub)
     config = train_mod.TrainConfig(**{**TINY_COUNTERFACTUAL, "warmup_steps": 0, "total_steps": 40,
-                                      "out": str(tmp_path / f"run-{passes}")})
+                                      "warm_start": "belief", "warm_start_gated": warm_start_gated,
+                                      "out": str(tmp_path / f"run-{passes}-{warm_start_gated}")})
     trainer = train_mod.Trainer(config)
     gen0 = {k: v.clone() for k, v in trainer.learner.generator.state_dict().items()}
     critic0 = {k: v.clone() for k, v in trainer.learner.critic.state_dict().items()}
     trainer.run()
-    log = [json.loads(line) for line in (tmp_path / f"run-{passes}" / "log.jsonl").read_text().splitlines()]
+    log = [json.loads(line) for line in
+           (tmp_path / f"run-{passes}-{warm_start_gated}" / "log.jsonl").read_text().splitlines()]
     moved = {name: any(not (v == ref[k]).all() for k, v in module.state_dict().items())
              for name, module, ref in (("generator", trainer.learner.generator, gen0),
                                        ("critic", trainer.learner.critic, critic0))}
@@ -90,10 +92,22 @@ def test_the_gate_holds_the_generator_until_the_check_passes(tmp_path, monkeypat
     assert calls and all(c % TINY_COUNTERFACTUAL["check_every"] == 0 for c in calls)
     assert moved == dict(generator=False, critic=True)
     assert all(r["generator_loss"] is None for r in log) and log[-1]["generator_gated"]
+    assert all(r["warm_start_loss"] is None for r in log)
     calls, log, moved = gated_run(tmp_path, True, monkeypatch)
     assert moved == dict(generator=True, critic=True)
     assert any(r["generator_loss"] is not None for r in log) and not log[-1]["generator_gated"]
     assert log[-1]["critic_check"]["passes"]
+
+
+def test_a_gated_generator_goes_on_with_its_warm_start_where_asked(tmp_path, monkeypatch):
+    # Past warm-up with the gate shut: the generator moves, by the warm start's steps alone.
+    calls, log, moved = gated_run(tmp_path, False, monkeypatch, warm_start_gated=True)
+    assert moved == dict(generator=True, critic=True)
+    assert all(r["generator_loss"] is None for r in log) and log[-1]["generator_gated"]
+    assert any(r["warm_start_loss"] is not None for r in log)
+    # Once the gate opens (at the first check), the game's steps.
+    calls, log, moved = gated_run(tmp_path, True, monkeypatch, warm_start_gated=True)
+    assert any(r["generator_loss"] is not None for r in log) and not log[-1]["generator_gated"]
 
 
 def test_a_counterfactual_run_checks_its_critic_and_repeats_per_seed(tmp_path):
