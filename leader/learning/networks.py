@@ -24,6 +24,12 @@ per agent the intention attention followed by the behaviour proposal, (N, M +
 B): G's head gives a masked softmax over each of the two groups, each mixed
 with its own belief, and the critic reads both. The planner draws each
 agent's intention and behaviour from the two (their product).
+
+Tilt (``NetConfig.tilt`` > 0). G's head tilts the belief rather than replacing
+it: per group ``q_G ∝ b exp(tilt tanh(head))``. G starts at the belief exactly
+(the head's last layer is zero), so it needs no warm start towards b, and the
+game can move each agent's q_G at most a factor ``exp(2 tilt)`` from b either
+way, which bounds every weight p/q_G by ``exp(2 tilt)``.
 """
 
 from __future__ import annotations
@@ -53,6 +59,11 @@ class NetConfig:
             without it load as 0 (G alone).
         num_behaviours: behaviours per agent B that G attends over as well (0: intentions
             only, every checkpoint before it; else :data:`leader.driving.model.NUM_BEHAVIOURS`).
+        tilt: 0 (every checkpoint before it): G's head gives q_G's logits. Above 0 [nats]: G
+            tilts the belief instead, ``q_G ∝ b exp(tilt tanh(head))`` per group, its head's
+            last layer starting at zero, so that G starts at q_G = b exactly and
+            ``q_G / b`` stays within ``exp(±2 tilt)`` (every weight p/q_G at most
+            ``exp(2 tilt)``).
     """
 
     num_slots: int = 20
@@ -63,6 +74,7 @@ class NetConfig:
     critic_layers: int = 6
     mix: float = 0.0
     num_behaviours: int = 0
+    tilt: float = 0.0
 
     def __post_init__(self):
         for name in ("num_slots", "num_intentions", "hidden", "generator_layers", "critic_layers"):
@@ -72,6 +84,8 @@ class NetConfig:
             raise ValueError("noise_dim and num_behaviours must be non-negative")
         if not 0.0 <= self.mix <= 1.0:
             raise ValueError(f"mix must lie in [0, 1], not {self.mix}")
+        if not 0.0 <= self.tilt < float("inf"):
+            raise ValueError(f"tilt must be a finite non-negative number of nats, not {self.tilt}")
 
     @property
     def b_dim(self) -> int:
@@ -167,6 +181,9 @@ class Generator(nn.Module):
         self.body = _mlp([c.b_dim + c.z_dim + c.noise_dim] + [c.hidden] * c.generator_layers, last_relu=True)
         self.gru = nn.GRUCell(c.hidden, c.hidden)
         self.head = _mlp([c.hidden, c.hidden, c.q_dim], last_relu=False)
+        if c.tilt > 0.0:  # a tilt of the belief starts at none: q_G = b
+            nn.init.zeros_(self.head[-1].weight)
+            nn.init.zeros_(self.head[-1].bias)
 
     def initial_state(self, batch: int = 1) -> torch.Tensor:
         return torch.zeros(batch, self.config.hidden)
@@ -201,6 +218,9 @@ class Generator(nn.Module):
         x = self.body(torch.cat([b, z, eps], dim=-1))
         h = self.gru(x, h)
         logits = self.head(h).view(-1, c.num_slots, c.q_width)
+        if c.tilt > 0.0:
+            belief = by_group(normalise_on, c.num_intentions, c.belief_q(b).float(), mask)
+            logits = torch.log(belief.clamp_min(1e-12)) + c.tilt * torch.tanh(logits)
         return by_group(masked_softmax, c.num_intentions, logits, mask), h
 
 

@@ -114,6 +114,8 @@ class TrainConfig:
                                  "non-yielding) as well as its intention, the critic reads both, and the "
                                  "actors' planners draw both (see --crowd stress, where those behaviours are "
                                  "common)")
+    tilt: float = _f(0.0, "above 0: G tilts the belief, q_G ∝ b exp(tilt tanh(head)) [nats], starting at q_G = b "
+                          "and staying within a factor exp(2 tilt) of it (0: G's head gives q_G itself)")
     mix: float = _f(0.3, "share of the belief in the planner's attention, q = (1 - mix) q_G + mix b: every "
                          "weight p/q is at most 1/mix, every agent's IS sample share at least mix")
     warm_start: str = _f("ttc", "during warm-up also fit G's own q to this attention on the replay states: "
@@ -214,7 +216,7 @@ class TrainConfig:
         return NetConfig(num_slots=num_slots, num_intentions=num_intentions, hidden=self.hidden,
                          noise_dim=self.noise_dim, generator_layers=self.generator_layers,
                          critic_layers=self.critic_layers, mix=self.mix,
-                         num_behaviours=NUM_BEHAVIOURS if self.behaviours else 0)
+                         num_behaviours=NUM_BEHAVIOURS if self.behaviours else 0, tilt=self.tilt)
 
     def learner(self) -> LearnerConfig:
         return LearnerConfig(lr_critic=self.lr_critic, lr_generator=self.lr_generator, batch=self.batch,
@@ -224,7 +226,7 @@ class TrainConfig:
 
 LEGACY = dict(mix=0.0, warm_start="none", counterfactual_every=0, gate_generator=False, holdout_replans=1, crowd="",
               light_rollouts=False, behaviours=False, lr_warm_start=None,
-              warm_start_gated=False)
+              warm_start_gated=False, tilt=0.0)
 """For each field that runs saved before it existed lack: what those runs did. A resumed run's
 config.json takes its missing fields from here (the other fields of an old run are all saved, or,
 like holdout_every, do nothing without one of these), so an old run resumes doing what it did."""
