@@ -22,7 +22,7 @@ import numpy as np
 
 from leader.despot import tree as T
 
-_model_step = _model_default_action = _model_upper_bound = _model_rollout = None  # MODEL
+_model_step = _model_default_action = _model_upper_bound = _model_rollout = _model_rollout_group = None  # MODEL
 
 STATUS_BUDGET = 0  # ran the trials asked for
 STATUS_GAP = 1  # the root gap fell under the target
@@ -50,6 +50,23 @@ def _policy_rollout(row, depth, rand, prand, data, discount, rollout_depth):
 
 if _model_rollout is None:
     _model_rollout = _policy_rollout
+
+
+@nb.njit(cache=True, inline="always")
+def _each_rollout(rows, members, m, ks, depth, rand, prand, data, discount, rollout_depth, values):
+    """One rollout per scenario: ``values[j]`` from ``rows[members[j]]`` as scenario ``ks[j]``; the
+    steps taken in all (the group rollout of every model without its own)."""
+    steps = 0
+    for j in range(m):
+        k = ks[j]
+        value, s = _model_rollout(rows[members[j]], depth, rand[k], prand[k], data, discount, rollout_depth)
+        values[j] = value
+        steps += s
+    return steps
+
+
+if _model_rollout_group is None:
+    _model_rollout_group = _each_rollout
 
 
 @nb.njit(cache=True, inline="always")
@@ -231,6 +248,8 @@ def _expand(b_int, b_float, q_int, q_float, scen, src, states, counts, b, root_s
     n = b_int[b, T.B_SCEN_COUNT]
     start = b_int[b, T.B_SCEN_START]
     depth = b_int[b, T.B_DEPTH]
+    group_k = np.empty(n, np.int64)  # a child's scenarios, and their rollout values
+    group_v = np.empty(n)
 
     parent_rows = -1
     if depth > 0:
@@ -305,6 +324,7 @@ def _expand(b_int, b_float, q_int, q_float, scen, src, states, counts, b, root_s
             weight = 0.0
             default = 0.0
             bound = 0.0
+            j0 = j
             while j < m and obs[live[j]] == key:
                 i = live[j]
                 k = scen[start + i]
@@ -314,11 +334,15 @@ def _expand(b_int, b_float, q_int, q_float, scen, src, states, counts, b, root_s
                 w = weights[k]
                 weight += w
                 bound += w * _model_upper_bound(work[i], depth + 1, discount, data)
-                # work[i] is not read again before the next action refills it
-                default += w * _rollout(work[i], depth + 1, k, rand, prand, data, discount,
-                                        rollout_depth, counts)
+                group_k[j - j0] = k
                 counts[T.C_BOUNDS] += 1
                 j += 1
+            # The child's rollouts together (work's rows are not read again before the next
+            # action refills them), summed in the scenarios' order.
+            counts[T.C_ROLLOUT_STEPS] += _model_rollout_group(work, live[j0:j], j - j0, group_k, depth + 1, rand,
+                                                              prand, data, discount, rollout_depth, group_v)
+            for u in range(j - j0):
+                default += weights[group_k[u]] * group_v[u]
             b_int[c, T.B_PARENT] = q
             b_int[c, T.B_DEPTH] = depth + 1
             b_int[c, T.B_SCEN_START] = c_start

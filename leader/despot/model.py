@@ -1,6 +1,6 @@
 """The model interface the search is compiled against.
 
-A model is a POMDP written as three numba functions (and an optional fourth)
+A model is a POMDP written as three numba functions (and two optional ones)
 over one state row (a 1-D float64 array) and its *data*: a tuple (plain or a module-level
 ``NamedTuple``, which numba reads by attribute) of arrays, scalars, or such
 tuples. The model reads its data and never writes it, except for buffers it
@@ -37,6 +37,16 @@ whose contents mean nothing between calls:
     faster: a closed form, or work shared between calls in scratch buffers;
     unless its data asks for a documented approximation (the driving model's
     ``Params.light_rollouts``).
+
+``rollout_group(rows, members, m, ks, depth, rand, prand, data, discount, rollout_depth, values) -> steps``
+    Optional: :func:`rollout` for the ``m`` scenarios of one new node at once:
+    ``values[j]`` (float64, at least m long) is the return from
+    ``rows[members[j]]`` as scenario ``ks[j]`` (``rand``, ``prand`` the whole
+    random tables), the same bits as one ``rollout`` each, and the steps they
+    took in all are returned. The node's scenarios share their history, so a
+    model whose policy reads only the agent's information decides once per
+    step for all of them (the C++ DESPOT's rollouts work on particle sets this
+    way). The rows may be overwritten.
 
 All of them must be module-level ``@numba.njit(cache=True)`` functions: the
 search is compiled once per model by generating a module that imports them by
@@ -89,14 +99,20 @@ class Model:
     discount, rollout_depth) -> (value, steps)``, the default policy's return
     computed faster than step by step; None: the search steps the policy."""
 
+    rollout_group: Any = None
+    """Optional numba dispatcher: ``rollout_group(rows, members, m, ks, depth, rand,
+    prand, data, discount, rollout_depth, values) -> steps``, the rollouts of one
+    new node's scenarios together (the module says what it must return); None:
+    one ``rollout`` (or the search's own loop) per scenario."""
+
     def __post_init__(self) -> None:
         if self.num_actions < 1:
             raise ValueError(f"model {self.name!r}: num_actions must be at least 1")
         if self.state_dim < 1:
             raise ValueError(f"model {self.name!r}: state_dim must be at least 1")
-        for field in ("step", "default_action", "upper_bound", "rollout"):
+        for field in ("step", "default_action", "upper_bound", "rollout", "rollout_group"):
             fn = getattr(self, field)
-            if fn is None and field == "rollout":
+            if fn is None and field in ("rollout", "rollout_group"):
                 continue
             if not hasattr(fn, "py_func"):
                 raise TypeError(f"model {self.name!r}: {field} must be a numba @njit function")

@@ -64,12 +64,14 @@ from leader.despot.model import Model
 from sim2d import kernel_cache
 
 _TEMPLATE = Path(__file__).with_name("_kernels.py")
-_MARK = "_model_step = _model_default_action = _model_upper_bound = _model_rollout = None  # MODEL"
+_MARK = ("_model_step = _model_default_action = _model_upper_bound = _model_rollout = _model_rollout_group = None"
+         "  # MODEL")
 _MODEL_FUNCTIONS = (
     ("_model_step", "step"),
     ("_model_default_action", "default_action"),
     ("_model_upper_bound", "upper_bound"),
     ("_model_rollout", "rollout"),  # optional: without it the template's own loop
+    ("_model_rollout_group", "rollout_group"),  # optional: without it one rollout per scenario
 )
 _compiled: dict[tuple, types.ModuleType] = {}
 

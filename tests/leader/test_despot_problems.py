@@ -283,3 +283,35 @@ def test_rocksamples_own_rollout_equals_the_stepped_policy_bit_for_bit():
         for rollout_depth in (0, 3, 20):
             got = rocksample.rollout(row.copy(), 2, rand, prand, model.data, GAMMA, rollout_depth)
             assert got == stepped_rollout(model, row.copy(), 2, rand, prand, rollout_depth)
+
+
+@pytest.mark.parametrize("room", [None, 3, 0])
+def test_tags_group_rollout_equals_one_stepped_rollout_per_scenario(tag_model, room):
+    """A node's scenarios rolled out together (``rollout_group``) give each scenario's stepped return, bit for
+    bit, and the same steps: with room in the memo, with room for 3 new beliefs, with none; rows holding
+    another belief among them go alone."""
+    rng = np.random.default_rng(6)
+    depth, cols = 2, 60
+    beliefs = tag_rows(tag_model, rng, 6)
+    for base, other in zip(beliefs, beliefs[1:]):
+        rows = []
+        for j in range(40):
+            row = (other if j % 9 == 4 else base).copy()  # a few rows of another node among them
+            row[1] = rng.integers(tag.NUM_CELLS)
+            rows.append(row)
+        rows = np.array(rows)
+        ks = rng.permutation(60)[:40]
+        rand, prand = rng.random((60, cols)), rng.random((60, cols))
+        members = rng.permutation(40)
+        for rollout_depth in (0, 2, 40):
+            if room is not None:  # the memo holds this belief already, with `room` nodes left
+                tag.rollout_group(rows.copy(), members[:1], 1, ks[:1], depth, rand, prand, tag_model.data, GAMMA, 1,
+                                  np.zeros(1))
+                tag_model.data[tag.D_MEMO_USED][0] = tag.MEMO_NODES - room
+            values = np.full(40, np.nan)
+            steps = tag.rollout_group(rows.copy(), members, 40, ks, depth, rand, prand, tag_model.data, GAMMA,
+                                      rollout_depth, values)
+            want = [stepped_rollout(tag_model, rows[members[j]].copy(), depth, rand[ks[j]], prand[ks[j]],
+                                    rollout_depth) for j in range(40)]
+            assert values.tolist() == [v for v, _ in want]
+            assert steps == sum(s for _, s in want)

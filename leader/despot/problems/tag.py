@@ -346,6 +346,162 @@ def rollout(state, depth, rand, prand, data, discount, rollout_depth):
 
 
 @nb.njit(cache=True, inline="always")
+def _same_information(a, b):
+    """Whether rows ``a`` and ``b`` hold the same robot cell and belief (the default policy's input)."""
+    if a[0] != b[0]:
+        return False
+    va, vb = _belief_view(a), _belief_view(b)
+    for c in range(NUM_CELLS):
+        if va[c] != vb[c]:
+            return False
+    return True
+
+
+@nb.njit(cache=True)
+def rollout_group(rows, members, m, ks, depth, rand, prand, data, discount, rollout_depth, values):
+    """:func:`rollout` for the scenarios of one node at once (the search's ``rollout_group``):
+    the same values, bit for bit, and the same steps.
+
+    A node's scenarios share the robot's cell and belief, so at each step of
+    the default policy they share its action, and they part only on whether
+    the robot sees the opponent: the rollout walks the memo's tree of beliefs
+    once, with the scenarios still in play at each of its nodes (the C++
+    DESPOT's ``DefaultPolicy`` walks its particle sets so), and steps only
+    each scenario's opponent. A scenario whose row holds other information is
+    rolled out alone afterwards; where the memo is full, a node's scenarios go
+    on one by one on their rows."""
+    if m == 0:
+        return 0
+    opp_cdf = data[D_OPP_CDF]
+    opp_cells = data[D_OPP_CELLS]
+    move = data[D_MOVE]
+    mdp_action = data[D_MDP_ACTION]
+    beliefs = data[D_MEMO_BELIEF]
+    ints = data[D_MEMO_INT]
+    first = rows[members[0]]
+    root = _memo_root(first, beliefs, ints, data[D_MEMO_USED])
+    # perm[:g]: the group's members (indices into members), kept in partitions; opponent[j]: member j's.
+    perm = np.empty(m, np.int64)
+    opponent = np.empty(m, np.int64)
+    alone = np.empty(m, np.int64)
+    g = 0
+    a = 0
+    for j in range(m):
+        values[j] = 0.0
+        if j == 0 or _same_information(rows[members[j]], first):
+            perm[g] = j
+            opponent[j] = int(rows[members[j]][1])
+            g += 1
+        else:
+            alone[a] = j
+            a += 1
+    steps = 0
+    # Depth-first over the memo's nodes: (lo, hi, node, t) with the discount scale of step t.
+    top = 0
+    stack = np.empty((rollout_depth + 2, 4), np.int64)
+    scales = np.empty(rollout_depth + 2)
+    stack[0, 0], stack[0, 1], stack[0, 2], stack[0, 3] = 0, g, root, 0
+    scales[0] = 1.0
+    top = 1
+    while top > 0:
+        top -= 1
+        lo, hi, node, t = stack[top, 0], stack[top, 1], stack[top, 2], stack[top, 3]
+        scale = scales[top]
+        if t == rollout_depth:
+            steps += (hi - lo) * rollout_depth
+            continue
+        col = depth + t
+        robot = ints[node, M_ROBOT]
+        action = ints[node, M_ACTION]
+        if action < 0:
+            mode = 0
+            for c in range(1, NUM_CELLS):
+                if beliefs[node, c] > beliefs[node, mode]:
+                    mode = c
+            action = mdp_action[robot, mode]
+            ints[node, M_ACTION] = action
+        new_robot = move[robot, action]
+        reward = REWARD_MISS if action == TAG else REWARD_MOVE
+        # Step every member; the survivors part into [lo, split) unseen and [split, end) seen.
+        end = lo
+        for u in range(lo, hi):
+            j = perm[u]
+            o = opponent[j]
+            if action == TAG and robot == o:
+                values[j] += scale * REWARD_TAG
+                steps += t + 1
+                continue
+            values[j] += scale * reward
+            r = rand[ks[j], col]
+            x = 0
+            while r >= opp_cdf[robot, o, x]:
+                x += 1
+            opponent[j] = opp_cells[robot, o, x]
+            perm[end] = j
+            end += 1
+        split = lo
+        for u in range(lo, end):  # stable: the unseen first
+            j = perm[u]
+            if opponent[j] != new_robot:
+                alone[a + (split - lo)] = j  # scratch past the lone ones
+                split += 1
+        n_unseen = split - lo
+        w = split
+        for u in range(lo, end):
+            j = perm[u]
+            if opponent[j] == new_robot:
+                alone[a + n_unseen + (w - split)] = j
+                w += 1
+        for u in range(end - lo):
+            perm[lo + u] = alone[a + u]
+        child_scale = scale * discount
+        for seen in (True, False):  # the unseen partition is popped first
+            c_lo, c_hi = (split, end) if seen else (lo, split)
+            if c_lo == c_hi:
+                continue
+            child = ints[node, M_SEEN if seen else M_UNSEEN]
+            if child < 0:
+                child = _memo_child(beliefs, ints, data[D_MEMO_USED], data[D_MEMO_ROW], move,
+                                    data[D_IN_CELLS], data[D_IN_PROB], node, seen)
+            if child < 0:  # memo full: each member goes on with its own row, as rollout() does
+                for u in range(c_lo, c_hi):
+                    j = perm[u]
+                    state = rows[members[j]]
+                    state[0] = robot
+                    state[1] = opponent[j]
+                    state[BELIEF_FLAG] = 0.0
+                    state[B0:B0 + NUM_CELLS] = beliefs[node]
+                    _advance_belief(state, robot, action, new_robot, seen, data[D_IN_CELLS], data[D_IN_PROB])
+                    state[0] = new_robot
+                    k = ks[j]
+                    value = values[j]
+                    sc = child_scale
+                    taken = rollout_depth
+                    for v in range(t + 1, rollout_depth):
+                        c2 = depth + v
+                        a2 = default_action(state, c2, prand[k, c2], data)
+                        r2, _, terminal = step(state, a2, rand[k, c2], data)
+                        value += sc * r2
+                        sc *= discount
+                        if terminal:
+                            taken = v + 1
+                            break
+                    values[j] = value
+                    steps += taken
+                continue
+            stack[top, 0], stack[top, 1], stack[top, 2], stack[top, 3] = c_lo, c_hi, child, t + 1
+            scales[top] = child_scale
+            top += 1
+    for x in range(a):
+        j = alone[x]
+        k = ks[j]
+        value, s = rollout(rows[members[j]], depth, rand[k], prand[k], data, discount, rollout_depth)
+        values[j] = value
+        steps += s
+    return steps
+
+
+@nb.njit(cache=True, inline="always")
 def upper_bound(state, depth, discount, data):
     d = data[D_DIST][int(state[0]), int(state[1])]
     moves = float(d) if discount == 1.0 else (1.0 - discount**d) / (1.0 - discount)
@@ -362,6 +518,7 @@ def make_model(discount: float = DISCOUNT) -> Model:
         default_action=default_action,
         upper_bound=upper_bound,
         rollout=rollout,
+        rollout_group=rollout_group,
         data=_tables(discount),
     )
 
