@@ -95,21 +95,28 @@ def _rollout_values(states, depth, rand, prand, data, discount, rollout_depth):
 def _unit_work(states, depth, rand, prand, data, discount, rollout_depth, repeat, stepped, counts):
     """The profile's yardstick: ``repeat`` rollouts from every row of
     ``states``, by the policy stepped through the model (``stepped``) or by
-    the model's own rollout, their steps counted into ``counts`` (its caller
-    times the call)."""
+    the model's own rollouts as the search calls them (every row one scenario
+    of one node), their steps counted into ``counts`` (its caller times the
+    call)."""
+    n = states.shape[0]
     row = np.empty(states.shape[1])
+    rows = np.empty_like(states)
+    members = np.arange(n)
+    values = np.empty(n)
     total = 0.0
     for _ in range(repeat):
-        for k in range(states.shape[0]):
-            row[:] = states[k]
-            if stepped:
+        if stepped:
+            for k in range(n):
+                row[:] = states[k]
                 value, steps = _policy_rollout(row, depth, rand[k], prand[k], data, discount,
                                                rollout_depth)
                 counts[T.C_ROLLOUT_STEPS] += steps
                 total += value
-            else:
-                total += _rollout(row, depth, k, rand, prand, data, discount, rollout_depth,
-                                  counts)
+        else:
+            rows[:] = states
+            counts[T.C_ROLLOUT_STEPS] += _model_rollout_group(rows, members, n, members, depth, rand, prand,
+                                                              data, discount, rollout_depth, values)
+            total += values.sum()
     return total
 
 

@@ -194,7 +194,8 @@ def profile_search(planner: Planner, states: np.ndarray, weights: np.ndarray,
         return (time.perf_counter() - t0) / max(1, int(unit[tree_mod.C_ROLLOUT_STEPS]))
 
     step_s = per_step(True)
-    rollout_step_s = step_s if planner.model.rollout is None else per_step(False)
+    own = planner.model.rollout is not None or planner.model.rollout_group is not None
+    rollout_step_s = per_step(False) if own else step_s
     k._unit_bounds(states, 1, data, config.discount, 1)
     t0 = time.perf_counter()
     k._unit_bounds(states, 1, data, config.discount, 20 * reps)
