@@ -397,7 +397,6 @@ def rollout_group(rows, members, m, ks, depth, rand, prand, data, discount, roll
             a += 1
     steps = 0
     # Depth-first over the memo's nodes: (lo, hi, node, t) with the discount scale of step t.
-    top = 0
     stack = np.empty((rollout_depth + 2, 4), np.int64)
     scales = np.empty(rollout_depth + 2)
     stack[0, 0], stack[0, 1], stack[0, 2], stack[0, 3] = 0, g, root, 0
