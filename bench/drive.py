@@ -274,7 +274,8 @@ def bench_rollouts(repeat: int, budget: float = 0.3, searches: int = 8) -> dict:
                 trials_ratio=round(light / full, 2))
 
 
-def bench_realtime(steps: int, budget: float, light_rollouts: bool = False, searches: int = 1) -> dict:
+def bench_realtime(steps: int, budget: float, light_rollouts: bool = False, searches: int = 1,
+                   rollout_memory_mb: float | None = None) -> dict:
     import dataclasses
 
     from leader.attention import make_attention
@@ -285,16 +286,32 @@ def bench_realtime(steps: int, budget: float, light_rollouts: bool = False, sear
     route = scene.route(0, "train")
     cfg = dataclasses.replace(DriveConfig(max_steps=steps, light_rollouts=light_rollouts),
                               goal_tolerance=0.0).with_searches(searches).with_time(budget)
+    if rollout_memory_mb is not None:
+        cfg = dataclasses.replace(cfg, planner=dataclasses.replace(cfg.planner, rollout_memory_mb=rollout_memory_mb))
     ep = Episode(scene, route, make_attention("ttc"), cfg, seed=1)
-    ep.step()  # first decision pays for loading the compiled search
-    while not ep.done:
-        ep.step()
+    results = []
+    plan = ep.planner.plan
+
+    def recorded(*args, **kwargs):
+        results.append(plan(*args, **kwargs))
+        return results[-1]
+
+    ep.planner.plan = recorded
+    try:
+        ep.step()  # first decision pays for loading the compiled search
+        while not ep.done:
+            ep.step()
+    finally:
+        del ep.planner.plan
     recs = ep.records[1:]
+    stops = [s for r in results[1:] for s in r.stops]
     lat = np.array([r.latency_s for r in recs])
     trials = np.array([r.trials for r in recs])
     return dict(bench="realtime", map="magic", planner="ttc", light_rollouts=light_rollouts, budget_s=budget,
-                searches=searches, decisions=len(recs),
-                trials_per_decision=float(trials.mean()), trials_per_search=round(float(trials.mean()) / searches, 1), latency_mean_s=round(float(lat.mean()), 4),
+                searches=searches, rollout_memory_mb=cfg.planner.rollout_memory_mb, decisions=len(recs),
+                trials_per_decision=round(float(trials.mean()), 1),
+                trials_per_search=round(float(trials.mean()) / searches, 1),
+                searches_stopped_on_gap=sum(s == "gap" for s in stops), latency_mean_s=round(float(lat.mean()), 4),
                 latency_p99_s=round(float(np.percentile(lat, 99)), 4),
                 within_budget_plus_10pct=bool(np.percentile(lat, 99) <= 1.1 * budget))
 
@@ -354,6 +371,9 @@ def main(argv=None) -> int:
     p.add_argument("--searches", default="1", help="realtime: independent searches per decision, a comma list "
                                                    "run one after the other (e.g. 1,2: one search against two "
                                                    "side by side, with their ratio)")
+    p.add_argument("--rollout-memory", default=None,
+                   help="realtime: PlannerConfig.rollout_memory_mb, a comma list run in turn for each entry of "
+                        "--searches (e.g. 64,0: rollouts carried on from parent to child against none)")
     a = p.parse_args(argv)
     parts = a.parts.split(",")
     if "model" in parts:
@@ -366,11 +386,14 @@ def main(argv=None) -> int:
         print(json.dumps(bench_rollouts(a.repeat, a.budget)), flush=True)
     if "realtime" in parts:
         rows = []
+        memories = [None] if a.rollout_memory is None else [float(m) for m in a.rollout_memory.split(",")]
         for searches in (int(s) for s in a.searches.split(",")):
-            rows.append(bench_realtime(a.realtime_steps, a.budget, a.light_rollouts, searches))
-            print(json.dumps(rows[-1]), flush=True)
+            for memory in memories:
+                rows.append(bench_realtime(a.realtime_steps, a.budget, a.light_rollouts, searches, memory))
+                print(json.dumps(rows[-1]), flush=True)
         if len(rows) > 1:
             print(json.dumps(dict(bench="realtime_ratio", searches=[r["searches"] for r in rows],
+                                  rollout_memory_mb=[r["rollout_memory_mb"] for r in rows],
                                   trials_ratio=[round(r["trials_per_decision"] / rows[0]["trials_per_decision"], 2)
                                                 for r in rows])), flush=True)
     if "compare" in parts:

@@ -15,6 +15,20 @@ as the planner's ``state_memory_mb`` allows), so its children start one step
 on from them; a node whose parent's are not kept replays its scenarios from
 the root along its action path, which costs depth steps per scenario and
 gives the same states.
+
+Rollouts carried on (``reuse``, where the model's rollout is the search's own
+loop on this data: :attr:`leader.despot.model.Model.rollout_reuse`). A leaf's
+rollout as scenario k from depth d takes action a first, with the random
+numbers of column d, and its child under (a, k) starts from the state that
+step reached, at depth d + 1, where the child's rollout reads columns d + 1
+on: the same steps, one column on. So a search that stores each leaf
+scenario's rollout (its rewards, actions, steps and end state: the tree's
+rollout store, ``roll`` = (roll_row, roll_state, roll_reward, roll_action,
+roll_meta)) gives such a child its rewards shifted by one and a single new
+step at the end, summed in the same order as a fresh rollout would: the same
+value, bit for bit, for one model step instead of ``rollout_depth``. An
+expansion reaches one child per scenario this way (the action its rollout
+took), so it saves about a third of its rollout steps.
 """
 
 import numba as nb
@@ -77,6 +91,91 @@ def _rollout(row, depth, k, rand, prand, data, discount, rollout_depth, counts):
     value, steps = _model_rollout(row, depth, rand[k], prand[k], data, discount, rollout_depth)
     counts[T.C_ROLLOUT_STEPS] += steps
     return value
+
+
+@nb.njit(cache=True)
+def _roll_row(roll, counts, entry):
+    """A row of the rollout store for scenario-pool ``entry``, or -1 where none is left."""
+    r = -1
+    if counts[T.C_ROLLS] < roll[1].shape[0]:
+        r = counts[T.C_ROLLS]
+        counts[T.C_ROLLS] = r + 1
+    roll[0][entry] = r
+    return r
+
+
+@nb.njit(cache=True)
+def _recorded_rollout(row, depth, k, rand, prand, data, discount, rollout_depth, roll, r):
+    """The search's own rollout loop (:func:`_policy_rollout`) from ``row`` at ``depth`` as
+    scenario ``k``, its steps written to row ``r`` of the rollout store (none where r < 0);
+    ``row`` ends in the last state. Returns (discounted return, steps taken)."""
+    roll_state, roll_reward, roll_action, roll_meta = roll[1], roll[2], roll[3], roll[4]
+    value = 0.0
+    scale = 1.0
+    steps = rollout_depth
+    terminal = False
+    for t in range(rollout_depth):
+        col = depth + t
+        action = _model_default_action(row, col, prand[k, col], data)
+        reward, _, done = _model_step(row, action, rand[k, col], data)
+        if r >= 0:
+            roll_reward[r, t] = reward
+            roll_action[r, t] = action
+        value += scale * reward
+        scale *= discount
+        if done:
+            steps = t + 1
+            terminal = True
+            break
+    if r >= 0:
+        roll_meta[r, 0] = steps
+        roll_meta[r, 1] = terminal
+        if not terminal:
+            for c in range(row.shape[0]):
+                roll_state[r, c] = row[c]
+    return value, steps
+
+
+@nb.njit(cache=True)
+def _shifted_rollout(row, depth, k, rand, prand, data, discount, rollout_depth, roll, p, r):
+    """The rollout at ``depth`` as scenario ``k`` of a child whose parent's rollout (store row
+    ``p``, from depth - 1) took the child's action first: its steps after the first, and one
+    new step at the end where it had not ended, summed as :func:`_recorded_rollout` sums
+    them (the same value); written to store row ``r`` (none where r < 0). ``row`` is scratch.
+    Returns (discounted return, model steps taken: 0 or 1)."""
+    roll_state, roll_reward, roll_action, roll_meta = roll[1], roll[2], roll[3], roll[4]
+    steps = roll_meta[p, 0]
+    terminal = roll_meta[p, 1] != 0
+    value = 0.0
+    scale = 1.0
+    for t in range(steps - 1):
+        reward = roll_reward[p, t + 1]
+        if r >= 0:
+            roll_reward[r, t] = reward
+            roll_action[r, t] = roll_action[p, t + 1]
+        value += scale * reward
+        scale *= discount
+    if terminal:
+        if r >= 0:
+            roll_meta[r, 0] = steps - 1
+            roll_meta[r, 1] = True
+        return value, 0
+    for c in range(row.shape[0]):
+        row[c] = roll_state[p, c]
+    t = rollout_depth - 1
+    col = depth + t
+    action = _model_default_action(row, col, prand[k, col], data)
+    reward, _, done = _model_step(row, action, rand[k, col], data)
+    value += scale * reward
+    if r >= 0:
+        roll_reward[r, t] = reward
+        roll_action[r, t] = action
+        roll_meta[r, 0] = rollout_depth
+        roll_meta[r, 1] = done
+        if not done:
+            for c in range(row.shape[0]):
+                roll_state[r, c] = row[c]
+    return value, 1
 
 
 @nb.njit(cache=True)
@@ -151,8 +250,9 @@ def _keep(b_int, states, counts, b, rows, n):
 
 @nb.njit(cache=True, nogil=True)
 def _init_root(b_int, b_float, scen, src, counts, root_states, weights, rand, prand, data,
-               discount, lam, rollout_depth):
-    """Reset the tree to one root holding every scenario of positive weight."""
+               discount, lam, rollout_depth, roll, reuse):
+    """Reset the tree to one root holding every scenario of positive weight (with ``reuse``,
+    their rollouts kept in the rollout store ``roll``)."""
     counts[:] = 0
     row = np.empty(root_states.shape[1])
     weight = 0.0
@@ -168,7 +268,13 @@ def _init_root(b_int, b_float, scen, src, counts, root_states, weights, rand, pr
         weight += w
         utility += w * _model_upper_bound(root_states[k], 0, discount, data)
         row[:] = root_states[k]
-        default += w * _rollout(row, 0, k, rand, prand, data, discount, rollout_depth, counts)
+        if reuse and rollout_depth > 0:
+            value, steps = _recorded_rollout(row, 0, k, rand, prand, data, discount, rollout_depth, roll,
+                                             _roll_row(roll, counts, n - 1))
+            counts[T.C_ROLLOUT_STEPS] += steps
+            default += w * value
+        else:
+            default += w * _rollout(row, 0, k, rand, prand, data, discount, rollout_depth, counts)
     b_int[0, T.B_PARENT] = -1
     b_int[0, T.B_DEPTH] = 0
     b_int[0, T.B_SCEN_START] = 0
@@ -248,10 +354,11 @@ def _group_by_key(live, m, obs, keys, grouped):
 @nb.njit(cache=True)
 def _expand(b_int, b_float, q_int, q_float, scen, src, states, counts, b, root_states, weights,
             rand, prand, data, num_actions, discount, lam, rollout_depth, base, work, obs, term,
-            live, path, keys, grouped):
+            live, path, keys, grouped, roll, reuse):
     """Give leaf ``b`` one action node per action and, under each, one child per
-    observation its scenarios produce; bound every child. Needs the room that
-    :func:`_has_room` checks."""
+    observation its scenarios produce; bound every child (with ``reuse``, each child's
+    rollouts carried on from ``b``'s where they took its action first, and kept in the
+    rollout store ``roll``). Needs the room that :func:`_has_room` checks."""
     n = b_int[b, T.B_SCEN_COUNT]
     start = b_int[b, T.B_SCEN_START]
     depth = b_int[b, T.B_DEPTH]
@@ -346,8 +453,24 @@ def _expand(b_int, b_float, q_int, q_float, scen, src, states, counts, b, root_s
                 j += 1
             # The child's rollouts together (work's rows are not read again before the next
             # action refills them), summed in the scenarios' order.
-            counts[T.C_ROLLOUT_STEPS] += _model_rollout_group(work, live[j0:j], j - j0, group_k, depth + 1, rand,
-                                                              prand, data, discount, rollout_depth, group_v)
+            if reuse and rollout_depth > 0:
+                for u in range(j - j0):
+                    i = live[j0 + u]
+                    r = _roll_row(roll, counts, c_start + u)
+                    p = roll[0][start + i]
+                    if p >= 0 and roll[3][p, 0] == a:
+                        value, steps = _shifted_rollout(work[i], depth + 1, group_k[u], rand, prand, data,
+                                                        discount, rollout_depth, roll, p, r)
+                        counts[T.C_SHIFTED] += 1
+                    else:
+                        value, steps = _recorded_rollout(work[i], depth + 1, group_k[u], rand, prand, data,
+                                                         discount, rollout_depth, roll, r)
+                    group_v[u] = value
+                    counts[T.C_ROLLOUT_STEPS] += steps
+            else:
+                counts[T.C_ROLLOUT_STEPS] += _model_rollout_group(work, live[j0:j], j - j0, group_k, depth + 1,
+                                                                  rand, prand, data, discount, rollout_depth,
+                                                                  group_v)
             for u in range(j - j0):
                 default += weights[group_k[u]] * group_v[u]
             b_int[c, T.B_PARENT] = q
@@ -374,7 +497,7 @@ def _expand(b_int, b_float, q_int, q_float, scen, src, states, counts, b, root_s
 @nb.njit(cache=True, nogil=True)
 def _run_trials(b_int, b_float, q_int, q_float, scen, src, states, counts, root_states,
                 weights, rand, prand, data, num_actions, depth_limit, rollout_depth, discount, xi, lam,
-                target_gap, max_trials, max_work, hard_work, resume):
+                target_gap, max_trials, max_work, hard_work, resume, roll, reuse):
     """Run up to ``max_trials`` trials (Ye et al. 2017, Explore and Backup).
 
     A trial descends from the root along the action of highest upper bound and
@@ -387,7 +510,9 @@ def _run_trials(b_int, b_float, q_int, q_float, scen, src, states, counts, root_
     be, once ``max_work`` is spent (after at least one expansion) or where the
     expansion would pass ``hard_work``; so the caller reads the clock between
     expansions rather than between whole trials, and never starts one it has
-    no time left for.
+    no time left for. With ``reuse`` the rollouts are carried on from the parents'
+    (the module says when that is allowed) in the rollout store ``roll``, which
+    :func:`_init_root` started with the same ``reuse``.
 
     Returns (status, trials run, node to resume at or -1, work done): with
     STATUS_ROOM or STATUS_WORK the caller calls again with ``resume`` (after
@@ -436,7 +561,7 @@ def _run_trials(b_int, b_float, q_int, q_float, scen, src, states, counts, root_
                 spent += n
                 _expand(b_int, b_float, q_int, q_float, scen, src, states, counts, cur,
                         root_states, weights, rand, prand, data, num_actions, discount, lam, rollout_depth,
-                        base, work, obs, term, live, path, keys, grouped)
+                        base, work, obs, term, live, path, keys, grouped, roll, reuse)
             q = T._best_upper_action(b_int, q_float, cur, num_actions)
             nxt = T._best_weu_child(q_int, b_float, q, xi)
             if nxt < 0:

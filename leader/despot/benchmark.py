@@ -180,7 +180,7 @@ def profile_search(planner: Planner, states: np.ndarray, weights: np.ndarray,
     t0 = time.perf_counter()
     k._init_root(scratch.b_int, scratch.b_float, scratch.scen, scratch.src, root_counts,
                  states, weights, rand, prand, data, config.discount, config.regularization,
-                 config.rollout_depth)
+                 config.rollout_depth, scratch.roll, False)
     init_s = time.perf_counter() - t0
     reps = max(1, 20_000 // (states.shape[0] * max(1, config.rollout_depth)))
 
@@ -223,6 +223,7 @@ def profile_search(planner: Planner, states: np.ndarray, weights: np.ndarray,
         "time_s": round(total, 4),
         "trials_per_s": round(best.trials / total, 1),
         **n,
+        "shifted_rollouts": int(counts[tree_mod.C_SHIFTED]),
         "step_us": round(step_s * 1e6, 3),
         "rollout_step_us": round(rollout_step_s * 1e6, 3),
         "bound_us": round(bound_s * 1e6, 3),

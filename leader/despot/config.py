@@ -57,6 +57,14 @@ class PlannerConfig:
     scenarios from the root (the same states, slower); touched only as it
     fills. 0 replays every node."""
 
+    rollout_memory_mb: float = 64.0
+    """Memory for the leaves' default-policy rollouts [MiB], for a model whose
+    rollouts may be carried on (:attr:`leader.despot.model.Model.rollout_reuse`):
+    a child reached by the action its parent's rollout took first continues
+    that rollout one step on (the same values, one model step instead of
+    ``rollout_depth``); rollouts past the memory are run afresh. Touched only
+    as it fills; 0 runs every rollout afresh."""
+
     searches: int = 1
     """Independent searches per decision, run side by side in threads (root
     parallelisation): each grows its own tree on its own scenarios and random
@@ -87,6 +95,8 @@ class PlannerConfig:
             (self.belief_capacity >= 1, "belief_capacity must be at least 1"),
             (math.isfinite(self.state_memory_mb) and self.state_memory_mb >= 0.0,
              "state_memory_mb must be finite and non-negative"),
+            (math.isfinite(self.rollout_memory_mb) and self.rollout_memory_mb >= 0.0,
+             "rollout_memory_mb must be finite and non-negative"),
             (
                 self.max_belief_nodes >= self.belief_capacity,
                 "max_belief_nodes must be at least belief_capacity",

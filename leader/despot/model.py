@@ -105,6 +105,14 @@ class Model:
     new node's scenarios together (the module says what it must return); None:
     one ``rollout`` (or the search's own loop) per scenario."""
 
+    rollout_reuse: Any = None
+    """Optional Python function ``rollout_reuse(data) -> bool``: whether, on this data,
+    ``rollout`` and ``rollout_group`` return what the search's own loop
+    (``default_action``, then ``step``) would, bit for bit, so that the search may
+    carry a parent's rollout on to a child instead of rolling out afresh
+    (``PlannerConfig.rollout_memory_mb``; :mod:`leader.despot._kernels` says how).
+    None: never (every rollout is the model's own, afresh)."""
+
     def __post_init__(self) -> None:
         if self.num_actions < 1:
             raise ValueError(f"model {self.name!r}: num_actions must be at least 1")

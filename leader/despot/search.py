@@ -115,6 +115,8 @@ class SearchResult:
     """Wall-clock time inside the trial kernels [s]; the rest of ``time_s`` is
     the root's set-up (its rollouts) and the per-move Python around them
     (summed over independent searches, so it may exceed ``time_s``)."""
+    stops: tuple = ()
+    """Why each of the independent searches stopped (``stop`` of each, in order)."""
 
 
 class Planner:
@@ -134,8 +136,12 @@ class Planner:
         self.config = config
         self.kernels = compile_model(model)
         max_rows = int(config.state_memory_mb * 2**20 // (8 * model.state_dim))
+        roll_rows = 0
+        if model.rollout_reuse is not None and config.rollout_depth > 0:
+            roll_rows = int(config.rollout_memory_mb * 2**20 // (8 * (model.state_dim + 2 * config.rollout_depth + 2)))
         self.trees = [tree_mod.Tree(config.belief_capacity, model.num_actions, config.num_scenarios,
-                                    model.state_dim, max_rows) for _ in range(config.searches)]
+                                    model.state_dim, max_rows, roll_rows, config.rollout_depth)
+                      for _ in range(config.searches)]
         self.tree = self.trees[0]
         self._pool = None
         self._compile_signatures(model.data)
@@ -209,8 +215,10 @@ class Planner:
         tree.reserve_scenarios(states.shape[0])
         k = self.kernels
         discount, xi, lam = float(cfg.discount), float(cfg.xi), float(cfg.regularization)
+        roll = tree.roll
+        reuse = self.reuses_rollouts(data)
         k._init_root(tree.b_int, tree.b_float, tree.scen, tree.src, tree.counts, states,
-                     weights, rand, prand, data, discount, lam, cfg.rollout_depth)
+                     weights, rand, prand, data, discount, lam, cfg.rollout_depth, roll, reuse)
 
         unlimited = np.iinfo(np.int64).max
         max_work, hard_work = (unlimited, unlimited) if deadline is None else (1, unlimited)
@@ -227,12 +235,13 @@ class Planner:
                 tree.b_int, tree.b_float, tree.q_int, tree.q_float, tree.scen, tree.src,
                 tree.states, tree.counts, states, weights, rand, prand, data, model.num_actions,
                 cfg.depth, cfg.rollout_depth, discount, xi, lam, float(cfg.target_gap), trials_left,
-                max_work, hard_work, resume)
+                max_work, hard_work, resume, roll, reuse)
             now = time.perf_counter()
             kernel_s += now - t_call
             if status == k.STATUS_ROOM:
                 if not tree.reserve(cfg.max_belief_nodes):
                     stop = "full"
+                roll = tree.roll
             elif status == k.STATUS_GAP:
                 stop = "gap"
             elif status == k.STATUS_BUDGET:
@@ -252,6 +261,12 @@ class Planner:
             tree_mod._backup(tree.b_int, tree.b_float, tree.q_int, tree.q_float, resume,
                              model.num_actions, lam)
         return stop, kernel_s
+
+    def reuses_rollouts(self, data) -> bool:
+        """Whether searches on ``data`` carry the parents' rollouts on to their children
+        (:attr:`leader.despot.model.Model.rollout_reuse`, ``PlannerConfig.rollout_memory_mb``)."""
+        reuse = self.model.rollout_reuse
+        return reuse is not None and self.tree.roll_state.shape[0] > 0 and bool(reuse(data))
 
     def _answer(self, tree, states, weights, prand, data, elapsed, stop, kernel_s) -> SearchResult:
         num_actions = self.model.num_actions
@@ -284,6 +299,7 @@ class Planner:
             time_s=elapsed,
             stop=stop,
             kernel_s=kernel_s,
+            stops=(stop,),
         )
 
     def _compile_signatures(self, data: tuple) -> None:
@@ -294,10 +310,10 @@ class Planner:
         table = np.zeros((1, 1))
         k = self.kernels
         _compile(k._init_root, tree.b_int, tree.b_float, tree.scen, tree.src, tree.counts,
-                 states, vec, table, table, data, 0.0, 0.0, 0)
+                 states, vec, table, table, data, 0.0, 0.0, 0, tree.roll, False)
         _compile(k._run_trials, tree.b_int, tree.b_float, tree.q_int, tree.q_float, tree.scen,
                  tree.src, tree.states, tree.counts, states, vec, table, table, data, 0, 0, 0, 0.0,
-                 0.0, 0.0, 0.0, 0, 0, 0, 0)
+                 0.0, 0.0, 0.0, 0, 0, 0, 0, tree.roll, False)
         _compile(tree_mod._backup, tree.b_int, tree.b_float, tree.q_int, tree.q_float, 0, 0, 0.0)
 
 
@@ -357,6 +373,7 @@ def _combine(answers: list[SearchResult], elapsed: float) -> SearchResult:
         time_s=elapsed,
         stop=answers[0].stop,
         kernel_s=sum(a.kernel_s for a in answers),
+        stops=tuple(a.stop for a in answers),
     )
 
 

@@ -69,7 +69,9 @@ C_EXPAND_STEPS = 10  # model steps of the expansions themselves (one per scenari
 C_ROLLOUT_STEPS = 11  # default-policy steps of the leaves' lower bounds
 C_BOUNDS = 12  # upper-bound calls
 C_STORED = 13  # rows of ``Tree.states`` in use
-NUM_COUNTS = 14
+C_ROLLS = 14  # rows of the rollout store (``Tree.roll_state`` ...) in use
+C_SHIFTED = 15  # rollouts taken from the parent's stored one, one step on
+NUM_COUNTS = 16
 
 
 class Tree:
@@ -83,10 +85,20 @@ class Tree:
     the root (which nodes under a parent without kept states still do: the
     same states either way). The rows are allocated at once but touched only
     as they fill.
+
+    The rollout store keeps, while rows are left, each leaf scenario's
+    default-policy rollout: ``roll_row`` beside the scenario pool names an
+    entry's row (-1: none), whose ``roll_reward`` and ``roll_action``
+    (max_roll_rows, rollout_depth) hold the rewards and actions of its steps,
+    ``roll_meta`` (max_roll_rows, 2) the steps taken and whether the last was
+    terminal, and ``roll_state`` the state it ended in. A child reached by the
+    action the rollout took first continues it one step on instead of rolling
+    out afresh (the same values: see :mod:`leader.despot._kernels`).
     """
 
     def __init__(self, belief_capacity: int, num_actions: int, num_scenarios: int,
-                 state_dim: int = 1, max_state_rows: int = 0) -> None:
+                 state_dim: int = 1, max_state_rows: int = 0, max_roll_rows: int = 0,
+                 rollout_depth: int = 0) -> None:
         self.b_int = np.full((belief_capacity, NUM_B_INT), -1, np.int64)
         self.b_float = np.zeros((belief_capacity, NUM_B_FLOAT), np.float64)
         action_capacity = max(belief_capacity, num_actions)
@@ -96,6 +108,17 @@ class Tree:
         self.counts = np.zeros(NUM_COUNTS, np.int64)
         self.src = np.full(self.scen.shape[0], -1, np.int32)
         self.states = np.empty((max_state_rows, state_dim))
+        self.roll_row = np.full(self.scen.shape[0], -1, np.int32)
+        self.roll_state = np.empty((max_roll_rows, state_dim))
+        self.roll_reward = np.empty((max_roll_rows, rollout_depth))
+        self.roll_action = np.empty((max_roll_rows, rollout_depth), np.int64)
+        self.roll_meta = np.empty((max_roll_rows, 2), np.int64)
+
+    @property
+    def roll(self) -> tuple:
+        """The rollout store as the kernels take it: (roll_row, roll_state, roll_reward, roll_action,
+        roll_meta)."""
+        return self.roll_row, self.roll_state, self.roll_reward, self.roll_action, self.roll_meta
 
     @property
     def num_belief(self) -> int:
@@ -114,6 +137,7 @@ class Tree:
         if self.scen.shape[0] < num_scenarios:
             self.scen = _grown(self.scen, num_scenarios, -1)
             self.src = _grown(self.src, num_scenarios, -1)
+            self.roll_row = _grown(self.roll_row, num_scenarios, -1)
 
     def reserve(self, max_belief: int) -> bool:
         """Grow every table short of what ``counts`` says is needed.
@@ -131,6 +155,7 @@ class Tree:
         self.q_float = _grown(self.q_float, need_q, 0.0)
         self.scen = _grown(self.scen, int(self.counts[C_NEED_SCEN]), -1)
         self.src = _grown(self.src, int(self.counts[C_NEED_SCEN]), -1)
+        self.roll_row = _grown(self.roll_row, int(self.counts[C_NEED_SCEN]), -1)
         return True
 
     def snapshot(self) -> dict[str, np.ndarray]:

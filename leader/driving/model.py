@@ -267,6 +267,13 @@ def rollout(state, depth, rand, prand, data, discount, rollout_depth):
     return value, rollout_depth
 
 
+def rollout_reuse(data: Data) -> bool:
+    """Whether :func:`rollout` on ``data`` is the search's own loop bit for bit (without
+    ``params.light_rollouts``), so that the search may carry rollouts on from parent to child
+    (:attr:`leader.despot.model.Model.rollout_reuse`)."""
+    return not data.inputs.params.light_rollouts
+
+
 @numba.njit(cache=True, nogil=True)
 def _transition(state, action, rand, data, alone):
     """One step (:func:`step`'s arguments and returns); with ``alone`` each agent avoids the ego

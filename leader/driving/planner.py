@@ -41,7 +41,7 @@ def make_model(num_slots: int, num_intentions: int, path_points: int) -> Model:
     """The driving model with zero-filled data of the given sizes."""
     return Model(name="driving", num_actions=reward.NUM_ACTIONS, state_dim=dm.state_dim(num_slots), step=dm.step,
                  default_action=dm.default_action, upper_bound=dm.upper_bound, rollout=dm.rollout,
-                 data=dm.empty_data(num_slots, num_intentions, path_points, 8))
+                 rollout_reuse=dm.rollout_reuse, data=dm.empty_data(num_slots, num_intentions, path_points, 8))
 
 
 FIRST_RUN_NOTE = "compiling the planner's kernels (first run only, about a minute on two cores)"

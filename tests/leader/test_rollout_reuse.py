@@ -1,0 +1,126 @@
+"""Rollouts carried on from parent to child (``PlannerConfig.rollout_memory_mb``,
+``Model.rollout_reuse``): the same rollout values, and so the same trees, as rollouts run afresh."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from leader.attention import TTCAttention, UniformAttention
+from leader.despot import tree as tree_mod
+from leader.driving import model as dm
+from leader.driving.planner import LEADER_PLANNER, DrivingPlanner
+from scene_factory import magic_decision
+
+DISCOUNT = LEADER_PLANNER.discount
+DEPTH = LEADER_PLANNER.rollout_depth
+
+
+@pytest.fixture(scope="module")
+def magic():
+    """A decision on magic 30 steps in (20 agents), with TTC attention's proposal."""
+    sim, z = magic_decision()
+    b = UniformAttention()(None, z)
+    return sim, z, b, TTCAttention()(b, z)
+
+
+def stepped(row, depth, rand, prand, data, rollout_depth):
+    """The search's own rollout loop in Python: (value, steps, rewards, actions, terminal)."""
+    value, scale = 0.0, 1.0
+    rewards, actions = [], []
+    for t in range(rollout_depth):
+        col = depth + t
+        action = dm.default_action(row, col, prand[col], data)
+        reward, _, terminal = dm.step(row, action, rand[col], data)
+        rewards.append(reward)
+        actions.append(action)
+        value += scale * reward
+        scale *= DISCOUNT
+        if terminal:
+            return value, t + 1, rewards, actions, True
+    return value, rollout_depth, rewards, actions, False
+
+
+def _planner(sim, memory_mb=LEADER_PLANNER.rollout_memory_mb, light=False, trials=60):
+    config = dataclasses.replace(LEADER_PLANNER, time_per_move=None, max_trials=trials, rollout_memory_mb=memory_mb)
+    return DrivingPlanner(sim, config, light_rollouts=light)
+
+
+def test_a_recorded_rollout_and_its_shift_are_the_stepped_loop(magic):
+    sim, z, b, q = magic
+    planner = _planner(sim)
+    k = planner.planner.kernels
+    data = planner.model_data(z)
+    rng = np.random.default_rng(3)
+    states, _ = planner.start_states(z, b, q, rng)
+    rand, prand = rng.random((len(states), 2 * DEPTH + 2)), rng.random((len(states), 2 * DEPTH + 2))
+    store = tree_mod.Tree(8, dm.NUM_ACTIONS, 8, states.shape[1], 0, 2 * len(states), DEPTH)
+    roll = store.roll
+    shifted = 0
+    for s in range(len(states)):
+        depth = 1 + s % 3
+        row = states[s].copy()
+        got = k._recorded_rollout(row, depth, s, rand, prand, data, DISCOUNT, DEPTH, roll, s)
+        want_row = states[s].copy()
+        value, steps, rewards, actions, terminal = stepped(want_row, depth, rand[s], prand[s], data, DEPTH)
+        assert got == (value, steps)
+        assert list(store.roll_meta[s]) == [steps, terminal]
+        np.testing.assert_array_equal(store.roll_reward[s, :steps], rewards)
+        np.testing.assert_array_equal(store.roll_action[s, :steps], actions)
+        if not terminal:
+            np.testing.assert_array_equal(store.roll_state[s], want_row)
+            np.testing.assert_array_equal(row, want_row)
+        # The child under the rollout's first action, one column on: its shift is its own rollout.
+        child = states[s].copy()
+        _, _, done = dm.step(child, actions[0], rand[s, depth], data)
+        if done:
+            continue
+        fresh = stepped(child.copy(), depth + 1, rand[s], prand[s], data, DEPTH)
+        scratch = np.empty_like(child)
+        r = len(states) + s
+        value, taken = k._shifted_rollout(scratch, depth + 1, s, rand, prand, data, DISCOUNT, DEPTH, roll, s, r)
+        assert value == fresh[0]
+        assert taken == (0 if terminal else 1)
+        assert list(store.roll_meta[r]) == [fresh[1], fresh[4]]
+        np.testing.assert_array_equal(store.roll_reward[r, :fresh[1]], fresh[2])
+        np.testing.assert_array_equal(store.roll_action[r, :fresh[1]], fresh[3])
+        shifted += 1
+    assert shifted > 0
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_carried_rollouts_give_the_same_tree(magic, seed):
+    """With the store, with none, and with one that runs out mid-search: the same trees bit for bit."""
+    sim, z, b, q = magic
+    runs = []
+    for memory in (0.0, 0.05, LEADER_PLANNER.rollout_memory_mb):
+        planner = _planner(sim, memory)
+        result = planner.plan(z, b, q, np.random.default_rng(seed))
+        tree = planner.planner.tree
+        runs.append((result, tree.snapshot(), int(tree.counts[tree_mod.C_SHIFTED]),
+                     int(tree.counts[tree_mod.C_ROLLS]), tree.roll_state.shape[0],
+                     int(tree.counts[tree_mod.C_ROLLOUT_STEPS])))
+    (base, want, shifted0, _, _, steps0) = runs[0]
+    assert shifted0 == 0
+    assert 0 < runs[1][4] == runs[1][3] < runs[2][3] < runs[2][4]  # a small store fills, the default one not
+    assert 0 < runs[1][2] < runs[2][2]
+    assert runs[2][5] < runs[1][5] < steps0
+    for result, snapshot, *_ in runs[1:]:
+        assert (result.action, result.value, result.lower, result.upper, result.trials, result.nodes,
+                result.expansions, result.max_depth) == (base.action, base.value, base.lower, base.upper,
+                                                         base.trials, base.nodes, base.expansions, base.max_depth)
+        np.testing.assert_array_equal(result.action_lower, base.action_lower)
+        for table, values in snapshot.items():
+            np.testing.assert_array_equal(values, want[table], err_msg=table)
+
+
+def test_light_rollouts_are_never_carried_on(magic):
+    sim, z, b, q = magic
+    planner = _planner(sim, light=True, trials=20)
+    assert not planner.planner.reuses_rollouts(planner.model_data(z))
+    planner.plan(z, b, q, np.random.default_rng(0))
+    assert planner.planner.tree.counts[tree_mod.C_SHIFTED] == 0
+    full = _planner(sim, trials=20)
+    assert full.planner.reuses_rollouts(full.model_data(z))
