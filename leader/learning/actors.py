@@ -56,7 +56,7 @@ import torch
 from leader import workers as workers_mod
 from leader.learning.encoding import encode_belief, encode_obs, intention_mask
 from leader.learning.networks import Critic, Generator, NetConfig
-from leader.learning.replay import FIELDS, GROUP_FIELDS, OPTIONAL_FIELDS
+from leader.learning.replay import FIELDS, GROUP_FIELDS, PAIR_FIELDS
 
 ALTERNATIVES = ("uniform", "generator", "ttc", "resample", "mix")
 """The alternative q's of a counterfactual decision: uniform; G's q at this step (the real q once
@@ -116,8 +116,9 @@ class ActorResult:
     Attributes:
         actor: the actor's index.
         samples: one array per replay field, rows in step order (held-out decisions left out), with
-            :data:`OPTIONAL_FIELDS` (``q_ttc``: TTC's q at warm-up steps, zeros after).
-        counterfactual: the :data:`FIELDS` alone, one row per alternative q of the decisions not held out.
+            ``q_ttc`` (TTC's q at warm-up steps, zeros after).
+        counterfactual: the :data:`FIELDS` and :data:`PAIR_FIELDS` (the real plan's q and V-hat), one row per
+            alternative q of the decisions not held out.
         heldout: the held-out groups' rows (real and alternatives), with :data:`GROUP_FIELDS`;
             ``group`` numbers this request's groups from 0.
         steps: decisions taken.
@@ -315,7 +316,8 @@ class PlannerActor:
             if due:
                 t1 = time.perf_counter()
                 warm = self._episode_info["phase"] == "warmup"
-                alts = [dict(row, q=q, value=replan(ep.planner, stream, rec, q).value)
+                alts = [dict(row, q=q, value=replan(ep.planner, stream, rec, q).value, q_real=q_rec,
+                             value_real=rec.value)
                         for q in self.alternatives(rec, b, z, mask, h_gen, ttc_q=row["q_ttc"] if warm else None)]
                 plans += len(alts)
                 cf_seconds += time.perf_counter() - t1
@@ -334,9 +336,9 @@ class PlannerActor:
                 self.episode = None
                 at_boundary = True
                 break
-        return ActorResult(actor=self.actor_id, samples=_stack(rows, FIELDS + OPTIONAL_FIELDS), steps=decisions,
+        return ActorResult(actor=self.actor_id, samples=_stack(rows, FIELDS + ("q_ttc",)), steps=decisions,
                            episodes=episodes, at_boundary=at_boundary, version=self.version, plan_seconds=time.perf_counter() - t0,
-                           counterfactual=_stack(counterfactual, FIELDS),
+                           counterfactual=_stack(counterfactual, FIELDS + PAIR_FIELDS),
                            heldout=_stack(heldout, FIELDS + GROUP_FIELDS), plans=plans,
                            counterfactual_seconds=cf_seconds)
 

@@ -39,6 +39,12 @@ class LearnerConfig:
         lr_warm_start: the generator's Adam learning rate in the warm start's
             steps (None: ``lr_generator``); an imitation of a fixed target can
             take a larger one than the game.
+        pair_weight: weight of the critic's paired loss (0: none, every run before
+            it): over the counterfactual rows that carry their real plan
+            (``q_real``, ``value_real``), the squared error of the critic's
+            q-difference C(q) - C(q_real) against the planner's V-hat(q) -
+            V-hat(q_real) / value_scale, both at the row's state. The state's
+            value cancels in it, so it fits what the generator's gradient reads.
     """
 
     lr_critic: float = 1e-4
@@ -48,6 +54,7 @@ class LearnerConfig:
     grad_clip: float = 10.0
     warm_start: str = "none"
     lr_warm_start: float | None = None
+    pair_weight: float = 0.0
 
     def __post_init__(self):
         if not (self.lr_critic > 0 and self.lr_generator > 0 and self.value_scale > 0 and self.grad_clip > 0):
@@ -56,6 +63,8 @@ class LearnerConfig:
             raise ValueError(f"lr_warm_start must be positive (or None), not {self.lr_warm_start}")
         if self.batch < 1:
             raise ValueError("batch must be at least 1")
+        if not 0.0 <= self.pair_weight < float("inf"):
+            raise ValueError(f"pair_weight must be finite and non-negative, not {self.pair_weight}")
         if self.warm_start not in WARM_STARTS:
             raise ValueError(f"warm_start must be one of {', '.join(WARM_STARTS)}, not {self.warm_start!r}")
 
@@ -94,13 +103,24 @@ class Learner:
         c = t if critic_extra is None else {
             k: torch.from_numpy(np.ascontiguousarray(np.concatenate([batch[k], critic_extra[k]])))
             for k in ("b", "z", "q", "value", "h_critic")}
-        v, _ = self.critic(c["b"], c["z"], c["q"], c["h_critic"])
+        paired = self.config.pair_weight > 0 and critic_extra is not None and "q_real" in critic_extra
+        if paired and self.net_config.critic == "agents":
+            # The agents' terms learn from the paired loss alone: in the value loss they are constants, so
+            # that the state's noise (most of V-hat's spread) does not reach them.
+            state, terms, _ = self.critic.split(c["b"], c["z"], c["q"], c["h_critic"])
+            v = state + terms.detach()
+        else:
+            v, _ = self.critic(c["b"], c["z"], c["q"], c["h_critic"])
         critic_loss = torch.mean((v - c["value"].float() / self.config.value_scale) ** 2)
+        out = {"critic_loss": float(critic_loss.detach())}
+        pair = self.pair_loss(critic_extra) if paired else None
+        if pair is not None:
+            out["pair_loss"] = float(pair.detach())
+            critic_loss = critic_loss + self.config.pair_weight * pair
         self.opt_critic.zero_grad()
         critic_loss.backward()
         torch.nn.utils.clip_grad_norm_(self.critic.parameters(), self.config.grad_clip)
         self.opt_critic.step()
-        out = {"critic_loss": float(critic_loss.detach())}
         if train_generator:
             for p in self.critic.parameters():
                 p.requires_grad_(False)
@@ -119,6 +139,25 @@ class Learner:
             out["warm_start_loss"] = self.warm_start_step(t)
         self.updates += 1
         return out
+
+    def pair_loss(self, rows: dict[str, np.ndarray] | None) -> torch.Tensor | None:
+        """The paired loss (:attr:`LearnerConfig.pair_weight`) over ``rows``' rows that carry their real plan;
+        None where it is off or no row has a real plan."""
+        if not self.config.pair_weight or rows is None or "q_real" not in rows:
+            return None
+        has = np.flatnonzero(np.abs(rows["q_real"]).reshape(len(rows["q_real"]), -1).sum(axis=1) > 0)
+        if not len(has):
+            return None
+        t = {k: torch.from_numpy(np.ascontiguousarray(rows[k][has]))
+             for k in ("b", "z", "q", "q_real", "value", "value_real", "h_critic")}
+        if self.net_config.critic == "agents":  # the state's part cancels in a difference at one state
+            diff = (self.critic.agent_terms(t["b"], t["z"], t["q"]) -
+                    self.critic.agent_terms(t["b"], t["z"], t["q_real"])).sum(dim=-1)
+        else:
+            diff = (self.critic(t["b"], t["z"], t["q"], t["h_critic"])[0] -
+                    self.critic(t["b"], t["z"], t["q_real"], t["h_critic"])[0])
+        target = (t["value"].float() - t["value_real"].float()) / self.config.value_scale
+        return torch.mean((diff - target) ** 2)
 
     def warm_start_step(self, t: dict[str, torch.Tensor]) -> float:
         """One step of G's own q towards the warm start's target: mean per-agent KL(target || q_G).

@@ -3,7 +3,14 @@
 Generator: [b, z, eps] -> 10 fully connected ReLU layers -> GRU cell (history
 within an episode) -> 2 fully connected layers -> per-agent masked softmax -> q.
 Critic: [b, z, q] -> 6 fully connected ReLU layers -> GRU cell -> 3 fully
-connected layers -> one value.
+connected layers -> one value (``NetConfig.critic = "flat"``, the paper's).
+
+The per-agent critic (``critic = "agents"``): the same layers read [b, z] alone
+and give the state's value; q enters through one small network shared by all
+agent slots, psi(ego, agent i, its intentions, b_i, q_i, log q_i / b_i), summed
+over the observed agents. A q-difference at a state is then a sum of per-agent
+terms, each learnt from every slot of every sample (20 times the data of one
+weight per slot), which is what the generator's gradient reads.
 
 Widths: every hidden layer and GRU state is ``hidden`` wide (default 128): G's
 inference is well under a millisecond on one CPU core at 20 slots x 6
@@ -39,7 +46,10 @@ from dataclasses import dataclass
 import torch
 from torch import nn
 
-from leader.learning.encoding import belief_dim, obs_dim
+from leader.learning.encoding import AGENT_FEATURES, EGO_FEATURES, INTENTION_FEATURES, belief_dim, obs_dim
+
+CRITICS = ("flat", "agents")
+"""The critic's forms (:attr:`NetConfig.critic`)."""
 
 
 @dataclass(frozen=True)
@@ -64,6 +74,9 @@ class NetConfig:
             last layer starting at zero, so that G starts at q_G = b exactly and
             ``q_G / b`` stays within ``exp(±2 tilt)`` (every weight p/q_G at most
             ``exp(2 tilt)``).
+        critic: the critic's form, one of :data:`CRITICS`: ``flat`` (the paper's; every
+            checkpoint before it) or ``agents`` (a state value plus per-agent terms in q, one
+            network shared by the slots; see the module's docstring).
     """
 
     num_slots: int = 20
@@ -75,6 +88,7 @@ class NetConfig:
     mix: float = 0.0
     num_behaviours: int = 0
     tilt: float = 0.0
+    critic: str = "flat"
 
     def __post_init__(self):
         for name in ("num_slots", "num_intentions", "hidden", "generator_layers", "critic_layers"):
@@ -86,6 +100,8 @@ class NetConfig:
             raise ValueError(f"mix must lie in [0, 1], not {self.mix}")
         if not 0.0 <= self.tilt < float("inf"):
             raise ValueError(f"tilt must be a finite non-negative number of nats, not {self.tilt}")
+        if self.critic not in CRITICS:
+            raise ValueError(f"critic must be one of {', '.join(CRITICS)}, not {self.critic!r}")
 
     @property
     def b_dim(self) -> int:
@@ -225,15 +241,18 @@ class Generator(nn.Module):
 
 
 class Critic(nn.Module):
-    """C(b, z, q) -> the planner's value, with its own GRU cell."""
+    """C(b, z, q) -> the planner's value, with its own GRU cell (``NetConfig.critic``: flat or per agent)."""
 
     def __init__(self, config: NetConfig):
         super().__init__()
         self.config = config
         c = config
-        self.body = _mlp([c.b_dim + c.z_dim + c.q_dim] + [c.hidden] * c.critic_layers, last_relu=True)
+        q_in = c.q_dim if c.critic == "flat" else 0
+        self.body = _mlp([c.b_dim + c.z_dim + q_in] + [c.hidden] * c.critic_layers, last_relu=True)
         self.gru = nn.GRUCell(c.hidden, c.hidden)
         self.head = _mlp([c.hidden, c.hidden, c.hidden, 1], last_relu=False)
+        if c.critic == "agents":
+            self.psi = _mlp([slot_features_dim(c), c.hidden, c.hidden, c.hidden, 1], last_relu=False)
 
     def initial_state(self, batch: int = 1) -> torch.Tensor:
         return torch.zeros(batch, self.config.hidden)
@@ -241,6 +260,53 @@ class Critic(nn.Module):
     def forward(self, b: torch.Tensor, z: torch.Tensor, q: torch.Tensor,
                 h: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """Value (B,) and the new GRU state (B, hidden); q is (B, N, q_width) or (B, q_dim)."""
-        x = self.body(torch.cat([b, z, q.reshape(q.shape[0], -1)], dim=-1))
-        h = self.gru(x, h)
-        return self.head(h).squeeze(-1), h
+        q = q.reshape(q.shape[0], self.config.num_slots, self.config.q_width).float()
+        if self.config.critic == "flat":
+            h = self.gru(self.body(torch.cat([b, z, q.reshape(q.shape[0], -1)], dim=-1)), h)
+            return self.head(h).squeeze(-1), h
+        state, terms, h = self.split(b, z, q, h)
+        return state + terms, h
+
+    def split(self, b: torch.Tensor, z: torch.Tensor, q: torch.Tensor, h: torch.Tensor
+              ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """The per-agent critic's value in its two parts, the state's (B,) and the agents' terms summed (B,),
+        and the new GRU state."""
+        if self.config.critic != "agents":
+            raise ValueError("only the per-agent critic splits its value")
+        h = self.gru(self.body(torch.cat([b, z], dim=-1)), h)
+        return self.head(h).squeeze(-1), self.agent_terms(b, z, q).sum(dim=-1), h
+
+    def agent_terms(self, b: torch.Tensor, z: torch.Tensor, q: torch.Tensor) -> torch.Tensor:
+        """(B, N) psi of each observed agent's slot (0 for an empty one); the per-agent critic only."""
+        x, observed = slot_features(self.config, b, z, q)
+        return self.psi(x).squeeze(-1) * observed
+
+
+def slot_features_dim(config: NetConfig) -> int:
+    """Width of :func:`slot_features`' rows."""
+    m, w = config.num_intentions, config.q_width
+    return EGO_FEATURES + AGENT_FEATURES + m * INTENTION_FEATURES + 2 * m + config.num_behaviours + 2 * w
+
+
+def slot_features(config: NetConfig, b: torch.Tensor, z: torch.Tensor, q: torch.Tensor
+                  ) -> tuple[torch.Tensor, torch.Tensor]:
+    """Each agent slot's inputs to the per-agent critic, (B, N, F), and whether the slot is observed (B, N).
+
+    Per slot: the ego block, the agent's block, its intentions' blocks, its
+    intention belief and valid flags, its behaviour belief, its q, and
+    log(q / b) entry by entry (0 where b is 0, clipped to [-5, 5] nats).
+    """
+    n, m, nb = config.num_slots, config.num_intentions, config.num_behaviours
+    rows = b.shape[0]
+    q = q.reshape(rows, n, config.q_width).float()
+    ego = z[:, :EGO_FEATURES]
+    agents = z[:, EGO_FEATURES:EGO_FEATURES + n * AGENT_FEATURES].reshape(rows, n, AGENT_FEATURES)
+    intentions = z[:, EGO_FEATURES + n * AGENT_FEATURES:].reshape(rows, n, m * INTENTION_FEATURES)
+    valid = b[:, n * m:2 * n * m].reshape(rows, n, m)
+    prior = config.belief_q(b)
+    ratio = torch.where(prior > 0, torch.log(q.clamp_min(1e-6) / prior.clamp_min(1e-6)), torch.zeros_like(q))
+    parts = [ego[:, None].expand(rows, n, EGO_FEATURES), agents, intentions, prior[..., :m], valid]
+    if nb:
+        parts.append(prior[..., m:])
+    x = torch.cat(parts + [q, ratio.clamp(-5.0, 5.0)], dim=-1)
+    return x, agents[..., 0]

@@ -66,8 +66,8 @@ from leader.learning import actors as actors_mod
 from leader.learning import critic_check
 from leader.learning.checkpoint import CheckpointError, load_checkpoint, save_checkpoint
 from leader.learning.learner import WARM_STARTS, Learner, LearnerConfig
-from leader.learning.networks import NetConfig
-from leader.learning.replay import ReplayBuffer
+from leader.learning.networks import CRITICS, NetConfig
+from leader.learning.replay import PAIR_FIELDS, ReplayBuffer
 
 
 def _f(default, help: str, runtime: bool = False, **kw):
@@ -110,6 +110,11 @@ class TrainConfig:
     generator_layers: int = _f(10, "fully connected layers before the generator's GRU (paper: 10)")
     critic_layers: int = _f(6, "fully connected layers before the critic's GRU (paper: 6)")
     noise_dim: int = _f(16, "size of the generator's noise eps")
+    critic: str = _f("agents", "the critic's form: flat (the paper's: [b, z, q] through one network) or agents "
+                               "(a state value plus one small network of each agent's q, shared by the slots)")
+    pair_weight: float = _f(1.0, "weight of the critic's paired loss: its q-difference against the planner's "
+                                 "between each counterfactual row and its real plan, same state and random "
+                                 "numbers (0: off)")
     behaviours: bool = _f(False, "G attends over each agent's behaviour towards the ego (yields, inattentive, "
                                  "non-yielding) as well as its intention, the critic reads both, and the "
                                  "actors' planners draw both (see --crowd stress, where those behaviours are "
@@ -159,6 +164,10 @@ class TrainConfig:
     def __post_init__(self):
         if self.backend not in ("inprocess", "process", "ray"):
             raise ValueError(f"backend must be inprocess, process or ray, not {self.backend!r}")
+        if self.critic not in CRITICS:
+            raise ValueError(f"critic must be one of {', '.join(CRITICS)}, not {self.critic!r}")
+        if not 0.0 <= self.pair_weight < float("inf"):
+            raise ValueError(f"pair_weight must be finite and non-negative, not {self.pair_weight}")
         if self.warm_start not in WARM_STARTS:
             raise ValueError(f"warm_start must be one of {', '.join(WARM_STARTS)}, not {self.warm_start!r}")
         if self.split not in ("train", "test"):
@@ -216,17 +225,18 @@ class TrainConfig:
         return NetConfig(num_slots=num_slots, num_intentions=num_intentions, hidden=self.hidden,
                          noise_dim=self.noise_dim, generator_layers=self.generator_layers,
                          critic_layers=self.critic_layers, mix=self.mix,
-                         num_behaviours=NUM_BEHAVIOURS if self.behaviours else 0, tilt=self.tilt)
+                         num_behaviours=NUM_BEHAVIOURS if self.behaviours else 0, tilt=self.tilt,
+                         critic=self.critic)
 
     def learner(self) -> LearnerConfig:
         return LearnerConfig(lr_critic=self.lr_critic, lr_generator=self.lr_generator, batch=self.batch,
                              value_scale=self.value_scale, warm_start=self.warm_start,
-                             lr_warm_start=self.lr_warm_start)
+                             lr_warm_start=self.lr_warm_start, pair_weight=self.pair_weight)
 
 
 LEGACY = dict(mix=0.0, warm_start="none", counterfactual_every=0, gate_generator=False, holdout_replans=1, crowd="",
               light_rollouts=False, behaviours=False, lr_warm_start=None,
-              warm_start_gated=False, tilt=0.0)
+              warm_start_gated=False, tilt=0.0, critic="flat", pair_weight=0.0)
 """For each field that runs saved before it existed lack: what those runs did. A resumed run's
 config.json takes its missing fields from here (the other fields of an old run are all saved, or,
 like holdout_every, do nothing without one of these), so an old run resumes doing what it did."""
@@ -333,7 +343,7 @@ class TrainLog:
         self._log.write(json.dumps(row) + "\n")
         self._log.flush()
         step = row["env_steps"]
-        for k in ("critic_loss", "generator_loss", "warm_start_loss"):
+        for k in ("critic_loss", "pair_loss", "generator_loss", "warm_start_loss"):
             if row.get(k) is not None:
                 self.writer.add_scalar(f"losses/{k}", row[k], step)
         if row.get("ess_share") is not None:
@@ -417,11 +427,12 @@ class Trainer:
         self.replay = ReplayBuffer(config.buffer_size, net.b_dim, net.z_dim, net.num_slots, net.q_width,
                                    net.hidden)
         self.replay_rng = np.random.default_rng(np.random.SeedSequence([config.seed, 7]))
-        # The counterfactual samples (trained on) and the held-out groups (only checked), when on; without
-        # q_ttc, since the warm start learns from the on-policy states alone (theirs repeat those).
+        # The counterfactual samples (trained on, with their real plan for the paired loss) and the held-out
+        # groups (only checked), when on; without q_ttc, since the warm start learns from the on-policy states
+        # alone (theirs repeat those).
         counterfactual = config.counterfactual_every > 0
         self.cf_replay = (ReplayBuffer(config.counterfactual_buffer, net.b_dim, net.z_dim, net.num_slots,
-                                       net.q_width, net.hidden, prefix="cf_replay", optional=())
+                                       net.q_width, net.hidden, prefix="cf_replay", optional=PAIR_FIELDS)
                           if counterfactual else None)
         self.heldout = (ReplayBuffer(config.check_groups * (1 + len(config.alternatives)), net.b_dim, net.z_dim,
                                      net.num_slots, net.q_width, net.hidden, prefix="heldout", grouped=True,
@@ -450,7 +461,8 @@ class Trainer:
         self.last_checkpoint_steps = self.counters["env_steps"]
         self.log_steps, self.log_updates = self.counters["env_steps"], self.counters["updates"]
         self.recent: list[dict] = []
-        self.losses: dict[str, list[float]] = {"critic_loss": [], "generator_loss": [], "warm_start_loss": []}
+        self.losses: dict[str, list[float]] = {"critic_loss": [], "pair_loss": [], "generator_loss": [],
+                                               "warm_start_loss": []}
         self.ess: list[np.ndarray] = []
         """Per result since the last log line: the per-agent IS sample shares of the q the actors planned with."""
         self.lags: list[int] = []
@@ -668,7 +680,7 @@ class Trainer:
                    recent_collision_rate=_mean([r["collisions_per_1000_steps"] for r in recent]),
                    recent_mean_speed=_mean([r["mean_speed"] for r in recent]),
                    actor_lag=_mean(self.lags),
-                   warm_start_loss=_mean(self.losses["warm_start_loss"]),
+                   warm_start_loss=_mean(self.losses["warm_start_loss"]), pair_loss=_mean(self.losses["pair_loss"]),
                    ess_share=_mean(np.concatenate(self.ess)) if self.ess else None,
                    plans_per_second=(counters["plans"] - self.log_plans) / dt,
                    plans_per_decision=((counters["plans"] - self.log_plans) / (counters["env_steps"] - self.log_steps)

@@ -148,6 +148,9 @@ def test_counterfactual_samples_share_the_real_state_and_leave_the_episode_alone
             np.testing.assert_array_equal(cf[k][j], res.samples[k][i])
         assert not np.array_equal(cf["q"][j], res.samples["q"][i])
         assert np.all(cf["q"][j][~cf["mask"][j]] == 0.0)
+        # and carries that real row's plan, for the critic's paired loss
+        np.testing.assert_array_equal(cf["q_real"][j], res.samples["q"][i])
+        assert cf["value_real"][j] == res.samples["value"][i]
     # the decisions taken are those of an actor without counterfactuals
     plain = actors_mod.PlannerActor(SPEC_12, 0).run(num_steps=12, warmup=False, weights=w, version=0)
     taken = {z.tobytes(): (q.tobytes(), v) for part in (res.samples, {k: v[held["real"]] for k, v in held.items()})
