@@ -94,14 +94,33 @@ def _rollout(row, depth, k, rand, prand, data, discount, rollout_depth, counts):
 
 
 @nb.njit(cache=True)
-def _roll_row(roll, counts, entry):
-    """A row of the rollout store for scenario-pool ``entry``, or -1 where none is left."""
-    r = -1
-    if counts[T.C_ROLLS] < roll[1].shape[0]:
-        r = counts[T.C_ROLLS]
-        counts[T.C_ROLLS] = r + 1
-    roll[0][entry] = r
+def _new_roll_row(roll, counts, start):
+    """A row of the rollout store for a rollout from state ``start`` (kept as its ``roll_start``),
+    or -1 where none is left."""
+    if counts[T.C_ROLLS] >= roll[1].shape[0]:
+        return -1
+    r = counts[T.C_ROLLS]
+    counts[T.C_ROLLS] = r + 1
+    for c in range(start.shape[0]):
+        roll[5][r, c] = start[c]
     return r
+
+
+@nb.njit(cache=True)
+def _twin(seen, seen_done, seen_term, num_actions, a, i):
+    """An action other than ``a`` whose step left scenario ``i`` in the state ``a``'s did, bit for
+    bit, and whose rollout is done (``seen_done``); -1 if none."""
+    for b in range(num_actions):
+        if b == a or not seen_done[b, i] or seen_term[b, i]:
+            continue
+        same = True
+        for c in range(seen.shape[2]):
+            if seen[b, i, c] != seen[a, i, c]:
+                same = False
+                break
+        if same:
+            return b
+    return -1
 
 
 @nb.njit(cache=True)
@@ -269,8 +288,9 @@ def _init_root(b_int, b_float, scen, src, counts, root_states, weights, rand, pr
         utility += w * _model_upper_bound(root_states[k], 0, discount, data)
         row[:] = root_states[k]
         if reuse and rollout_depth > 0:
-            value, steps = _recorded_rollout(row, 0, k, rand, prand, data, discount, rollout_depth, roll,
-                                             _roll_row(roll, counts, n - 1))
+            r = _new_roll_row(roll, counts, row)
+            roll[0][n - 1] = r
+            value, steps = _recorded_rollout(row, 0, k, rand, prand, data, discount, rollout_depth, roll, r)
             counts[T.C_ROLLOUT_STEPS] += steps
             default += w * value
         else:
@@ -352,13 +372,69 @@ def _group_by_key(live, m, obs, keys, grouped):
 
 
 @nb.njit(cache=True)
+def _carried_rollouts(scen, counts, start, n, depth, base, rand, prand, data, num_actions, discount,
+                      rollout_depth, roll, carried):
+    """Every action's step and child rollout for the ``n`` scenarios (pool entries from ``start``,
+    states ``base``) of a leaf at ``depth``, into ``carried`` = (seen (num_actions, K, state_dim):
+    the states after each step; seen_reward, seen_obs, seen_term, seen_value (the child's
+    rollout value), seen_row (its rollout store row, -1: none), seen_done (num_actions, K);
+    row (state_dim,): scratch). A scenario's rollout under the action its parent's rollout took
+    first is carried on from that one (:func:`_shifted_rollout`), first; a child whose state
+    another action's step reached too, bit for bit, takes that child's rollout; the others
+    roll out afresh, recorded."""
+    seen, seen_reward, seen_obs, seen_term, seen_value, seen_row, seen_done, row = carried
+    for a in range(num_actions):
+        for i in range(n):
+            k = scen[start + i]
+            for c in range(base.shape[1]):
+                seen[a, i, c] = base[i, c]
+            reward, o, terminal = _model_step(seen[a, i], a, rand[k, depth], data)
+            seen_reward[a, i] = reward
+            seen_obs[a, i] = o
+            seen_term[a, i] = terminal
+            seen_done[a, i] = False
+    for i in range(n):
+        k = scen[start + i]
+        p = roll[0][start + i]
+        first = roll[3][p, 0] if p >= 0 else -1
+        if first >= 0 and not seen_term[first, i]:
+            r = _new_roll_row(roll, counts, seen[first, i])
+            value, steps = _shifted_rollout(row, depth + 1, k, rand, prand, data, discount, rollout_depth,
+                                            roll, p, r)
+            counts[T.C_SHIFTED] += 1
+            counts[T.C_ROLLOUT_STEPS] += steps
+            seen_value[first, i] = value
+            seen_row[first, i] = r
+            seen_done[first, i] = True
+        for a in range(num_actions):
+            if seen_done[a, i] or seen_term[a, i]:
+                continue
+            twin = _twin(seen, seen_done, seen_term, num_actions, a, i)
+            if twin >= 0:
+                seen_value[a, i] = seen_value[twin, i]
+                seen_row[a, i] = seen_row[twin, i]
+                counts[T.C_TWINS] += 1
+            else:
+                for c in range(row.shape[0]):
+                    row[c] = seen[a, i, c]
+                r = _new_roll_row(roll, counts, row)
+                value, steps = _recorded_rollout(row, depth + 1, k, rand, prand, data, discount,
+                                                 rollout_depth, roll, r)
+                counts[T.C_ROLLOUT_STEPS] += steps
+                seen_value[a, i] = value
+                seen_row[a, i] = r
+            seen_done[a, i] = True
+
+
+@nb.njit(cache=True)
 def _expand(b_int, b_float, q_int, q_float, scen, src, states, counts, b, root_states, weights,
             rand, prand, data, num_actions, discount, lam, rollout_depth, base, work, obs, term,
-            live, path, keys, grouped, roll, reuse):
+            live, path, keys, grouped, roll, reuse, carried):
     """Give leaf ``b`` one action node per action and, under each, one child per
-    observation its scenarios produce; bound every child (with ``reuse``, each child's
-    rollouts carried on from ``b``'s where they took its action first, and kept in the
-    rollout store ``roll``). Needs the room that :func:`_has_room` checks."""
+    observation its scenarios produce; bound every child. With ``reuse`` its scenarios'
+    states come from the rollout store ``roll`` where it has them, and the children's
+    steps and rollouts from :func:`_carried_rollouts` (``carried``: its scratch). Needs the
+    room that :func:`_has_room` checks."""
     n = b_int[b, T.B_SCEN_COUNT]
     start = b_int[b, T.B_SCEN_START]
     depth = b_int[b, T.B_DEPTH]
@@ -369,9 +445,16 @@ def _expand(b_int, b_float, q_int, q_float, scen, src, states, counts, b, root_s
     if depth > 0:
         q = b_int[b, T.B_PARENT]
         parent_rows = b_int[q_int[q, T.Q_PARENT], T.B_STATES]
+    stored = reuse and depth > 0
+    for i in range(n):
+        if stored and roll[0][start + i] < 0:
+            stored = False
     if depth == 0:
         for i in range(n):
             _copy_row(base, i, root_states, scen[start + i])
+    elif stored:  # every scenario's state kept where its rollout started
+        for i in range(n):
+            _copy_row(base, i, roll[5], roll[0][start + i])
     elif parent_rows >= 0:  # the parent's states are kept: one step on from them
         a_in = q_int[b_int[b, T.B_PARENT], T.Q_ACTION]
         for i in range(n):
@@ -392,6 +475,10 @@ def _expand(b_int, b_float, q_int, q_float, scen, src, states, counts, b, root_s
         counts[T.C_REPLAY_STEPS] += n * depth
     _keep(b_int, states, counts, b, base, n)
     counts[T.C_EXPAND_STEPS] += n * num_actions
+    seen, seen_reward, seen_obs, seen_term, seen_value, seen_row, seen_done, row = carried
+    if reuse:
+        _carried_rollouts(scen, counts, start, n, depth, base, rand, prand, data, num_actions, discount,
+                          rollout_depth, roll, carried)
 
     scale = discount**depth
     child_scale = scale * discount
@@ -403,8 +490,13 @@ def _expand(b_int, b_float, q_int, q_float, scen, src, states, counts, b, root_s
         m = 0
         for i in range(n):
             k = scen[start + i]
-            _copy_row(work, i, base, i)
-            reward, o, terminal = _model_step(work[i], a, rand[k, depth], data)
+            if reuse:
+                for c in range(work.shape[1]):
+                    work[i, c] = seen[a, i, c]
+                reward, o, terminal = seen_reward[a, i], seen_obs[a, i], seen_term[a, i]
+            else:
+                _copy_row(work, i, base, i)
+                reward, o, terminal = _model_step(work[i], a, rand[k, depth], data)
             step_sum += weights[k] * reward
             obs[i] = o
             term[i] = terminal
@@ -453,20 +545,11 @@ def _expand(b_int, b_float, q_int, q_float, scen, src, states, counts, b, root_s
                 j += 1
             # The child's rollouts together (work's rows are not read again before the next
             # action refills them), summed in the scenarios' order.
-            if reuse and rollout_depth > 0:
+            if reuse:
                 for u in range(j - j0):
                     i = live[j0 + u]
-                    r = _roll_row(roll, counts, c_start + u)
-                    p = roll[0][start + i]
-                    if p >= 0 and roll[3][p, 0] == a:
-                        value, steps = _shifted_rollout(work[i], depth + 1, group_k[u], rand, prand, data,
-                                                        discount, rollout_depth, roll, p, r)
-                        counts[T.C_SHIFTED] += 1
-                    else:
-                        value, steps = _recorded_rollout(work[i], depth + 1, group_k[u], rand, prand, data,
-                                                         discount, rollout_depth, roll, r)
-                    group_v[u] = value
-                    counts[T.C_ROLLOUT_STEPS] += steps
+                    group_v[u] = seen_value[a, i]
+                    roll[0][c_start + u] = seen_row[a, i]
             else:
                 counts[T.C_ROLLOUT_STEPS] += _model_rollout_group(work, live[j0:j], j - j0, group_k, depth + 1,
                                                                   rand, prand, data, discount, rollout_depth,
@@ -529,6 +612,10 @@ def _run_trials(b_int, b_float, q_int, q_float, scen, src, states, counts, root_
     keys = np.empty(num_scen, np.int64)
     grouped = np.empty(num_scen, np.int64)
     path = np.empty(depth_limit + 1, np.int64)
+    na = num_actions if reuse else 0
+    carried = (np.empty((na, num_scen, dim)), np.empty((na, num_scen)), np.empty((na, num_scen), np.int64),
+               np.zeros((na, num_scen), np.bool_), np.empty((na, num_scen)), np.empty((na, num_scen), np.int64),
+               np.zeros((na, num_scen), np.bool_), np.empty(dim))
     done = 0
     spent = 0
     while done < max_trials:
@@ -561,7 +648,7 @@ def _run_trials(b_int, b_float, q_int, q_float, scen, src, states, counts, root_
                 spent += n
                 _expand(b_int, b_float, q_int, q_float, scen, src, states, counts, cur,
                         root_states, weights, rand, prand, data, num_actions, discount, lam, rollout_depth,
-                        base, work, obs, term, live, path, keys, grouped, roll, reuse)
+                        base, work, obs, term, live, path, keys, grouped, roll, reuse, carried)
             q = T._best_upper_action(b_int, q_float, cur, num_actions)
             nxt = T._best_weu_child(q_int, b_float, q, xi)
             if nxt < 0:

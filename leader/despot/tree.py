@@ -71,7 +71,8 @@ C_BOUNDS = 12  # upper-bound calls
 C_STORED = 13  # rows of ``Tree.states`` in use
 C_ROLLS = 14  # rows of the rollout store (``Tree.roll_state`` ...) in use
 C_SHIFTED = 15  # rollouts taken from the parent's stored one, one step on
-NUM_COUNTS = 16
+C_TWINS = 16  # rollouts taken from a sibling whose scenario's state is the same, bit for bit
+NUM_COUNTS = 17
 
 
 class Tree:
@@ -91,9 +92,11 @@ class Tree:
     entry's row (-1: none), whose ``roll_reward`` and ``roll_action``
     (max_roll_rows, rollout_depth) hold the rewards and actions of its steps,
     ``roll_meta`` (max_roll_rows, 2) the steps taken and whether the last was
-    terminal, and ``roll_state`` the state it ended in. A child reached by the
+    terminal, ``roll_start`` the state it started from (the scenario's state at
+    its node) and ``roll_state`` the state it ended in. A child reached by the
     action the rollout took first continues it one step on instead of rolling
-    out afresh (the same values: see :mod:`leader.despot._kernels`).
+    out afresh, and a leaf whose scenarios all have rows starts its expansion
+    from their ``roll_start`` (the same values: see :mod:`leader.despot._kernels`).
     """
 
     def __init__(self, belief_capacity: int, num_actions: int, num_scenarios: int,
@@ -113,12 +116,13 @@ class Tree:
         self.roll_reward = np.empty((max_roll_rows, rollout_depth))
         self.roll_action = np.empty((max_roll_rows, rollout_depth), np.int64)
         self.roll_meta = np.empty((max_roll_rows, 2), np.int64)
+        self.roll_start = np.empty((max_roll_rows, state_dim))
 
     @property
     def roll(self) -> tuple:
         """The rollout store as the kernels take it: (roll_row, roll_state, roll_reward, roll_action,
-        roll_meta)."""
-        return self.roll_row, self.roll_state, self.roll_reward, self.roll_action, self.roll_meta
+        roll_meta, roll_start)."""
+        return self.roll_row, self.roll_state, self.roll_reward, self.roll_action, self.roll_meta, self.roll_start
 
     @property
     def num_belief(self) -> int:

@@ -90,6 +90,65 @@ def test_a_recorded_rollout_and_its_shift_are_the_stepped_loop(magic):
     assert shifted > 0
 
 
+def test_a_leafs_carried_rollouts_are_fresh_rollouts_of_every_action(magic):
+    """Every action's step and child rollout (:func:`_carried_rollouts`) against the stepped loop: the
+    first action's carried on from the parent's stored rollout, twins (a stopped ego: DEC and CUR lead
+    to the same state) taking one rollout, the rest afresh."""
+    sim, z, b, q = magic
+    planner = _planner(sim)
+    k = planner.planner.kernels
+    data = planner.model_data(z)
+    rng = np.random.default_rng(5)
+    states, _ = planner.start_states(z, b, q, rng)
+    states[1:3, dm.layout.EGO_SPEED] = 0.0
+    n, dim, depth = len(states), states.shape[1], 2
+    rand, prand = rng.random((n, depth + DEPTH + 1)), rng.random((n, depth + DEPTH + 1))
+    store = tree_mod.Tree(8, dm.NUM_ACTIONS, n, dim, 0, 8 * n, DEPTH)
+    counts = np.zeros(tree_mod.NUM_COUNTS, np.int64)
+    roll = store.roll
+    for s in range(n - 1):  # the leaf's rollouts (the last scenario has none stored)
+        row = states[s].copy()
+        store.roll_row[s] = k._new_roll_row(roll, counts, row)
+        k._recorded_rollout(row, depth, s, rand, prand, data, DISCOUNT, DEPTH, roll, store.roll_row[s])
+    store.roll_row[n - 1] = -1
+    na = dm.NUM_ACTIONS
+    carried = (np.empty((na, n, dim)), np.empty((na, n)), np.empty((na, n), np.int64), np.zeros((na, n), np.bool_),
+               np.empty((na, n)), np.empty((na, n), np.int64), np.zeros((na, n), np.bool_), np.empty(dim))
+    scen = np.arange(n, dtype=np.int32)
+    k._carried_rollouts(scen, counts, 0, n, depth, states.copy(), rand, prand, data, na, DISCOUNT, DEPTH, roll,
+                        carried)
+    seen, reward, obs, term, value, rows, done = carried[:7]
+    for s in range(n):
+        for a in range(na):
+            row = states[s].copy()
+            want = dm.step(row, a, rand[s, depth], data)
+            np.testing.assert_array_equal(seen[a, s], row)
+            assert (reward[a, s], obs[a, s], term[a, s]) == want
+            assert done[a, s] == (not want[2])
+            if not want[2]:
+                assert value[a, s] == stepped(row.copy(), depth + 1, rand[s], prand[s], data, DEPTH)[0]
+                if rows[a, s] >= 0:
+                    np.testing.assert_array_equal(store.roll_start[rows[a, s]], row)
+    assert counts[tree_mod.C_SHIFTED] > 0
+    assert counts[tree_mod.C_TWINS] >= 2
+
+
+def test_a_twin_is_another_action_with_the_same_state_and_a_rollout():
+    from leader.despot.search import compile_model
+    from leader.driving.planner import make_model
+
+    k = compile_model(make_model(1, 1, 2))
+    rng = np.random.default_rng(0)
+    seen = rng.integers(0, 2, (3, 4, 2)).astype(np.float64)
+    done = rng.random((3, 4)) < 0.7
+    term = rng.random((3, 4)) < 0.2
+    for a in range(3):
+        for i in range(4):
+            same = [b for b in range(3) if b != a and done[b, i] and not term[b, i]
+                    and np.array_equal(seen[b, i], seen[a, i])]
+            assert k._twin(seen, done, term, 3, a, i) == (same[0] if same else -1)
+
+
 @pytest.mark.parametrize("seed", [0, 1])
 def test_carried_rollouts_give_the_same_tree(magic, seed):
     """With the store, with none, and with one that runs out mid-search: the same trees bit for bit."""
@@ -101,9 +160,10 @@ def test_carried_rollouts_give_the_same_tree(magic, seed):
         tree = planner.planner.tree
         runs.append((result, tree.snapshot(), int(tree.counts[tree_mod.C_SHIFTED]),
                      int(tree.counts[tree_mod.C_ROLLS]), tree.roll_state.shape[0],
-                     int(tree.counts[tree_mod.C_ROLLOUT_STEPS])))
-    (base, want, shifted0, _, _, steps0) = runs[0]
+                     int(tree.counts[tree_mod.C_ROLLOUT_STEPS]), int(tree.counts[tree_mod.C_REPLAY_STEPS])))
+    (base, want, shifted0, _, _, steps0, replays0) = runs[0]
     assert shifted0 == 0
+    assert runs[2][6] == 0 < replays0  # with every rollout stored, no leaf replays its states
     assert 0 < runs[1][4] == runs[1][3] < runs[2][3] < runs[2][4]  # a small store fills, the default one not
     assert 0 < runs[1][2] < runs[2][2]
     assert runs[2][5] < runs[1][5] < steps0
