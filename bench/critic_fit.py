@@ -14,8 +14,21 @@ here: a counterfactual row and its real row share b, z and the critic's GRU
 state bit for bit.
 
 Prints one JSON line per check and one summary line per variant, with its
-best and last correlation and the ratio of its last correlation to the first
-variant's. This measures how well a critic learns, not speed.
+best and last correlation, the difference of its last correlation from the
+first variant's and its ratio to the ceiling below. This measures how well a
+critic learns, not speed.
+
+The first line also says how far any critic could go on this check. A
+counterfactual row's q-difference is one search's realisation; a held-out
+one is the mean of R (the run's ``holdout_replans``). With V_1 and V_R
+their variances over all pairs, the part that depends on the decision is S
+= (R V_R - V_1) / (R - 1) and one search's noise N = V_1 - S, so a critic
+that knew every expected difference would correlate sqrt(S / (S + N / R))
+with the check's targets (``ceiling_corr``; as
+:func:`leader.evaluation.diagnostics.difference_ceiling`, from the logs
+rather than from replans of the same decisions), and for Gaussian
+differences get the sign right 1/2 + asin(ceiling_corr) / pi of the time
+(``ceiling_sign``).
 """
 
 from __future__ import annotations
@@ -62,6 +75,21 @@ def with_real_plans(on: dict, cf: dict) -> dict:
     return out
 
 
+def ceiling(cf: dict, held: dict, replans: int) -> dict:
+    """The best critic's correlation and sign share on the check (see the module's docstring)."""
+    single = cf["value"].astype(np.float64) - cf["value_real"]
+    critic = np.zeros(len(held["value"]))
+    _, mean_r, _ = critic_check.group_differences(critic, held["value"], held["group"], held["real"])
+    v1, vr = float(single.var()), float(mean_r.var())
+    if replans < 2:
+        return dict(replans=replans, var_single=v1, var_mean=vr, ceiling_corr=None, ceiling_sign=None)
+    signal = max((replans * vr - v1) / (replans - 1), 0.0)
+    noise = max(v1 - signal, 0.0)
+    corr = float(np.sqrt(signal / (signal + noise / replans))) if signal + noise > 0 else None
+    return dict(replans=replans, var_single=v1, var_mean=vr, signal_var=signal, noise_var=noise,
+                ceiling_corr=corr, ceiling_sign=None if corr is None else 0.5 + float(np.arcsin(corr)) / np.pi)
+
+
 def fit(variant: str, on: dict, cf: dict, held: dict, net: NetConfig, updates: int, every: int, seed: int
         ) -> list[dict]:
     form, weight = variant.split(":")
@@ -99,17 +127,20 @@ def main(argv=None) -> int:
         return 2
     cf = with_real_plans(on, cf)
     net = NetConfig(**meta["net"])
+    replans = int(meta["config"].get("holdout_replans") or 1)
     print(json.dumps(dict(run=str(a.run), on_policy=len(on["value"]), counterfactual=len(cf["value"]),
-                          held_out_groups=int(len(np.unique(held["group"]))))), flush=True)
+                          held_out_groups=int(len(np.unique(held["group"]))), **ceiling(cf, held, replans))),
+          flush=True)
+    best = ceiling(cf, held, replans)["ceiling_corr"]
     summary, base = [], None
     for variant in a.variants.split(","):
         t0 = time.perf_counter()
         hist = fit(variant, on, cf, held, net, a.updates, a.every, a.seed)
-        last = hist[-1]["corr"]
+        last = hist[-1]["corr"] or 0.0
         base = last if base is None else base
         summary.append(dict(bench="critic_fit", variant=variant, best_corr=max(h["corr"] or -1 for h in hist),
-                            last_corr=last, last_sign=hist[-1]["sign"],
-                            ratio_to_first=(last / base if base else None), seconds=round(time.perf_counter() - t0)))
+                            last_corr=last, last_sign=hist[-1]["sign"], minus_first=last - base,
+                            share_of_ceiling=last / best if best else None, seconds=round(time.perf_counter() - t0)))
     for row in summary:
         print(json.dumps(row), flush=True)
     return 0
