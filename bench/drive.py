@@ -6,6 +6,7 @@
     python bench/drive.py --parts model-parts       # where a model step's time goes, kernel by kernel
     python bench/drive.py --parts rollouts          # full against light rollouts, side by side
     python bench/drive.py --parts realtime --searches 1,2   # one search per decision against two in threads
+    python bench/drive.py --parts paired --rollout-memory 64,0   # carried rollouts or none, the same decisions
     python bench/drive.py --parts compare --episodes 30 --trials 50 --steps 120 --workers 2
 
 Prints JSON lines:
@@ -26,6 +27,10 @@ Prints JSON lines:
   ``--light-rollouts``, the light rollouts'; with ``--searches 1,2``, one
   search per decision against two side by side in threads, and the ratio of
   their trials, ``bench=realtime_ratio``);
+- ``bench=realtime_paired`` (only when asked for): the realtime decisions of one episode, each
+  searched by every planner of ``--rollout-memory`` in turn from the same inputs and random draws
+  (the first planner's action drives): trials per decision, also over the decisions where every
+  search ran to the clock, search time mean / p99, and the per-decision trials ratio to the last;
 - ``bench=compare``: per planner (DESPOT-Uniform, DESPOT-TTC, q = b), the
   metrics' means and two standard deviations of the mean over the episodes,
   spread evenly over the 5 training routes of magic, meskel and highway, at a
@@ -316,6 +321,63 @@ def bench_realtime(steps: int, budget: float, light_rollouts: bool = False, sear
                 within_budget_plus_10pct=bool(np.percentile(lat, 99) <= 1.1 * budget))
 
 
+def bench_paired(steps: int, budget: float, searches: int, memories: list[float]) -> dict:
+    """The same decisions planned with each rollout memory (``PlannerConfig.rollout_memory_mb``), in
+    turn and in alternating order: one episode on magic with TTC, driven by the first planner, each
+    decision also searched by the others from the same inputs and random draws."""
+    import dataclasses
+
+    from leader.attention import make_attention
+    from leader.driving.loop import DriveConfig, Episode, planner_for
+    from sim2d.scene import project_scene
+
+    scene = project_scene("magic")
+    route = scene.route(0, "train")
+    base = dataclasses.replace(DriveConfig(max_steps=steps), goal_tolerance=0.0).with_searches(searches).with_time(
+        budget)
+    configs = [dataclasses.replace(base, planner=dataclasses.replace(base.planner, rollout_memory_mb=m))
+               for m in memories]
+    ep = Episode(scene, route, make_attention("ttc"), configs[0], seed=1)
+    planners = [ep.planner] + [planner_for(ep.sim, c) for c in configs[1:]]
+    plans = [p.plan for p in planners]
+    results = [[] for _ in memories]
+
+    def paired(z, b, q, rng, *args, **kwargs):
+        state = rng.bit_generator.state
+        order = range(len(plans)) if len(results[0]) % 2 == 0 else reversed(range(len(plans)))
+        out = {}
+        for j in order:
+            rng.bit_generator.state = state
+            t0 = time.perf_counter()
+            out[j] = plans[j](z, b, q, rng, *args, **kwargs)
+            results[j].append((out[j], time.perf_counter() - t0))
+        return out[0]
+
+    ep.planner.plan = paired
+    try:
+        while not ep.done:
+            ep.step()
+    finally:
+        del ep.planner.plan
+    rows = []
+    count = len(results[0]) - 1
+    both = [t for t in range(1, len(results[0])) if all(all(s == "time" for s in results[j][t][0].stops)
+                                                       for j in range(len(memories)))]
+    for j, memory in enumerate(memories):
+        trials = np.array([r.trials for r, _ in results[j][1:]])
+        search_s = np.array([r.time_s for r, _ in results[j][1:]])
+        rows.append(dict(rollout_memory_mb=memory, trials_per_decision=round(float(trials.mean()), 1),
+                         trials_per_timed_decision=round(float(np.mean([results[j][t][0].trials for t in both])), 1),
+                         search_mean_s=round(float(search_s.mean()), 4),
+                         search_p99_s=round(float(np.percentile(search_s, 99)), 4),
+                         searches_stopped_on_gap=sum(s == "gap" for r, _ in results[j][1:] for s in r.stops)))
+    ratio = [float(np.mean([results[j][t][0].trials / results[-1][t][0].trials for t in both]))
+             for j in range(len(memories))]
+    return dict(bench="realtime_paired", map="magic", planner="ttc", budget_s=budget, searches=searches,
+                decisions=count, decisions_on_time_for_all=len(both), planners=rows,
+                trials_ratio_to_last_on_timed_decisions=[round(r, 3) for r in ratio])
+
+
 def _episode(job) -> dict:
     import dataclasses
 
@@ -396,6 +458,10 @@ def main(argv=None) -> int:
                                   rollout_memory_mb=[r["rollout_memory_mb"] for r in rows],
                                   trials_ratio=[round(r["trials_per_decision"] / rows[0]["trials_per_decision"], 2)
                                                 for r in rows])), flush=True)
+    if "paired" in parts:
+        memories = [64.0, 0.0] if a.rollout_memory is None else [float(m) for m in a.rollout_memory.split(",")]
+        for searches in (int(s) for s in a.searches.split(",")):
+            print(json.dumps(bench_paired(a.realtime_steps, a.budget, searches, memories)), flush=True)
     if "compare" in parts:
         for row in bench_compare(a.planners.split(","), a.episodes, a.trials, a.steps, a.workers):
             print(json.dumps(row), flush=True)

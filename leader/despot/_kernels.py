@@ -28,7 +28,15 @@ roll_meta)) gives such a child its rewards shifted by one and a single new
 step at the end, summed in the same order as a fresh rollout would: the same
 value, bit for bit, for one model step instead of ``rollout_depth``. An
 expansion reaches one child per scenario this way (the action its rollout
-took), so it saves about a third of its rollout steps.
+took), so it saves about a third of its rollout steps. A step and a rollout
+are functions of (state, depth, scenario) alone, so the store is also a memo
+(``roll_memo``, an open-addressing table over the rows of this search, keyed
+by the start state's bits, the depth and the scenario): two actions that
+lead a scenario to the same state (the driving ego at its speed limit under
+ACC and CUR, stopped under DEC and CUR) give one rollout, and the subtrees
+under them one set of steps (``roll_known``, ``roll_next_*``: a row's steps
+under each action). Leaves whose scenarios all have rows start from their
+``roll_start`` instead of a step from their parent's states.
 """
 
 import numba as nb
@@ -94,16 +102,74 @@ def _rollout(row, depth, k, rand, prand, data, discount, rollout_depth, counts):
 
 
 @nb.njit(cache=True)
-def _new_roll_row(roll, counts, start):
-    """A row of the rollout store for a rollout from state ``start`` (kept as its ``roll_start``),
-    or -1 where none is left."""
+def _same_bits(x, y):
+    """Whether the float64 rows ``x`` and ``y`` are equal bit for bit."""
+    xb = x.view(np.uint64)
+    yb = y.view(np.uint64)
+    for c in range(xb.shape[0]):
+        if xb[c] != yb[c]:
+            return False
+    return True
+
+
+@nb.njit(cache=True)
+def _memo_slot(memo, state, depth, k):
+    """The first slot of the rollout memo for (state, depth, scenario k)."""
+    h = np.uint64(0x9E3779B97F4A7C15) ^ np.uint64(depth * 1000003 + k)
+    bits = state.view(np.uint64)
+    for c in range(bits.shape[0]):
+        h = (h ^ bits[c]) * np.uint64(0x100000001B3)
+    h ^= h >> np.uint64(33)
+    h *= np.uint64(0xFF51AFD7ED558CCD)
+    h ^= h >> np.uint64(33)
+    return np.int64(h & np.uint64(memo.shape[0] - 1))
+
+
+@nb.njit(cache=True)
+def _memo_find(roll, state, depth, k):
+    """The rollout store's row of this search that started from ``state`` at ``depth`` as scenario
+    ``k``, or -1 if none."""
+    memo, meta, start = roll[7], roll[4], roll[5]
+    if memo.shape[0] == 0:
+        return -1
+    j = _memo_slot(memo, state, depth, k)
+    while memo[j] != 0:
+        r = memo[j] - 1
+        if meta[r, 2] == depth and meta[r, 3] == k and _same_bits(start[r], state):
+            return r
+        j = (j + 1) & (memo.shape[0] - 1)
+    return -1
+
+
+@nb.njit(cache=True)
+def _new_roll_row(roll, counts, start, depth, k):
+    """A row of the rollout store for a rollout from state ``start`` at ``depth`` as scenario ``k``
+    (kept as its ``roll_start``, none of its children's steps known yet), or -1 where none is left."""
     if counts[T.C_ROLLS] >= roll[1].shape[0]:
         return -1
     r = counts[T.C_ROLLS]
     counts[T.C_ROLLS] = r + 1
     for c in range(start.shape[0]):
         roll[5][r, c] = start[c]
+    roll[4][r, 2] = depth
+    roll[4][r, 3] = k
+    roll[8][r, :] = False
     return r
+
+
+@nb.njit(cache=True)
+def _memo_add(roll, r, value):
+    """Row ``r``'s rollout is done, worth ``value``: into the memo."""
+    if r < 0:
+        return
+    roll[6][r] = value
+    memo = roll[7]
+    if memo.shape[0] == 0:
+        return
+    j = _memo_slot(memo, roll[5][r], roll[4][r, 2], roll[4][r, 3])
+    while memo[j] != 0:
+        j = (j + 1) & (memo.shape[0] - 1)
+    memo[j] = r + 1
 
 
 @nb.njit(cache=True)
@@ -113,12 +179,7 @@ def _twin(seen, seen_done, seen_term, num_actions, a, i):
     for b in range(num_actions):
         if b == a or not seen_done[b, i] or seen_term[b, i]:
             continue
-        same = True
-        for c in range(seen.shape[2]):
-            if seen[b, i, c] != seen[a, i, c]:
-                same = False
-                break
-        if same:
+        if _same_bits(seen[b, i], seen[a, i]):
             return b
     return -1
 
@@ -273,6 +334,8 @@ def _init_root(b_int, b_float, scen, src, counts, root_states, weights, rand, pr
     """Reset the tree to one root holding every scenario of positive weight (with ``reuse``,
     their rollouts kept in the rollout store ``roll``)."""
     counts[:] = 0
+    if reuse:
+        roll[7][:] = 0
     row = np.empty(root_states.shape[1])
     weight = 0.0
     default = 0.0
@@ -288,9 +351,10 @@ def _init_root(b_int, b_float, scen, src, counts, root_states, weights, rand, pr
         utility += w * _model_upper_bound(root_states[k], 0, discount, data)
         row[:] = root_states[k]
         if reuse and rollout_depth > 0:
-            r = _new_roll_row(roll, counts, row)
+            r = _new_roll_row(roll, counts, row, 0, k)
             roll[0][n - 1] = r
             value, steps = _recorded_rollout(row, 0, k, rand, prand, data, discount, rollout_depth, roll, r)
+            _memo_add(roll, r, value)
             counts[T.C_ROLLOUT_STEPS] += steps
             default += w * value
         else:
@@ -383,47 +447,84 @@ def _carried_rollouts(scen, counts, start, n, depth, base, rand, prand, data, nu
     another action's step reached too, bit for bit, takes that child's rollout; the others
     roll out afresh, recorded."""
     seen, seen_reward, seen_obs, seen_term, seen_value, seen_row, seen_done, row = carried
-    for a in range(num_actions):
-        for i in range(n):
-            k = scen[start + i]
+    known, next_reward, next_obs, next_term, next_row = roll[8], roll[9], roll[10], roll[11], roll[12]
+    for i in range(n):
+        k = scen[start + i]
+        p = roll[0][start + i]
+        for a in range(num_actions):
+            seen_done[a, i] = False
+            if p >= 0 and known[p, a]:  # this state was expanded before (another node's): its steps
+                seen_reward[a, i] = next_reward[p, a]
+                seen_obs[a, i] = next_obs[p, a]
+                seen_term[a, i] = next_term[p, a]
+                if not next_term[p, a]:
+                    r = next_row[p, a]
+                    for c in range(base.shape[1]):
+                        seen[a, i, c] = roll[5][r, c]
+                    seen_value[a, i] = roll[6][r]
+                    seen_row[a, i] = r
+                    seen_done[a, i] = True
+                    counts[T.C_MEMO] += 1
+                counts[T.C_EXPAND_STEPS] -= 1
+                continue
             for c in range(base.shape[1]):
                 seen[a, i, c] = base[i, c]
             reward, o, terminal = _model_step(seen[a, i], a, rand[k, depth], data)
             seen_reward[a, i] = reward
             seen_obs[a, i] = o
             seen_term[a, i] = terminal
-            seen_done[a, i] = False
     for i in range(n):
         k = scen[start + i]
         p = roll[0][start + i]
         first = roll[3][p, 0] if p >= 0 else -1
-        if first >= 0 and not seen_term[first, i]:
-            r = _new_roll_row(roll, counts, seen[first, i])
-            value, steps = _shifted_rollout(row, depth + 1, k, rand, prand, data, discount, rollout_depth,
-                                            roll, p, r)
-            counts[T.C_SHIFTED] += 1
-            counts[T.C_ROLLOUT_STEPS] += steps
-            seen_value[first, i] = value
+        if first >= 0 and not seen_term[first, i] and not seen_done[first, i]:
+            r = _memo_find(roll, seen[first, i], depth + 1, k)
+            if r >= 0:
+                seen_value[first, i] = roll[6][r]
+                counts[T.C_MEMO] += 1
+            else:
+                r = _new_roll_row(roll, counts, seen[first, i], depth + 1, k)
+                value, steps = _shifted_rollout(row, depth + 1, k, rand, prand, data, discount, rollout_depth,
+                                                roll, p, r)
+                _memo_add(roll, r, value)
+                counts[T.C_SHIFTED] += 1
+                counts[T.C_ROLLOUT_STEPS] += steps
+                seen_value[first, i] = value
             seen_row[first, i] = r
             seen_done[first, i] = True
         for a in range(num_actions):
             if seen_done[a, i] or seen_term[a, i]:
                 continue
             twin = _twin(seen, seen_done, seen_term, num_actions, a, i)
+            r = -1 if twin >= 0 else _memo_find(roll, seen[a, i], depth + 1, k)
             if twin >= 0:
                 seen_value[a, i] = seen_value[twin, i]
                 seen_row[a, i] = seen_row[twin, i]
                 counts[T.C_TWINS] += 1
+            elif r >= 0:
+                seen_value[a, i] = roll[6][r]
+                seen_row[a, i] = r
+                counts[T.C_MEMO] += 1
             else:
                 for c in range(row.shape[0]):
                     row[c] = seen[a, i, c]
-                r = _new_roll_row(roll, counts, row)
+                r = _new_roll_row(roll, counts, row, depth + 1, k)
                 value, steps = _recorded_rollout(row, depth + 1, k, rand, prand, data, discount,
                                                  rollout_depth, roll, r)
+                _memo_add(roll, r, value)
                 counts[T.C_ROLLOUT_STEPS] += steps
                 seen_value[a, i] = value
                 seen_row[a, i] = r
             seen_done[a, i] = True
+        if p >= 0:  # this state's steps, for another node that reaches it
+            for a in range(num_actions):
+                if known[p, a] or not (seen_term[a, i] or seen_row[a, i] >= 0):
+                    continue
+                next_reward[p, a] = seen_reward[a, i]
+                next_obs[p, a] = seen_obs[a, i]
+                next_term[p, a] = seen_term[a, i]
+                next_row[p, a] = seen_row[a, i]
+                known[p, a] = True
 
 
 @nb.njit(cache=True)

@@ -62,8 +62,10 @@ class PlannerConfig:
     rollouts may be carried on (:attr:`leader.despot.model.Model.rollout_reuse`):
     a child reached by the action its parent's rollout took first continues
     that rollout one step on (the same values, one model step instead of
-    ``rollout_depth``); rollouts past the memory are run afresh. Touched only
-    as it fills; 0 runs every rollout afresh."""
+    ``rollout_depth``), and a scenario's state reached again at the same depth
+    takes the steps and rollouts already run from it; rollouts past the
+    memory are run afresh. Touched only as it fills; 0 runs every rollout and
+    step afresh."""
 
     searches: int = 1
     """Independent searches per decision, run side by side in threads (root

@@ -72,7 +72,8 @@ C_STORED = 13  # rows of ``Tree.states`` in use
 C_ROLLS = 14  # rows of the rollout store (``Tree.roll_state`` ...) in use
 C_SHIFTED = 15  # rollouts taken from the parent's stored one, one step on
 C_TWINS = 16  # rollouts taken from a sibling whose scenario's state is the same, bit for bit
-NUM_COUNTS = 17
+C_MEMO = 17  # steps and rollouts taken from another node's scenario of the same state, depth and scenario
+NUM_COUNTS = 18
 
 
 class Tree:
@@ -91,12 +92,18 @@ class Tree:
     default-policy rollout: ``roll_row`` beside the scenario pool names an
     entry's row (-1: none), whose ``roll_reward`` and ``roll_action``
     (max_roll_rows, rollout_depth) hold the rewards and actions of its steps,
-    ``roll_meta`` (max_roll_rows, 2) the steps taken and whether the last was
+    ``roll_meta`` (max_roll_rows, 4) the steps taken and whether the last was
     terminal, ``roll_start`` the state it started from (the scenario's state at
     its node) and ``roll_state`` the state it ended in. A child reached by the
     action the rollout took first continues it one step on instead of rolling
     out afresh, and a leaf whose scenarios all have rows starts its expansion
-    from their ``roll_start`` (the same values: see :mod:`leader.despot._kernels`).
+    from their ``roll_start``. ``roll_meta`` also holds each row's depth and
+    scenario, ``roll_value`` its rollout's value; ``roll_memo`` (a power of two
+    of slots, at least twice the rows) finds a row by (start state, depth,
+    scenario), and ``roll_known``, ``roll_next_reward``, ``roll_next_obs``,
+    ``roll_next_term``, ``roll_next_row`` (max_roll_rows, num_actions) hold the
+    steps from a row's state once taken (the same values: see
+    :mod:`leader.despot._kernels`).
     """
 
     def __init__(self, belief_capacity: int, num_actions: int, num_scenarios: int,
@@ -115,14 +122,25 @@ class Tree:
         self.roll_state = np.empty((max_roll_rows, state_dim))
         self.roll_reward = np.empty((max_roll_rows, rollout_depth))
         self.roll_action = np.empty((max_roll_rows, rollout_depth), np.int64)
-        self.roll_meta = np.empty((max_roll_rows, 2), np.int64)
+        self.roll_meta = np.empty((max_roll_rows, 4), np.int64)
         self.roll_start = np.empty((max_roll_rows, state_dim))
+        self.roll_value = np.empty(max_roll_rows)
+        slots = 1 << (2 * max_roll_rows - 1).bit_length() if max_roll_rows else 0
+        self.roll_memo = np.zeros(slots, np.int64)
+        self.roll_known = np.zeros((max_roll_rows, num_actions), np.bool_)
+        self.roll_next_reward = np.empty((max_roll_rows, num_actions))
+        self.roll_next_obs = np.empty((max_roll_rows, num_actions), np.int64)
+        self.roll_next_term = np.empty((max_roll_rows, num_actions), np.bool_)
+        self.roll_next_row = np.empty((max_roll_rows, num_actions), np.int64)
 
     @property
     def roll(self) -> tuple:
         """The rollout store as the kernels take it: (roll_row, roll_state, roll_reward, roll_action,
-        roll_meta, roll_start)."""
-        return self.roll_row, self.roll_state, self.roll_reward, self.roll_action, self.roll_meta, self.roll_start
+        roll_meta, roll_start, roll_value, roll_memo, roll_known, roll_next_reward, roll_next_obs,
+        roll_next_term, roll_next_row)."""
+        return (self.roll_row, self.roll_state, self.roll_reward, self.roll_action, self.roll_meta, self.roll_start,
+                self.roll_value, self.roll_memo, self.roll_known, self.roll_next_reward, self.roll_next_obs,
+                self.roll_next_term, self.roll_next_row)
 
     @property
     def num_belief(self) -> int:

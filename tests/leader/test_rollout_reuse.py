@@ -66,7 +66,7 @@ def test_a_recorded_rollout_and_its_shift_are_the_stepped_loop(magic):
         want_row = states[s].copy()
         value, steps, rewards, actions, terminal = stepped(want_row, depth, rand[s], prand[s], data, DEPTH)
         assert got == (value, steps)
-        assert list(store.roll_meta[s]) == [steps, terminal]
+        assert list(store.roll_meta[s, :2]) == [steps, terminal]
         np.testing.assert_array_equal(store.roll_reward[s, :steps], rewards)
         np.testing.assert_array_equal(store.roll_action[s, :steps], actions)
         if not terminal:
@@ -83,7 +83,7 @@ def test_a_recorded_rollout_and_its_shift_are_the_stepped_loop(magic):
         value, taken = k._shifted_rollout(scratch, depth + 1, s, rand, prand, data, DISCOUNT, DEPTH, roll, s, r)
         assert value == fresh[0]
         assert taken == (0 if terminal else 1)
-        assert list(store.roll_meta[r]) == [fresh[1], fresh[4]]
+        assert list(store.roll_meta[r, :2]) == [fresh[1], fresh[4]]
         np.testing.assert_array_equal(store.roll_reward[r, :fresh[1]], fresh[2])
         np.testing.assert_array_equal(store.roll_action[r, :fresh[1]], fresh[3])
         shifted += 1
@@ -108,8 +108,9 @@ def test_a_leafs_carried_rollouts_are_fresh_rollouts_of_every_action(magic):
     roll = store.roll
     for s in range(n - 1):  # the leaf's rollouts (the last scenario has none stored)
         row = states[s].copy()
-        store.roll_row[s] = k._new_roll_row(roll, counts, row)
-        k._recorded_rollout(row, depth, s, rand, prand, data, DISCOUNT, DEPTH, roll, store.roll_row[s])
+        store.roll_row[s] = k._new_roll_row(roll, counts, row, depth, s)
+        value, _ = k._recorded_rollout(row, depth, s, rand, prand, data, DISCOUNT, DEPTH, roll, store.roll_row[s])
+        k._memo_add(roll, store.roll_row[s], value)
     store.roll_row[n - 1] = -1
     na = dm.NUM_ACTIONS
     carried = (np.empty((na, n, dim)), np.empty((na, n)), np.empty((na, n), np.int64), np.zeros((na, n), np.bool_),
@@ -149,6 +150,53 @@ def test_a_twin_is_another_action_with_the_same_state_and_a_rollout():
             assert k._twin(seen, done, term, 3, a, i) == (same[0] if same else -1)
 
 
+def test_the_memo_finds_a_rollout_by_its_start_state_depth_and_scenario_bit_for_bit():
+    """The rollout memo (:func:`_memo_find`, :func:`_memo_add`) against a dictionary."""
+    from leader.despot.search import compile_model
+    from leader.driving.planner import make_model
+
+    k = compile_model(make_model(1, 1, 2))
+    rng = np.random.default_rng(1)
+    store = tree_mod.Tree(8, 3, 8, 4, 0, 40, 2)
+    roll = store.roll
+    counts = np.zeros(tree_mod.NUM_COUNTS, np.int64)
+    assert store.roll_memo.shape[0] >= 80
+    want = {}
+    pool = rng.integers(-1, 2, (6, 4)).astype(np.float64)
+    for _ in range(60):
+        state, depth, scenario = pool[rng.integers(6)].copy(), int(rng.integers(3)), int(rng.integers(2))
+        key = (state.tobytes(), depth, scenario)
+        got = k._memo_find(roll, state, depth, scenario)
+        assert got == want.get(key, -1)
+        if got < 0:
+            r = k._new_roll_row(roll, counts, state, depth, scenario)
+            if r >= 0:
+                k._memo_add(roll, r, float(r))
+                want[key] = r
+    assert 0 < len(want) == counts[tree_mod.C_ROLLS]
+    zero = np.zeros(4)
+    r = k._new_roll_row(roll, counts, zero, 9, 0)
+    k._memo_add(roll, r, 0.0)
+    assert k._memo_find(roll, zero.copy(), 9, 0) == r
+    assert k._memo_find(roll, -zero, 9, 0) == -1  # -0.0 == 0.0, but not bit for bit
+
+
+def test_a_search_after_another_is_the_search_alone(magic):
+    """The memo and the store start empty in every search: a planner that searched another
+    decision first grows the same tree as a fresh one."""
+    sim, z, b, q = magic
+    used = _planner(sim)
+    used.plan(z, b, b, np.random.default_rng(11))  # another proposal: other start states and tables
+    first = used.plan(z, b, q, np.random.default_rng(0))
+    fresh = _planner(sim)
+    second = fresh.plan(z, b, q, np.random.default_rng(0))
+    assert used.planner.tree.counts[tree_mod.C_MEMO] > 0
+    assert (first.action, first.value, first.lower, first.upper, first.nodes) == (
+        second.action, second.value, second.lower, second.upper, second.nodes)
+    for table, values in used.planner.tree.snapshot().items():
+        np.testing.assert_array_equal(values, fresh.planner.tree.snapshot()[table], err_msg=table)
+
+
 @pytest.mark.parametrize("seed", [0, 1])
 def test_carried_rollouts_give_the_same_tree(magic, seed):
     """With the store, with none, and with one that runs out mid-search: the same trees bit for bit."""
@@ -160,12 +208,14 @@ def test_carried_rollouts_give_the_same_tree(magic, seed):
         tree = planner.planner.tree
         runs.append((result, tree.snapshot(), int(tree.counts[tree_mod.C_SHIFTED]),
                      int(tree.counts[tree_mod.C_ROLLS]), tree.roll_state.shape[0],
-                     int(tree.counts[tree_mod.C_ROLLOUT_STEPS]), int(tree.counts[tree_mod.C_REPLAY_STEPS])))
-    (base, want, shifted0, _, _, steps0, replays0) = runs[0]
+                     int(tree.counts[tree_mod.C_ROLLOUT_STEPS]), int(tree.counts[tree_mod.C_REPLAY_STEPS]),
+                     int(tree.counts[tree_mod.C_MEMO])))
+    (base, want, shifted0, _, _, steps0, replays0, _) = runs[0]
     assert shifted0 == 0
     assert runs[2][6] == 0 < replays0  # with every rollout stored, no leaf replays its states
     assert 0 < runs[1][4] == runs[1][3] < runs[2][3] < runs[2][4]  # a small store fills, the default one not
     assert 0 < runs[1][2] < runs[2][2]
+    assert runs[2][7] > 0  # the default store finds other nodes' rollouts
     assert runs[2][5] < runs[1][5] < steps0
     for result, snapshot, *_ in runs[1:]:
         assert (result.action, result.value, result.lower, result.upper, result.trials, result.nodes,
