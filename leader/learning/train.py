@@ -139,9 +139,11 @@ class TrainConfig:
     counterfactual_buffer: int = _f(20000, "capacity of the counterfactual samples' buffer [samples]")
     holdout_every: int = _f(10, "hold out every this many counterfactual decisions of an episode for the critic "
                                 "check (never trained on; 0: none)")
-    holdout_replans: int = _f(3, "searches per q of a held-out decision, the check reading their mean (the "
+    holdout_replans: int = _f(6, "searches per q of a held-out decision, the check reading their mean (the "
                                  "real plan's stream and streams of their own, shared by the decision's q's): "
-                                 "one search's noise caps any critic's correlation below the gate's 0.5")
+                                 "the search's noise caps what any critic can reach, at 1 correlation 0.47 and "
+                                 "sign 0.66, at 3 0.68 and 0.74, at 6 0.80 and 0.79 (measured on a run's logs, "
+                                 "bench/critic_fit.py), under the gate's 0.5 and 0.75 below 6")
     check_every: int = _f(100, "learner updates between critic checks on the held-out decisions")
     check_groups: int = _f(500, "held-out decisions the critic check reads: room for this many with every "
                                 "alternative planned, the newest kept")

@@ -24,8 +24,8 @@ TINY = dict(backend="inprocess", actors=1, maps="straight", max_episode_steps=20
             chunk_steps=7, weights_every=5, log_seconds=0.5, quiet=True, counterfactual_every=0,
             gate_generator=False)
 # Counterfactual decisions, held-out groups and a gate loose enough to open within a tiny run.
-TINY_COUNTERFACTUAL = dict(TINY, counterfactual_every=3, holdout_every=2, counterfactual_buffer=300, check_every=5,
-                           check_groups=20, gate_generator=True, gate_correlation=-1.0, gate_sign=0.0,
+TINY_COUNTERFACTUAL = dict(TINY, counterfactual_every=3, holdout_every=2, holdout_replans=3, counterfactual_buffer=300,
+                           check_every=5, check_groups=20, gate_generator=True, gate_correlation=-1.0, gate_sign=0.0,
                            gate_min_groups=2)
 
 
