@@ -547,9 +547,11 @@ def _expand(b_int, b_float, q_int, q_float, scen, src, states, counts, b, root_s
         q = b_int[b, T.B_PARENT]
         parent_rows = b_int[q_int[q, T.Q_PARENT], T.B_STATES]
     stored = reuse and depth > 0
-    for i in range(n):
-        if stored and roll[0][start + i] < 0:
-            stored = False
+    if stored:
+        for i in range(n):
+            if roll[0][start + i] < 0:
+                stored = False
+                break
     if depth == 0:
         for i in range(n):
             _copy_row(base, i, root_states, scen[start + i])
@@ -589,21 +591,28 @@ def _expand(b_int, b_float, q_int, q_float, scen, src, states, counts, b, root_s
         counts[T.C_ACTION] = q + 1
         step_sum = 0.0
         m = 0
-        for i in range(n):
-            k = scen[start + i]
-            if reuse:
+        if reuse:  # the steps taken already
+            for i in range(n):
+                k = scen[start + i]
                 for c in range(work.shape[1]):
                     work[i, c] = seen[a, i, c]
-                reward, o, terminal = seen_reward[a, i], seen_obs[a, i], seen_term[a, i]
-            else:
+                step_sum += weights[k] * seen_reward[a, i]
+                obs[i] = seen_obs[a, i]
+                term[i] = seen_term[a, i]
+                if not seen_term[a, i]:
+                    live[m] = i
+                    m += 1
+        else:
+            for i in range(n):
+                k = scen[start + i]
                 _copy_row(work, i, base, i)
                 reward, o, terminal = _model_step(work[i], a, rand[k, depth], data)
-            step_sum += weights[k] * reward
-            obs[i] = o
-            term[i] = terminal
-            if not terminal:
-                live[m] = i
-                m += 1
+                step_sum += weights[k] * reward
+                obs[i] = o
+                term[i] = terminal
+                if not terminal:
+                    live[m] = i
+                    m += 1
         # Group the surviving scenarios by observation, in key order; the common
         # case of one observation for all keeps the scenarios' order.
         same = True
