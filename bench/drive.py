@@ -211,17 +211,24 @@ def bench_model_parts(repeat: int, steps: int = 2000) -> dict:
                 agents_attending_to_the_ego=round(float(attending), 2))
 
 
-def bench_profile(trials: int) -> dict:
+def bench_profile(trials: int, rollout_memory_mb: float | None = None) -> dict:
     """Where a fixed-trial decision's time goes (:func:`leader.despot.benchmark.profile_search`)
-    on magic with 20 agents and TTC attention, 30 steps in."""
+    on magic with 20 agents and TTC attention, 30 steps in (with ``rollout_memory_mb``, that
+    ``PlannerConfig.rollout_memory_mb``)."""
+    import dataclasses
+
     from leader.attention import TTCAttention
     from leader.despot.benchmark import profile_search
+    from leader.driving.planner import DrivingPlanner
 
     planner, z, b = _magic_decision(trials)
+    if rollout_memory_mb is not None:
+        planner = DrivingPlanner(planner.sim, dataclasses.replace(planner.config, rollout_memory_mb=rollout_memory_mb))
     rng = np.random.default_rng(0)
     states, weights = planner.start_states(z, b, TTCAttention()(b, z), rng)
     out = profile_search(planner.planner, states, weights, rng, planner.model_data(z))
-    return {"bench": "profile", "map": "magic", "planner": "ttc", "agents": int(z.exo_valid.sum()), **out}
+    return {"bench": "profile", "map": "magic", "planner": "ttc", "agents": int(z.exo_valid.sum()),
+            "rollout_memory_mb": planner.config.rollout_memory_mb, **out}
 
 
 def bench_rollouts(repeat: int, budget: float = 0.3, searches: int = 8) -> dict:
@@ -434,21 +441,23 @@ def main(argv=None) -> int:
                                                    "run one after the other (e.g. 1,2: one search against two "
                                                    "side by side, with their ratio)")
     p.add_argument("--rollout-memory", default=None,
-                   help="realtime: PlannerConfig.rollout_memory_mb, a comma list run in turn for each entry of "
-                        "--searches (e.g. 64,0: rollouts carried on from parent to child against none)")
+                   help="profile, realtime, paired: PlannerConfig.rollout_memory_mb, a comma list run in turn "
+                        "(realtime: for each entry of --searches; e.g. 64,0: rollouts carried on and "
+                        "memoised against none)")
     a = p.parse_args(argv)
     parts = a.parts.split(",")
     if "model" in parts:
         print(json.dumps(bench_model(a.repeat)), flush=True)
     if "model-parts" in parts:
         print(json.dumps(bench_model_parts(a.repeat)), flush=True)
+    memories = [None] if a.rollout_memory is None else [float(m) for m in a.rollout_memory.split(",")]
     if "profile" in parts:
-        print(json.dumps(bench_profile(a.profile_trials)), flush=True)
+        for memory in memories:
+            print(json.dumps(bench_profile(a.profile_trials, memory)), flush=True)
     if "rollouts" in parts:
         print(json.dumps(bench_rollouts(a.repeat, a.budget)), flush=True)
     if "realtime" in parts:
         rows = []
-        memories = [None] if a.rollout_memory is None else [float(m) for m in a.rollout_memory.split(",")]
         for searches in (int(s) for s in a.searches.split(",")):
             for memory in memories:
                 rows.append(bench_realtime(a.realtime_steps, a.budget, a.light_rollouts, searches, memory))
