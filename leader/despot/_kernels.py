@@ -23,9 +23,9 @@ numbers of column d, and its child under (a, k) starts from the state that
 step reached, at depth d + 1, where the child's rollout reads columns d + 1
 on: the same steps, one column on. So a search that stores each leaf
 scenario's rollout (its rewards, actions, steps and end state: the tree's
-rollout store, ``roll`` = (roll_row, roll_state, roll_reward, roll_action,
-roll_meta)) gives such a child its rewards shifted by one and a single new
-step at the end, summed in the same order as a fresh rollout would: the same
+rollout store ``roll``, in the order of :attr:`leader.despot.tree.Tree.roll`)
+gives such a child its rewards shifted by one and a single new step at the
+end, summed in the same order as a fresh rollout would: the same
 value, bit for bit, for one model step instead of ``rollout_depth``. An
 expansion reaches one child per scenario this way (the action its rollout
 took), so it saves about a third of its rollout steps. A step and a rollout
@@ -442,9 +442,11 @@ def _carried_rollouts(scen, counts, start, n, depth, base, rand, prand, data, nu
     states ``base``) of a leaf at ``depth``, into ``carried`` = (seen (num_actions, K, state_dim):
     the states after each step; seen_reward, seen_obs, seen_term, seen_value (the child's
     rollout value), seen_row (its rollout store row, -1: none), seen_done (num_actions, K);
-    row (state_dim,): scratch). A scenario's rollout under the action its parent's rollout took
-    first is carried on from that one (:func:`_shifted_rollout`), first; a child whose state
-    another action's step reached too, bit for bit, takes that child's rollout; the others
+    row (state_dim,): scratch). A scenario whose state (its store row) was expanded before, in
+    another node, takes the steps taken then. A scenario's rollout under the action its parent's
+    rollout took first is carried on from that one (:func:`_shifted_rollout`), first; a child
+    whose state another action's step or another node reached too (bit for bit, at the same depth
+    as the same scenario) takes that rollout (:func:`_twin`, :func:`_memo_find`); the others
     roll out afresh, recorded."""
     seen, seen_reward, seen_obs, seen_term, seen_value, seen_row, seen_done, row = carried
     known, next_reward, next_obs, next_term, next_row = roll[8], roll[9], roll[10], roll[11], roll[12]
