@@ -378,11 +378,16 @@ def bench_paired(steps: int, budget: float, searches: int, memories: list[float]
                          search_mean_s=round(float(search_s.mean()), 4),
                          search_p99_s=round(float(np.percentile(search_s, 99)), 4),
                          searches_stopped_on_gap=sum(s == "gap" for r, _ in results[j][1:] for s in r.stops)))
-    ratio = [float(np.mean([results[j][t][0].trials / results[-1][t][0].trials for t in both]))
-             for j in range(len(memories))]
+    # Two ratios on the decisions every planner searched to the clock: of the mean trials, and the mean of the
+    # per-decision ratios (larger where the last planner gets few trials at some decisions).
+    of_means = [rows[j]["trials_per_timed_decision"] / rows[-1]["trials_per_timed_decision"]
+                for j in range(len(memories))]
+    per_decision = [float(np.mean([results[j][t][0].trials / results[-1][t][0].trials for t in both]))
+                    for j in range(len(memories))]
     return dict(bench="realtime_paired", map="magic", planner="ttc", budget_s=budget, searches=searches,
                 decisions=count, decisions_on_time_for_all=len(both), planners=rows,
-                trials_ratio_to_last_on_timed_decisions=[round(r, 3) for r in ratio])
+                trials_ratio_to_last_on_timed_decisions=[round(r, 3) for r in of_means],
+                mean_per_decision_trials_ratio_to_last=[round(r, 3) for r in per_decision])
 
 
 def _episode(job) -> dict:
