@@ -234,6 +234,21 @@ def default_action(state, depth, rand, data):
 
 
 @nb.njit(cache=True, inline="always")
+def _memo_action(beliefs, ints, mdp_action, node, robot):
+    """The default policy's action at a memo node: the MDP policy's at the mode of the node's belief,
+    chosen on first use and kept in the node."""
+    action = ints[node, M_ACTION]
+    if action < 0:
+        mode = 0
+        for c in range(1, NUM_CELLS):
+            if beliefs[node, c] > beliefs[node, mode]:
+                mode = c
+        action = mdp_action[robot, mode]
+        ints[node, M_ACTION] = action
+    return action
+
+
+@nb.njit(cache=True, inline="always")
 def _memo_child(beliefs, ints, used, row, move, in_cells, in_prob, node, seen):
     """The memo node after ``node``'s action with the opponent seen or not
     (made on first use), or -1 where the memo is full."""
@@ -302,14 +317,7 @@ def rollout(state, depth, rand, prand, data, discount, rollout_depth):
     for t in range(rollout_depth):
         col = depth + t
         robot = ints[node, M_ROBOT]
-        action = ints[node, M_ACTION]
-        if action < 0:
-            mode = 0
-            for c in range(1, NUM_CELLS):
-                if beliefs[node, c] > beliefs[node, mode]:
-                    mode = c
-            action = mdp_action[robot, mode]
-            ints[node, M_ACTION] = action
+        action = _memo_action(beliefs, ints, mdp_action, node, robot)
         if action == TAG and robot == opponent:
             return value + scale * REWARD_TAG, t + 1
         reward = REWARD_MISS if action == TAG else REWARD_MOVE
@@ -411,14 +419,7 @@ def rollout_group(rows, members, m, ks, depth, rand, prand, data, discount, roll
             continue
         col = depth + t
         robot = ints[node, M_ROBOT]
-        action = ints[node, M_ACTION]
-        if action < 0:
-            mode = 0
-            for c in range(1, NUM_CELLS):
-                if beliefs[node, c] > beliefs[node, mode]:
-                    mode = c
-            action = mdp_action[robot, mode]
-            ints[node, M_ACTION] = action
+        action = _memo_action(beliefs, ints, mdp_action, node, robot)
         new_robot = move[robot, action]
         reward = REWARD_MISS if action == TAG else REWARD_MOVE
         # Step every member; the survivors part into [lo, split) unseen and [split, end) seen.
