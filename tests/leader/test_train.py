@@ -168,7 +168,8 @@ def test_ctrl_c_checkpoints_and_resumes(tmp_path, sig, status):
     it stops with exit status 130 (143), writes a checkpoint at least as far as the last one, leaves no
     process behind, and resumes."""
     run = tmp_path / "run"
-    args = tiny_args(out=run, backend="process", total_steps=400, checkpoint_steps=20)
+    total = 4000  # far more than the run reaches before the signal, however fast the planner is
+    args = tiny_args(out=run, backend="process", total_steps=total, checkpoint_steps=20)
     proc = subprocess.Popen([*train_command(), *args], stderr=subprocess.PIPE, text=True)
     ckpt = run / "last.pt"
     deadline = time.time() + 300
@@ -181,7 +182,7 @@ def test_ctrl_c_checkpoints_and_resumes(tmp_path, sig, status):
     assert proc.returncode == status, err[-2000:]
     assert "interrupted: checkpoint written to" in err and "--resume" in err
     _, after = load_checkpoint(ckpt)
-    assert 0 < before["counters"]["env_steps"] <= after["counters"]["env_steps"] < 400
+    assert 0 < before["counters"]["env_steps"] <= after["counters"]["env_steps"] < total
     assert "interrupted" not in after["counters"]
     subprocess.run([*train_command(), *args, "--resume", "--total-steps", str(after["counters"]["env_steps"] + 10)],
                    check=True, timeout=300)
