@@ -108,12 +108,13 @@ class Learner:
             # The agents' terms learn from the paired loss alone: in the value loss they are constants, so
             # that the state's noise (most of V-hat's spread) does not reach them.
             state, terms, _ = self.critic.split(c["b"], c["z"], c["q"], c["h_critic"])
-            v = state + terms.detach()
+            v, alt = state + terms.detach(), terms
         else:
             v, _ = self.critic(c["b"], c["z"], c["q"], c["h_critic"])
+            alt = v
         critic_loss = torch.mean((v - c["value"].float() / self.config.value_scale) ** 2)
         out = {"critic_loss": float(critic_loss.detach())}
-        pair = self.pair_loss(critic_extra) if paired else None
+        pair = self.pair_loss(critic_extra, alt[len(t["value"]):]) if paired else None
         if pair is not None:
             out["pair_loss"] = float(pair.detach())
             critic_loss = critic_loss + self.config.pair_weight * pair
@@ -140,9 +141,14 @@ class Learner:
         self.updates += 1
         return out
 
-    def pair_loss(self, rows: dict[str, np.ndarray] | None) -> torch.Tensor | None:
+    def pair_loss(self, rows: dict[str, np.ndarray] | None, alt: torch.Tensor | None = None
+                  ) -> torch.Tensor | None:
         """The paired loss (:attr:`LearnerConfig.pair_weight`) over ``rows``' rows that carry their real plan;
-        None where it is off or no row has a real plan."""
+        None where it is off or no row has a real plan.
+
+        ``alt``: the critic's part that a q-difference reads, of each of ``rows`` (its values; the
+        per-agent critic's agents' terms summed), where the caller has it already; else worked out here.
+        """
         if not self.config.pair_weight or rows is None or "q_real" not in rows:
             return None
         has = np.flatnonzero(np.abs(rows["q_real"]).reshape(len(rows["q_real"]), -1).sum(axis=1) > 0)
@@ -150,14 +156,15 @@ class Learner:
             return None
         t = {k: torch.from_numpy(np.ascontiguousarray(rows[k][has]))
              for k in ("b", "z", "q", "q_real", "value", "value_real", "h_critic")}
-        if self.net_config.critic == "agents":  # the state's part cancels in a difference at one state
-            diff = (self.critic.agent_terms(t["b"], t["z"], t["q"]) -
-                    self.critic.agent_terms(t["b"], t["z"], t["q_real"])).sum(dim=-1)
-        else:
-            diff = (self.critic(t["b"], t["z"], t["q"], t["h_critic"])[0] -
-                    self.critic(t["b"], t["z"], t["q_real"], t["h_critic"])[0])
+
+        def part(q):  # the per-agent critic's state part cancels in a difference at one state
+            if self.net_config.critic == "agents":
+                return self.critic.agent_terms(t["b"], t["z"], q).sum(dim=-1)
+            return self.critic(t["b"], t["z"], q, t["h_critic"])[0]
+
+        here = part(t["q"]) if alt is None else alt[torch.from_numpy(has)]
         target = (t["value"].float() - t["value_real"].float()) / self.config.value_scale
-        return torch.mean((diff - target) ** 2)
+        return torch.mean((here - part(t["q_real"]) - target) ** 2)
 
     def warm_start_step(self, t: dict[str, torch.Tensor]) -> float:
         """One step of G's own q towards the warm start's target: mean per-agent KL(target || q_G).

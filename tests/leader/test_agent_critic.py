@@ -112,6 +112,10 @@ def test_the_paired_loss_is_the_q_difference_error_over_rows_with_a_real_plan():
     keep = [0, 2, 3, 4, 6, 7]
     want = torch.mean(((v_alt - v_real) - (t["value"] - t["value_real"]) / 10.0)[keep] ** 2)
     torch.testing.assert_close(got, want)
+    # the same from the agents' terms the caller has already
+    with torch.no_grad():
+        given = learner.pair_loss(extra, learner.critic.agent_terms(t["b"], t["z"], t["q"]).sum(-1))
+    torch.testing.assert_close(given, want)
     # off, or no row with a real plan: no term
     assert Learner(NET, LearnerConfig(), seed=0).pair_loss(extra) is None
     none = dict(extra, q_real=np.zeros_like(extra["q_real"]))
