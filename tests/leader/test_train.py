@@ -168,9 +168,12 @@ def test_ctrl_c_checkpoints_and_resumes(tmp_path, sig, status):
     it stops with exit status 130 (143), writes a checkpoint at least as far as the last one, leaves no
     process behind, and resumes."""
     run = tmp_path / "run"
-    total = 4000  # far more than the run reaches before the signal, however fast the planner is
+    total = 4000  # far more than the run reaches before the signal
     args = tiny_args(out=run, backend="process", total_steps=total, checkpoint_steps=20)
-    proc = subprocess.Popen([*train_command(), *args], stderr=subprocess.PIPE, text=True)
+    # A shell starts background jobs with SIGINT ignored, and a child inherits that: give the run the default
+    # handler, as a terminal's Ctrl-C finds it, however the tests themselves were started.
+    proc = subprocess.Popen([*train_command(), *args], stderr=subprocess.PIPE, text=True,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     ckpt = run / "last.pt"
     deadline = time.time() + 300
     while not ckpt.exists() and proc.poll() is None and time.time() < deadline:
