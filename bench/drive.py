@@ -7,6 +7,7 @@
     python bench/drive.py --parts rollouts          # full against light rollouts, side by side
     python bench/drive.py --parts realtime --searches 1,2   # one search per decision against two in threads
     python bench/drive.py --parts paired --rollout-memory 64,0   # carried rollouts or none, the same decisions
+    python bench/drive.py --parts closed-loop --rollout-memory 64,0,64,0   # fixed-trial decisions, as training plans
     python bench/drive.py --parts compare --episodes 30 --trials 50 --steps 120 --workers 2
 
 Prints JSON lines:
@@ -31,6 +32,10 @@ Prints JSON lines:
   searched by every planner of ``--rollout-memory`` in turn from the same inputs and random draws
   (the first planner's action drives): trials per decision, also over the decisions where every
   search ran to the clock, search time mean / p99, and the per-decision trials ratio to the last;
+- ``bench=closed_loop`` (only when asked for): one episode on magic with TTC at a fixed trial
+  budget (``--trials``, as the training actors and the evaluation plan), once per entry of
+  ``--rollout-memory`` in turn: milliseconds per closed-loop decision (belief, attention, search)
+  and the sum of the planner's values (equal where the trees are), with the ratio to the first;
 - ``bench=compare``: per planner (DESPOT-Uniform, DESPOT-TTC, q = b), the
   metrics' means and two standard deviations of the mean over the episodes,
   spread evenly over the 5 training routes of magic, meskel and highway, at a
@@ -40,6 +45,7 @@ Prints JSON lines:
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import sys
 import time
@@ -57,7 +63,6 @@ MAPS = ("magic", "meskel", "highway")
 def _magic_decision(trials: int):
     """A decision on magic, route train-0, 30 steps in (20 agents): the planner with a fixed trial budget,
     the observation and the uniform belief."""
-    import dataclasses
 
     from leader.attention import UniformAttention
     from leader.driving.observe import observe
@@ -215,7 +220,6 @@ def bench_profile(trials: int, rollout_memory_mb: float | None = None) -> dict:
     """Where a fixed-trial decision's time goes (:func:`leader.despot.benchmark.profile_search`)
     on magic with 20 agents and TTC attention, 30 steps in (with ``rollout_memory_mb``, that
     ``PlannerConfig.rollout_memory_mb``)."""
-    import dataclasses
 
     from leader.attention import TTCAttention
     from leader.despot.benchmark import profile_search
@@ -233,7 +237,6 @@ def bench_profile(trials: int, rollout_memory_mb: float | None = None) -> dict:
 
 def bench_rollouts(repeat: int, budget: float = 0.3, searches: int = 8) -> dict:
     """Full against light rollouts on the magic decision, interleaved so that both see the same load."""
-    import dataclasses
     import math
 
     import numba
@@ -288,7 +291,6 @@ def bench_rollouts(repeat: int, budget: float = 0.3, searches: int = 8) -> dict:
 
 def bench_realtime(steps: int, budget: float, light_rollouts: bool = False, searches: int = 1,
                    rollout_memory_mb: float | None = None) -> dict:
-    import dataclasses
 
     from leader.attention import make_attention
     from leader.driving.loop import DriveConfig, Episode
@@ -332,7 +334,6 @@ def bench_paired(steps: int, budget: float, searches: int, memories: list[float]
     """The same decisions planned with each rollout memory (``PlannerConfig.rollout_memory_mb``), in
     turn and in alternating order: one episode on magic with TTC, driven by the first planner, each
     decision also searched by the others from the same inputs and random draws."""
-    import dataclasses
 
     from leader.attention import make_attention
     from leader.driving.loop import DriveConfig, Episode, planner_for
@@ -390,8 +391,33 @@ def bench_paired(steps: int, budget: float, searches: int, memories: list[float]
                 mean_per_decision_trials_ratio_to_last=[round(r, 3) for r in per_decision])
 
 
+def bench_closed_loop(steps: int, trials: int, memories: list[float]) -> list[dict]:
+    """Fixed-trial decisions of one episode, once per rollout memory (the first decision, which may
+    compile, left out)."""
+    from leader.attention import make_attention
+    from leader.driving.loop import DriveConfig, Episode
+    from sim2d.scene import project_scene
+
+    scene = project_scene("magic")
+    route = scene.route(0, "train")
+    rows = []
+    for memory in memories:
+        base = DriveConfig(max_steps=steps).with_trials(trials)
+        config = dataclasses.replace(base, planner=dataclasses.replace(base.planner, rollout_memory_mb=memory))
+        ep = Episode(scene, route, make_attention("ttc"), config, seed=1)
+        ep.step()
+        values, t0 = [], time.perf_counter()
+        while not ep.done:
+            values.append(ep.step().value)
+        ms = (time.perf_counter() - t0) / max(len(values), 1) * 1e3
+        rows.append(dict(bench="closed_loop", map="magic", planner="ttc", trials=trials, rollout_memory_mb=memory,
+                         decisions=len(values), ms_per_decision=round(ms, 2), value_sum=float(np.sum(values))))
+    for row in rows:
+        row["ms_ratio_to_first"] = round(row["ms_per_decision"] / rows[0]["ms_per_decision"], 3)
+    return rows
+
+
 def _episode(job) -> dict:
-    import dataclasses
 
     from leader.attention import make_attention
     from leader.driving.loop import DriveConfig, Episode
@@ -446,7 +472,7 @@ def main(argv=None) -> int:
                                                    "run one after the other (e.g. 1,2: one search against two "
                                                    "side by side, with their ratio)")
     p.add_argument("--rollout-memory", default=None,
-                   help="profile, realtime, paired: PlannerConfig.rollout_memory_mb, a comma list run in turn "
+                   help="profile, realtime, paired, closed-loop: PlannerConfig.rollout_memory_mb, a comma list run in turn "
                         "(realtime: for each entry of --searches; e.g. 64,0: rollouts carried on and "
                         "memoised against none)")
     a = p.parse_args(argv)
@@ -476,6 +502,10 @@ def main(argv=None) -> int:
         memories = [64.0, 0.0] if a.rollout_memory is None else [float(m) for m in a.rollout_memory.split(",")]
         for searches in (int(s) for s in a.searches.split(",")):
             print(json.dumps(bench_paired(a.realtime_steps, a.budget, searches, memories)), flush=True)
+    if "closed-loop" in parts:
+        memories = [64.0, 0.0] if a.rollout_memory is None else [float(m) for m in a.rollout_memory.split(",")]
+        for row in bench_closed_loop(a.steps, a.trials, memories):
+            print(json.dumps(row), flush=True)
     if "compare" in parts:
         for row in bench_compare(a.planners.split(","), a.episodes, a.trials, a.steps, a.workers):
             print(json.dumps(row), flush=True)
