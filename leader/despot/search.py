@@ -138,8 +138,8 @@ class Planner:
         max_rows = int(config.state_memory_mb * 2**20 // (8 * model.state_dim))
         roll_rows = 0
         if model.rollout_reuse is not None and config.rollout_depth > 0:
-            row_bytes = 8 * (2 * model.state_dim + 2 * config.rollout_depth + 8 + 5 * model.num_actions)
-            roll_rows = int(config.rollout_memory_mb * 2**20 // row_bytes)
+            roll_rows = tree_mod.Tree.roll_rows_in(config.rollout_memory_mb, model.state_dim, config.rollout_depth,
+                                                   model.num_actions)
         self.trees = [tree_mod.Tree(config.belief_capacity, model.num_actions, config.num_scenarios,
                                     model.state_dim, max_rows, roll_rows, config.rollout_depth)
                       for _ in range(config.searches)]

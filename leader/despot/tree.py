@@ -133,6 +133,12 @@ class Tree:
         self.roll_next_term = np.empty((max_roll_rows, num_actions), np.bool_)
         self.roll_next_row = np.empty((max_roll_rows, num_actions), np.int64)
 
+    @staticmethod
+    def roll_rows_in(memory_mb: float, state_dim: int, rollout_depth: int, num_actions: int) -> int:
+        """How many rows of the rollout store fit in ``memory_mb`` MiB (about 8 bytes per number of a row)."""
+        row_bytes = 8 * (2 * state_dim + 2 * rollout_depth + 8 + 5 * num_actions)
+        return int(memory_mb * 2**20 // row_bytes)
+
     @property
     def roll(self) -> tuple:
         """The rollout store as the kernels take it: (roll_row, roll_state, roll_reward, roll_action,
