@@ -75,7 +75,7 @@ if _model_rollout is None:
 
 
 @nb.njit(cache=True, inline="always")
-def _each_rollout(rows, members, m, ks, depth, rand, prand, data, discount, rollout_depth, values):
+def _each_rollout(rows, members, m, ks, weights, depth, rand, prand, data, discount, rollout_depth, values):
     """One rollout per scenario: ``values[j]`` from ``rows[members[j]]`` as scenario ``ks[j]``; the
     steps taken in all (the group rollout of every model without its own)."""
     steps = 0
@@ -281,6 +281,7 @@ def _unit_work(states, depth, rand, prand, data, discount, rollout_depth, repeat
     row = np.empty(states.shape[1])
     rows = np.empty_like(states)
     members = np.arange(n)
+    weights = np.ones(n)
     values = np.empty(n)
     total = 0.0
     for _ in range(repeat):
@@ -293,8 +294,8 @@ def _unit_work(states, depth, rand, prand, data, discount, rollout_depth, repeat
                 total += value
         else:
             rows[:] = states
-            counts[T.C_ROLLOUT_STEPS] += _model_rollout_group(rows, members, n, members, depth, rand, prand,
-                                                              data, discount, rollout_depth, values)
+            counts[T.C_ROLLOUT_STEPS] += _model_rollout_group(rows, members, n, members, weights, depth, rand,
+                                                              prand, data, discount, rollout_depth, values)
             total += values.sum()
     return total
 
@@ -349,16 +350,21 @@ def _init_root(b_int, b_float, scen, src, counts, root_states, weights, rand, pr
         n += 1
         weight += w
         utility += w * _model_upper_bound(root_states[k], 0, discount, data)
-        row[:] = root_states[k]
         if reuse and rollout_depth > 0:
+            row[:] = root_states[k]
             r = _new_roll_row(roll, counts, row, 0, k)
             roll[0][n - 1] = r
             value, steps = _recorded_rollout(row, 0, k, rand, prand, data, discount, rollout_depth, roll, r)
             _memo_add(roll, r, value)
             counts[T.C_ROLLOUT_STEPS] += steps
             default += w * value
-        else:
-            default += w * _rollout(row, 0, k, rand, prand, data, discount, rollout_depth, counts)
+    if not (reuse and rollout_depth > 0):  # the root's scenarios rolled out together, summed in their order
+        work = root_states.copy()
+        values = np.empty(n)
+        counts[T.C_ROLLOUT_STEPS] += _model_rollout_group(work, scen[:n], n, scen[:n], weights, 0, rand, prand,
+                                                          data, discount, rollout_depth, values)
+        for i in range(n):
+            default += weights[scen[i]] * values[i]
     b_int[0, T.B_PARENT] = -1
     b_int[0, T.B_DEPTH] = 0
     b_int[0, T.B_SCEN_START] = 0
@@ -663,9 +669,9 @@ def _expand(b_int, b_float, q_int, q_float, scen, src, states, counts, b, root_s
                     group_v[u] = seen_value[a, i]
                     roll[0][c_start + u] = seen_row[a, i]
             else:
-                counts[T.C_ROLLOUT_STEPS] += _model_rollout_group(work, live[j0:j], j - j0, group_k, depth + 1,
-                                                                  rand, prand, data, discount, rollout_depth,
-                                                                  group_v)
+                counts[T.C_ROLLOUT_STEPS] += _model_rollout_group(work, live[j0:j], j - j0, group_k, weights,
+                                                                  depth + 1, rand, prand, data, discount,
+                                                                  rollout_depth, group_v)
             for u in range(j - j0):
                 default += weights[group_k[u]] * group_v[u]
             b_int[c, T.B_PARENT] = q

@@ -38,15 +38,25 @@ whose contents mean nothing between calls:
     unless its data asks for a documented approximation (the driving model's
     ``Params.light_rollouts``).
 
-``rollout_group(rows, members, m, ks, depth, rand, prand, data, discount, rollout_depth, values) -> steps``
-    Optional: :func:`rollout` for the ``m`` scenarios of one new node at once:
-    ``values[j]`` (float64, at least m long) is the return from
+``rollout_group(rows, members, m, ks, weights, depth, rand, prand, data, discount, rollout_depth, values) -> steps``
+    Optional: the default policy's returns for the ``m`` scenarios of one new
+    node at once: ``values[j]`` (float64, at least m long) is the return from
     ``rows[members[j]]`` as scenario ``ks[j]`` (``rand``, ``prand`` the whole
-    random tables), the same bits as one ``rollout`` each, and the steps they
-    took in all are returned. The node's scenarios share their history, so a
-    model whose policy reads only the agent's information decides once per
-    step for all of them (the C++ DESPOT's rollouts work on particle sets this
-    way). The rows may be overwritten.
+    random tables, ``weights`` the scenarios' weights by ``k``), and the steps
+    they took in all are returned. The rows may be overwritten. Unless the
+    model's ``set_policy`` says otherwise, these are the same bits as one
+    ``rollout`` each: the node's scenarios share their history, so a model
+    whose policy reads only the agent's information decides once per step for
+    all of them.
+
+A model's default policy may instead act on a node's scenarios as a set
+(``Model.set_policy``), as the C++ DESPOT's particle policies do (its
+MODE-MDP: the best action at the particles' most likely state). Then
+``rollout_group`` defines the policy: the search rolls out every node's
+scenarios together, the root's included, and ``default_action`` is the
+policy on a set of one scenario (the profile's yardstick; the search's
+answer where the root never got room to expand). Such a model has no
+``rollout`` and no ``rollout_reuse``.
 
 All of them must be module-level ``@numba.njit(cache=True)`` functions: the
 search is compiled once per model by generating a module that imports them by
@@ -100,10 +110,14 @@ class Model:
     computed faster than step by step; None: the search steps the policy."""
 
     rollout_group: Any = None
-    """Optional numba dispatcher: ``rollout_group(rows, members, m, ks, depth, rand,
+    """Optional numba dispatcher: ``rollout_group(rows, members, m, ks, weights, depth, rand,
     prand, data, discount, rollout_depth, values) -> steps``, the rollouts of one
     new node's scenarios together (the module says what it must return); None:
     one ``rollout`` (or the search's own loop) per scenario."""
+
+    set_policy: bool = False
+    """Whether the default policy acts on a node's scenarios as a set (``rollout_group``
+    defines it; the module says what that asks of the model)."""
 
     rollout_reuse: Any = None
     """Optional Python function ``rollout_reuse(data) -> bool``: whether, on this data,
@@ -129,6 +143,12 @@ class Model:
                     f"model {self.name!r}: {field} must be defined at module level, "
                     f"not inside a function ({fn.py_func.__qualname__})"
                 )
+        if self.set_policy and (self.rollout_group is None or self.rollout is not None
+                                or self.rollout_reuse is not None):
+            raise ValueError(
+                f"model {self.name!r}: a set policy is defined by rollout_group alone "
+                "(it needs one, and takes no rollout or rollout_reuse)"
+            )
         if not _is_data(self.data):
             raise TypeError(
                 f"model {self.name!r}: data must be a tuple of numpy arrays, numbers or such tuples"

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import itertools
 import json
 
@@ -86,10 +87,14 @@ def test_tag_belief_is_exact_bayes(tag_model):
     assert seen.robot == 4 and seen.opponent[4] == 1.0
 
 
-def test_tag_default_policy_ignores_the_hidden_opponent(tag_model):
-    belief = tag.TagBelief(0, np.full(29, 1 / 29), tag_model.data)
-    actions = {tag.default_action(belief.row(o), 0, 0.3, tag_model.data) for o in range(29)}
-    assert len(actions) == 1
+def test_tag_default_policy_is_a_set_policy_and_the_model_says_so(tag_model):
+    """Tag's policy reads a node's scenarios as a set (rollout_group defines it); a model that says so and
+    also hands the search a per-scenario rollout, or none at all, is refused by name."""
+    assert tag_model.set_policy and tag_model.rollout is None and tag_model.rollout_reuse is None
+    with pytest.raises(ValueError, match="'tag'.*set policy"):
+        dataclasses.replace(tag_model, rollout=tag.rollout_group)
+    with pytest.raises(ValueError, match="'tag'.*set policy"):
+        dataclasses.replace(tag_model, rollout_group=None)
 
 
 def test_tag_upper_bound_is_above_the_mdp_value(tag_model):
@@ -259,21 +264,6 @@ def tag_rows(model, rng, num):
     return rows
 
 
-@pytest.mark.parametrize("memo_full", [False, True])
-def test_tags_own_rollout_equals_the_stepped_policy_bit_for_bit(tag_model, memo_full):
-    rng = np.random.default_rng(4)
-    depth, rollout_depth = 3, 40
-    for row in tag_rows(tag_model, rng, 12):
-        for _ in range(6):  # several scenarios from one belief share the memo
-            rand, prand = rng.random(depth + rollout_depth), rng.random(depth + rollout_depth)
-            if memo_full:  # no room for new beliefs: the rest of the rollout steps the row
-                tag.rollout(row.copy(), depth, rand, prand, tag_model.data, GAMMA, 2)
-                tag_model.data[tag.D_MEMO_USED][0] = tag.MEMO_NODES
-            got = tag.rollout(row.copy(), depth, rand, prand, tag_model.data, GAMMA, rollout_depth)
-            want = stepped_rollout(tag_model, row.copy(), depth, rand, prand, rollout_depth)
-            assert got == want
-
-
 def test_rocksamples_own_rollout_equals_the_stepped_policy_bit_for_bit():
     model = rocksample.make_model(7, 8)
     rng = np.random.default_rng(5)
@@ -285,33 +275,79 @@ def test_rocksamples_own_rollout_equals_the_stepped_policy_bit_for_bit():
             assert got == stepped_rollout(model, row.copy(), 2, rand, prand, rollout_depth)
 
 
-@pytest.mark.parametrize("room", [None, 3, 0])
-def test_tags_group_rollout_equals_one_stepped_rollout_per_scenario(tag_model, room):
-    """A node's scenarios rolled out together (``rollout_group``) give each scenario's stepped return, bit for
-    bit, and the same steps: with room in the memo, with room for 3 new beliefs, with none; rows holding
-    another belief among them go alone."""
+def mode_mdp_rollout(data, rows, ks, weights, depth, rand, rollout_depth):
+    """The C++ DESPOT's ``DefaultPolicy::RecursiveValue`` with its ``ModeStatePolicy`` on Tag, in plain
+    Python: (each row's discounted return, the steps taken in all)."""
+    move, cdf, cells, mdp = data[tag.D_MOVE], data[tag.D_OPP_CDF], data[tag.D_OPP_CELLS], data[tag.D_MDP_ACTION]
+    values = [0.0] * len(rows)
+    steps = [0]
+
+    def recurse(part, robot, t, scale):
+        if t == rollout_depth:
+            steps[0] += len(part) * rollout_depth
+            return
+        mass, mode, most = {}, part[0][1], 0.0
+        for j, o in part:
+            mass[o] = mass.get(o, 0.0) + weights[ks[j]]
+            if mass[o] > most:
+                most, mode = mass[o], o
+        action = int(mdp[robot, mode])
+        new_robot = int(move[robot, action])
+        parts = {False: [], True: []}
+        for j, o in part:
+            if action == tag.TAG and o == robot:
+                values[j] += scale * tag.REWARD_TAG
+                steps[0] += t + 1
+                continue
+            values[j] += scale * (tag.REWARD_MISS if action == tag.TAG else tag.REWARD_MOVE)
+            x = int(np.argmax(rand[ks[j], depth + t] < cdf[robot, o]))
+            o = int(cells[robot, o, x])
+            parts[o == new_robot].append((j, o))
+        for seen in (False, True):
+            if parts[seen]:
+                recurse(parts[seen], new_robot, t + 1, scale * GAMMA)
+
+    recurse([(j, int(row[1])) for j, row in enumerate(rows)], int(rows[0][0]), 0, 1.0)
+    return values, steps[0]
+
+
+@pytest.mark.parametrize("uniform", [True, False])
+def test_tags_group_rollout_is_the_cxx_mode_mdp_rollout(tag_model, uniform):
+    """A node's scenarios rolled out together follow the C++ DESPOT's MODE-MDP policy on their set: the
+    same returns, bit for bit, and the same steps as its recursion over observation parts, with equal
+    weights (ties go to the first cell to reach the top) and unequal ones."""
     rng = np.random.default_rng(6)
     depth, cols = 2, 60
-    beliefs = tag_rows(tag_model, rng, 6)
-    for base, other in zip(beliefs, beliefs[1:]):
-        rows = []
-        for j in range(40):
-            row = (other if j % 9 == 4 else base).copy()  # a few rows of another node among them
-            row[1] = rng.integers(tag.NUM_CELLS)
-            rows.append(row)
-        rows = np.array(rows)
+    for base in tag_rows(tag_model, rng, 6):
+        rows = np.repeat(base[None, :], 40, axis=0)
+        rows[:, 1] = rng.integers(tag.NUM_CELLS, size=40)
         ks = rng.permutation(60)[:40]
+        weights = np.full(60, 1 / 60) if uniform else rng.random(60)
         rand, prand = rng.random((60, cols)), rng.random((60, cols))
         members = rng.permutation(40)
-        for rollout_depth in (0, 2, 40):
-            if room is not None:  # the memo holds this belief already, with `room` nodes left
-                tag.rollout_group(rows.copy(), members[:1], 1, ks[:1], depth, rand, prand, tag_model.data, GAMMA, 1,
-                                  np.zeros(1))
-                tag_model.data[tag.D_MEMO_USED][0] = tag.MEMO_NODES - room
-            values = np.full(40, np.nan)
-            steps = tag.rollout_group(rows.copy(), members, 40, ks, depth, rand, prand, tag_model.data, GAMMA,
-                                      rollout_depth, values)
-            want = [stepped_rollout(tag_model, rows[members[j]].copy(), depth, rand[ks[j]], prand[ks[j]],
-                                    rollout_depth) for j in range(40)]
-            assert values.tolist() == [v for v, _ in want]
-            assert steps == sum(s for _, s in want)
+        for m in (1, 7, 40):
+            for rollout_depth in (0, 2, 40):
+                values = np.full(m, np.nan)
+                steps = tag.rollout_group(rows.copy(), members, m, ks, weights, depth, rand, prand, tag_model.data,
+                                          GAMMA, rollout_depth, values)
+                want, want_steps = mode_mdp_rollout(tag_model.data, rows[members[:m]], ks[:m], weights, depth,
+                                                    rand, rollout_depth)
+                assert values.tolist() == want
+                assert steps == want_steps
+
+
+def test_tags_group_rollout_follows_the_set_not_a_scenarios_hidden_opponent(tag_model):
+    """A scenario whose opponent hides in the room, among scenarios whose opponents are at the corridor's
+    west end, follows them (one action for the set), and so returns what it would not alone."""
+    data = tag_model.data
+    rows = np.array([[16, 0], [16, 0], [16, 0], [16, 27]], dtype=np.float64)  # the robot at (6, 1)
+    rand = np.random.default_rng(7).random((4, 60))
+    together = np.empty(4)
+    tag.rollout_group(rows.copy(), np.arange(4), 4, np.arange(4), np.ones(4), 0, rand, rand, data, GAMMA, 40,
+                      together)
+    alone = np.empty(1)
+    tag.rollout_group(rows.copy(), np.array([3]), 1, np.array([3]), np.ones(4), 0, rand, rand, data, GAMMA, 40,
+                      alone)
+    assert data[tag.D_MDP_ACTION][16, 0] != data[tag.D_MDP_ACTION][16, 27]
+    assert together[3] != alone[0]
+

@@ -18,9 +18,11 @@ from leader.despot.benchmark import make_problem
 from leader.despot.config import DESPOT_BENCHMARK
 from leader.despot.search import Planner
 
-# problem, trials, seed -> (action, value, lower, upper, nodes, expansions, max_depth)
+# problem, trials, seed -> (action, value, lower, upper, nodes, expansions, max_depth). Tag re-pinned when
+# its default policy became the C++ DESPOT's MODE-MDP on a node's scenarios (the mode of the set, not of
+# the exact belief carried in every row): its lower bounds are meant to change; the search is as it was.
 PROBLEMS = {
-    ("tag", 20, 3): (2, "-6.566616187082444", "-6.566616187082444", "0.5636040451113498", 605, 89, 11),
+    ("tag", 20, 3): (0, "-6.134028306075123", "-6.134028306075123", "0.530508643407064", 497, 71, 10),
     ("rocksample-7-8", 100, 3): (6, "13.394645511617883", "13.394645511617883", "25.722922614980945", 21144,
                                  1028, 20),
     ("rocksample-11-11", 60, 3): (6, "11.001751043765845", "11.001751043765845", "29.04252751575648", 10973,

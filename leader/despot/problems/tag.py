@@ -9,15 +9,16 @@ they share a column), 0.4 along y likewise, 0.2 stays; a move into a wall
 leaves it where it was. Discount 0.95. The robot knows its own cell and sees
 the opponent only when they share one.
 
-State row: ``[robot, opponent, flag, buffers[0..57]]``: the cells' indices,
-then the robot's exact belief over the opponent's cell (unnormalised, in one of
-two buffers: see :func:`_advance_belief`), which only depends on the robot's
-actions and observations. Carrying it in the row lets the default
-policy act on the belief, not on the hidden opponent: it moves along the MDP
-policy towards the belief's most likely cell (the DESPOT code's MODE-MDP), so
-its rollouts are a true lower bound. The upper bound is the shortest-path one
-of the DESPOT code: with d the distance to the opponent, d moves and a tag,
--(1 - gamma**d) / (1 - gamma) + 10 gamma**d.
+State row: ``[robot, opponent]``, the cells' indices. The default policy is
+the DESPOT code's MODE-MDP: a node's scenarios, still in play, take the
+fully observable game's best action at their most likely state (the
+opponent's cell of largest summed weight among them), step, and part on what
+the robot saw (:func:`rollout_group`). It reads the scenarios as a set, never
+one scenario's hidden opponent, so its rollouts are a lower bound of the
+sampled tree. The upper bound is the shortest-path one of the DESPOT code:
+with d the distance to the opponent, d moves and a tag,
+-(1 - gamma**d) / (1 - gamma) + 10 gamma**d. The robot's exact belief over the
+opponent's cell is the episode's (:class:`TagBelief`), not the rows'.
 
 Observation key: the robot's new cell, plus NUM_CELLS if it sees the opponent.
 """
@@ -50,9 +51,7 @@ def floor_cells() -> np.ndarray:
 
 
 NUM_CELLS = len(floor_cells())
-BELIEF_FLAG = 2  # which of the row's two belief buffers is current
-B0 = 3  # first column of the belief buffers
-STATE_DIM = B0 + 2 * NUM_CELLS
+STATE_DIM = 2
 OBS_SEEN = NUM_CELLS  # added to the robot's cell when it sees the opponent
 
 # The model's data, by index.
@@ -63,15 +62,6 @@ D_OPP_CDF = 3  # (robot, opponent, j) cumulative probabilities of its outcomes
 D_DIST = 4  # (cells, cells) shortest-path distances
 D_MDP_ACTION = 5  # (robot, opponent) the fully observable game's best action
 D_OPP_CELLS = 6  # (robot, opponent, j) the outcomes' cells
-# Scratch of :func:`rollout` (contents mean nothing between calls): the beliefs
-# the default policy meets from one start belief, as a tree over what the
-# robot saw.
-D_MEMO_BELIEF = 7  # (MEMO_NODES, NUM_CELLS) a node's belief (unnormalised)
-D_MEMO_INT = 8  # (MEMO_NODES, 4) robot, action (-1 until chosen), child unseen, child seen (-1: none)
-D_MEMO_ROW = 9  # (STATE_DIM,) where a child's belief is worked out
-D_MEMO_USED = 10  # (1,) nodes in use
-MEMO_NODES = 1 << 12
-M_ROBOT, M_ACTION, M_UNSEEN, M_SEEN = range(4)
 
 
 def _tables(discount: float) -> tuple[np.ndarray, ...]:
@@ -150,54 +140,39 @@ def _tables(discount: float) -> tuple[np.ndarray, ...]:
         if done:
             break
     mdp_action = np.argmax(q, axis=0).astype(np.int64)
-    memo = (np.zeros((MEMO_NODES, n)), np.full((MEMO_NODES, 4), -1, np.int64), np.zeros(STATE_DIM),
-            np.zeros(1, np.int64))
     # In the order of the D_* indices.
-    return (move, in_cells, in_prob, opp_cdf, dist, mdp_action, opp_cells, *memo)
+    return (move, in_cells, in_prob, opp_cdf, dist, mdp_action, opp_cells)
 
 
-@nb.njit(cache=True, inline="always")
-def _advance_belief(state, robot, action, new_robot, seen, in_cells, in_prob):
-    """Advance the row's belief over the opponent past ``action`` from ``robot``:
-    the episode went on (so a tag missed), the opponent moved, and the robot
-    saw it at ``new_robot`` or did not.
-
-    The belief is kept unnormalised (the policy only needs its mode) in one of
-    two buffers of the row, ``state[BELIEF_FLAG]`` saying which; the update
-    writes the other and flips the flag, so a step allocates nothing."""
-    cur = B0 + NUM_CELLS * int(state[BELIEF_FLAG])
-    nxt = B0 + NUM_CELLS * (1 - int(state[BELIEF_FLAG]))
-    state[BELIEF_FLAG] = 1.0 - state[BELIEF_FLAG]
+def _advance_belief(belief, robot, action, new_robot, seen, in_cells, in_prob):
+    """The exact belief over the opponent's cell (normalised) after ``action``
+    from ``robot``: the episode went on (so a tag missed), the opponent moved,
+    and the robot saw it at ``new_robot`` or did not."""
+    after = np.zeros(NUM_CELLS)
     if seen:
-        state[nxt:nxt + NUM_CELLS] = 0.0
-        state[nxt + new_robot] = 1.0
-        return
-    sources = in_cells[robot]
-    probs = in_prob[robot]
+        after[new_robot] = 1.0
+        return after
+    before = belief.copy()
     if action == TAG:
-        state[cur + robot] = 0.0
-    total = 0.0
-    for c in range(NUM_CELLS):
-        mass = 0.0
-        for j in range(sources.shape[1]):  # padded with zero probabilities: no branch
-            mass += probs[c, j] * state[cur + sources[c, j]]
-        state[nxt + c] = mass
-        total += mass
-    total -= state[nxt + new_robot]
-    state[nxt + new_robot] = 0.0
-    if total <= 0.0:  # the row had ruled out the truth (only a malformed row): start afresh
-        state[nxt:nxt + NUM_CELLS] = 1.0
-        state[nxt + new_robot] = 0.0
-    elif total < 1e-100:
-        for c in range(NUM_CELLS):
-            state[nxt + c] /= total
+        before[robot] = 0.0
+    after = (in_prob[robot] * before[in_cells[robot]]).sum(axis=1)  # zero-padded sources
+    after[new_robot] = 0.0
+    total = after.sum()
+    if total <= 0.0:  # the belief had ruled out the truth (only a malformed one): start afresh
+        after = np.ones(NUM_CELLS)
+        after[new_robot] = 0.0
+        total = after.sum()
+    return after / total
 
 
 @nb.njit(cache=True, inline="always")
-def _belief_view(state):
-    """The row's current (unnormalised) belief buffer."""
-    cur = B0 + NUM_CELLS * int(state[BELIEF_FLAG])
-    return state[cur:cur + NUM_CELLS]
+def _outcome(opp_cdf, robot, opponent, r):
+    """The opponent's outcome that uniform ``r`` picks: the first whose cumulative probability
+    exceeds r, counted without branches (the table's last entry is above every r)."""
+    x = 0
+    for i in range(opp_cdf.shape[2] - 1):
+        x += r >= opp_cdf[robot, opponent, i]
+    return x
 
 
 @nb.njit(cache=True, inline="always")
@@ -207,297 +182,125 @@ def step(state, action, rand, data):
     if action == TAG and robot == opponent:
         return REWARD_TAG, np.int64(robot + OBS_SEEN), True
     reward = REWARD_MISS if action == TAG else REWARD_MOVE
-    opp_cdf = data[D_OPP_CDF]
-    j = 0
-    while rand >= opp_cdf[robot, opponent, j]:
-        j += 1
-    new_opponent = data[D_OPP_CELLS][robot, opponent, j]
+    new_opponent = data[D_OPP_CELLS][robot, opponent, _outcome(data[D_OPP_CDF], robot, opponent, rand)]
     new_robot = data[D_MOVE][robot, action]
-    seen = new_robot == new_opponent
-    _advance_belief(state, robot, action, new_robot, seen, data[D_IN_CELLS],
-                    data[D_IN_PROB])
     state[0] = new_robot
     state[1] = new_opponent
-    return reward, np.int64(new_robot + OBS_SEEN if seen else new_robot), False
+    return reward, np.int64(new_robot + OBS_SEEN if new_robot == new_opponent else new_robot), False
 
 
 @nb.njit(cache=True, inline="always")
 def default_action(state, depth, rand, data):
-    mdp_action = data[D_MDP_ACTION]
-    robot = int(state[0])
-    belief = _belief_view(state)
-    mode = 0
-    for c in range(1, belief.shape[0]):
-        if belief[c] > belief[mode]:
-            mode = c
-    return mdp_action[robot, mode]
-
-
-@nb.njit(cache=True, inline="always")
-def _memo_action(beliefs, ints, mdp_action, node, robot):
-    """The default policy's action at a memo node: the MDP policy's at the mode of the node's belief,
-    chosen on first use and kept in the node."""
-    action = ints[node, M_ACTION]
-    if action < 0:
-        mode = 0
-        for c in range(1, NUM_CELLS):
-            if beliefs[node, c] > beliefs[node, mode]:
-                mode = c
-        action = mdp_action[robot, mode]
-        ints[node, M_ACTION] = action
-    return action
-
-
-@nb.njit(cache=True, inline="always")
-def _memo_child(beliefs, ints, used, row, move, in_cells, in_prob, node, seen):
-    """The memo node after ``node``'s action with the opponent seen or not
-    (made on first use), or -1 where the memo is full."""
-    if used[0] == MEMO_NODES:
-        return -1
-    child = used[0]
-    used[0] = child + 1
-    slot = M_SEEN if seen else M_UNSEEN
-    robot, action = ints[node, M_ROBOT], ints[node, M_ACTION]
-    new_robot = move[robot, action]
-    # The step's own update, on a scratch row holding the node's belief.
-    row[BELIEF_FLAG] = 0.0
-    row[B0:B0 + NUM_CELLS] = beliefs[node]
-    _advance_belief(row, robot, action, new_robot, seen, in_cells, in_prob)
-    beliefs[child] = _belief_view(row)
-    ints[child, M_ROBOT] = new_robot
-    ints[child, M_ACTION] = -1
-    ints[child, M_UNSEEN] = -1
-    ints[child, M_SEEN] = -1
-    ints[node, slot] = child
-    return child
-
-
-@nb.njit(cache=True, inline="always")
-def _memo_root(state, beliefs, ints, used):
-    """The memo's root for ``state``'s robot and belief; the memo starts afresh
-    unless its root holds exactly those already."""
-    belief = _belief_view(state)
-    robot = int(state[0])
-    same = used[0] > 0 and ints[0, M_ROBOT] == robot
-    if same:
-        for c in range(NUM_CELLS):
-            if beliefs[0, c] != belief[c]:
-                same = False
-                break
-    if not same:
-        used[0] = 1
-        beliefs[0] = belief
-        ints[0, M_ROBOT] = robot
-        ints[0, M_ACTION] = -1
-        ints[0, M_UNSEEN] = -1
-        ints[0, M_SEEN] = -1
-    return 0
-
-
-@nb.njit(cache=True, inline="always")
-def rollout(state, depth, rand, prand, data, discount, rollout_depth):
-    """The default policy's return, as ``default_action`` then ``step`` would
-    give it, with the belief updates shared between calls.
-
-    The policy's actions and the robot's cells depend only on the start belief
-    and on when the robot saw the opponent, so every scenario rolled out from
-    the same belief walks the same tree of beliefs; it is kept in the data's
-    memo buffers, and only the opponent is stepped per scenario. Where the memo
-    is full the rest of the rollout steps the state row itself."""
-    opp_cdf = data[D_OPP_CDF]
-    opp_cells = data[D_OPP_CELLS]
-    move = data[D_MOVE]
-    mdp_action = data[D_MDP_ACTION]
-    beliefs = data[D_MEMO_BELIEF]
-    ints = data[D_MEMO_INT]
-    node = _memo_root(state, beliefs, ints, data[D_MEMO_USED])
-    opponent = int(state[1])
-    value = 0.0
-    scale = 1.0
-    for t in range(rollout_depth):
-        col = depth + t
-        robot = ints[node, M_ROBOT]
-        action = _memo_action(beliefs, ints, mdp_action, node, robot)
-        if action == TAG and robot == opponent:
-            return value + scale * REWARD_TAG, t + 1
-        reward = REWARD_MISS if action == TAG else REWARD_MOVE
-        j = 0
-        while rand[col] >= opp_cdf[robot, opponent, j]:
-            j += 1
-        opponent = opp_cells[robot, opponent, j]
-        seen = move[robot, action] == opponent
-        child = ints[node, M_SEEN if seen else M_UNSEEN]
-        if child < 0:
-            child = _memo_child(beliefs, ints, data[D_MEMO_USED], data[D_MEMO_ROW], move,
-                                data[D_IN_CELLS], data[D_IN_PROB], node, seen)
-        value += scale * reward
-        scale *= discount
-        if child < 0:  # memo full: go on with the row itself
-            state[0] = robot
-            state[1] = opponent
-            state[BELIEF_FLAG] = 0.0
-            state[B0:B0 + NUM_CELLS] = beliefs[node]
-            _advance_belief(state, robot, action, move[robot, action], seen, data[D_IN_CELLS],
-                            data[D_IN_PROB])
-            state[0] = move[robot, action]
-            for u in range(t + 1, rollout_depth):
-                c2 = depth + u
-                a2 = default_action(state, c2, prand[c2], data)
-                r2, _, terminal = step(state, a2, rand[c2], data)
-                value += scale * r2
-                scale *= discount
-                if terminal:
-                    return value, u + 1
-            return value, rollout_depth
-        node = child
-    return value, rollout_depth
-
-
-@nb.njit(cache=True, inline="always")
-def _same_information(a, b):
-    """Whether rows ``a`` and ``b`` hold the same robot cell and belief (the default policy's input)."""
-    if a[0] != b[0]:
-        return False
-    va, vb = _belief_view(a), _belief_view(b)
-    for c in range(NUM_CELLS):
-        if va[c] != vb[c]:
-            return False
-    return True
+    """The default policy on a set of one scenario: the MDP policy's action at its state
+    (the search rolls out a node's scenarios together: :func:`rollout_group`)."""
+    return data[D_MDP_ACTION][int(state[0]), int(state[1])]
 
 
 @nb.njit(cache=True)
-def rollout_group(rows, members, m, ks, depth, rand, prand, data, discount, rollout_depth, values):
-    """:func:`rollout` for the scenarios of one node at once (the search's ``rollout_group``):
-    the same values, bit for bit, and the same steps.
+def rollout_group(rows, members, m, ks, weights, depth, rand, prand, data, discount, rollout_depth, values):
+    """The default policy's return for each of one node's scenarios (the
+    search's ``rollout_group``): the C++ DESPOT's MODE-MDP rollout
+    (``DefaultPolicy::RecursiveValue`` with ``ModeStatePolicy``).
 
-    A node's scenarios share the robot's cell and belief, so at each step of
-    the default policy they share its action, and they part only on whether
-    the robot sees the opponent: the rollout walks the memo's tree of beliefs
-    once, with the scenarios still in play at each of its nodes (the C++
-    DESPOT's ``DefaultPolicy`` walks its particle sets so), and steps only
-    each scenario's opponent. A scenario whose row holds other information is
-    rolled out alone afterwards; where the memo is full, a node's scenarios go
-    on one by one on their rows."""
+    The scenarios still in play share the robot's cell and what it saw. At
+    each step they take the MDP policy's action at their most likely state:
+    the opponent's cell of largest summed weight, the first cell to reach the
+    maximum in the scenarios' order winning ties, as the C++'s mode does. Each
+    scenario then steps, and the survivors part on whether the robot sees the
+    opponent; each part goes on alone, until ``rollout_depth`` steps. A part's
+    scenarios have earned the same rewards so far, so a part carries its
+    return, summed step by step as each scenario's own would be."""
     if m == 0:
         return 0
     opp_cdf = data[D_OPP_CDF]
     opp_cells = data[D_OPP_CELLS]
     move = data[D_MOVE]
     mdp_action = data[D_MDP_ACTION]
-    beliefs = data[D_MEMO_BELIEF]
-    ints = data[D_MEMO_INT]
-    first = rows[members[0]]
-    root = _memo_root(first, beliefs, ints, data[D_MEMO_USED])
-    # perm[:g]: the group's members (indices into members), kept in partitions; opponent[j]: member j's.
-    perm = np.empty(m, np.int64)
-    opponent = np.empty(m, np.int64)
-    alone = np.empty(m, np.int64)
-    g = 0
-    a = 0
+    # Position u of a part: member jj[u] as scenario kk[u], its opponent opp[u] and weight ww[u]; the
+    # parts are ranges of positions, reordered as they split (s*: where the seen wait meanwhile).
+    jj = np.empty(m, np.int64)
+    kk = np.empty(m, np.int64)
+    opp = np.empty(m, np.int64)
+    ww = np.empty(m)
+    sj = np.empty(m, np.int64)
+    sk = np.empty(m, np.int64)
+    sw = np.empty(m)
+    mass = np.zeros(NUM_CELLS)
     for j in range(m):
-        values[j] = 0.0
-        if j == 0 or _same_information(rows[members[j]], first):
-            perm[g] = j
-            opponent[j] = int(rows[members[j]][1])
-            g += 1
-        else:
-            alone[a] = j
-            a += 1
+        jj[j] = j
+        kk[j] = ks[j]
+        opp[j] = int(rows[members[j]][1])
+        ww[j] = weights[ks[j]]
     steps = 0
-    # Depth-first over the memo's nodes: (lo, hi, node, t) with the discount scale of step t.
+    # Depth-first over the parts: (lo, hi, robot, t), the discount scale of step t and the return so far.
     stack = np.empty((rollout_depth + 2, 4), np.int64)
     scales = np.empty(rollout_depth + 2)
-    stack[0, 0], stack[0, 1], stack[0, 2], stack[0, 3] = 0, g, root, 0
+    sums = np.empty(rollout_depth + 2)
+    stack[0, 0], stack[0, 1], stack[0, 2], stack[0, 3] = 0, m, int(rows[members[0]][0]), 0
     scales[0] = 1.0
+    sums[0] = 0.0
     top = 1
     while top > 0:
         top -= 1
-        lo, hi, node, t = stack[top, 0], stack[top, 1], stack[top, 2], stack[top, 3]
+        lo, hi, robot, t = stack[top, 0], stack[top, 1], stack[top, 2], stack[top, 3]
         scale = scales[top]
+        total = sums[top]
         if t == rollout_depth:
+            for u in range(lo, hi):
+                values[jj[u]] = total
             steps += (hi - lo) * rollout_depth
             continue
-        col = depth + t
-        robot = ints[node, M_ROBOT]
-        action = _memo_action(beliefs, ints, mdp_action, node, robot)
+        mode = opp[lo]
+        most = 0.0
+        for u in range(lo, hi):
+            o = opp[u]
+            mass[o] += ww[u]
+            if mass[o] > most:
+                most = mass[o]
+                mode = o
+        for u in range(lo, hi):
+            mass[opp[u]] = 0.0
+        action = mdp_action[robot, mode]
         new_robot = move[robot, action]
-        reward = REWARD_MISS if action == TAG else REWARD_MOVE
+        col = depth + t
+        after = total + scale * (REWARD_MISS if action == TAG else REWARD_MOVE)
         # Step every member; the survivors part into [lo, split) unseen and [split, end) seen.
         end = lo
+        seen = 0
         for u in range(lo, hi):
-            j = perm[u]
-            o = opponent[j]
+            o = opp[u]
             if action == TAG and robot == o:
-                values[j] += scale * REWARD_TAG
+                values[jj[u]] = total + scale * REWARD_TAG
                 steps += t + 1
                 continue
-            values[j] += scale * reward
-            r = rand[ks[j], col]
-            x = 0
-            while r >= opp_cdf[robot, o, x]:
-                x += 1
-            opponent[j] = opp_cells[robot, o, x]
-            perm[end] = j
+            k = kk[u]
+            o = opp_cells[robot, o, _outcome(opp_cdf, robot, o, rand[k, col])]
+            if o == new_robot:
+                sj[seen] = jj[u]
+                sk[seen] = k
+                sw[seen] = ww[u]
+                seen += 1
+            else:
+                jj[end] = jj[u]
+                kk[end] = k
+                opp[end] = o
+                ww[end] = ww[u]
+                end += 1
+        split = end
+        for u in range(seen):  # the unseen first, then the seen, each in its order
+            jj[end] = sj[u]
+            kk[end] = sk[u]
+            opp[end] = new_robot
+            ww[end] = sw[u]
             end += 1
-        split = lo
-        for u in range(lo, end):  # stable: the unseen first
-            j = perm[u]
-            if opponent[j] != new_robot:
-                alone[a + (split - lo)] = j  # scratch past the lone ones
-                split += 1
-        n_unseen = split - lo
-        w = split
-        for u in range(lo, end):
-            j = perm[u]
-            if opponent[j] == new_robot:
-                alone[a + n_unseen + (w - split)] = j
-                w += 1
-        for u in range(end - lo):
-            perm[lo + u] = alone[a + u]
         child_scale = scale * discount
-        for seen in (True, False):  # the unseen partition is popped first
-            c_lo, c_hi = (split, end) if seen else (lo, split)
-            if c_lo == c_hi:
-                continue
-            child = ints[node, M_SEEN if seen else M_UNSEEN]
-            if child < 0:
-                child = _memo_child(beliefs, ints, data[D_MEMO_USED], data[D_MEMO_ROW], move,
-                                    data[D_IN_CELLS], data[D_IN_PROB], node, seen)
-            if child < 0:  # memo full: each member goes on with its own row, as rollout() does
-                for u in range(c_lo, c_hi):
-                    j = perm[u]
-                    state = rows[members[j]]
-                    state[0] = robot
-                    state[1] = opponent[j]
-                    state[BELIEF_FLAG] = 0.0
-                    state[B0:B0 + NUM_CELLS] = beliefs[node]
-                    _advance_belief(state, robot, action, new_robot, seen, data[D_IN_CELLS], data[D_IN_PROB])
-                    state[0] = new_robot
-                    k = ks[j]
-                    value = values[j]
-                    sc = child_scale
-                    taken = rollout_depth
-                    for v in range(t + 1, rollout_depth):
-                        c2 = depth + v
-                        a2 = default_action(state, c2, prand[k, c2], data)
-                        r2, _, terminal = step(state, a2, rand[k, c2], data)
-                        value += sc * r2
-                        sc *= discount
-                        if terminal:
-                            taken = v + 1
-                            break
-                    values[j] = value
-                    steps += taken
-                continue
-            stack[top, 0], stack[top, 1], stack[top, 2], stack[top, 3] = c_lo, c_hi, child, t + 1
-            scales[top] = child_scale
-            top += 1
-    for x in range(a):
-        j = alone[x]
-        k = ks[j]
-        value, s = rollout(rows[members[j]], depth, rand[k], prand[k], data, discount, rollout_depth)
-        values[j] = value
-        steps += s
+        for part in range(2):  # the unseen part is popped first
+            c_lo, c_hi = (split, end) if part == 0 else (lo, split)
+            if c_hi > c_lo:
+                stack[top, 0], stack[top, 1], stack[top, 2], stack[top, 3] = c_lo, c_hi, new_robot, t + 1
+                scales[top] = child_scale
+                sums[top] = after
+                top += 1
     return steps
 
 
@@ -517,8 +320,8 @@ def make_model(discount: float = DISCOUNT) -> Model:
         step=step,
         default_action=default_action,
         upper_bound=upper_bound,
-        rollout=rollout,
         rollout_group=rollout_group,
+        set_policy=True,
         data=_tables(discount),
     )
 
@@ -542,21 +345,15 @@ class TagBelief:
         return rows, weights
 
     def row(self, opponent: int) -> np.ndarray:
-        """A state row with this belief and the opponent in cell ``opponent``."""
-        row = np.zeros(STATE_DIM)
-        row[0] = self.robot
-        row[1] = opponent
-        row[B0:B0 + NUM_CELLS] = self.opponent
-        return row
+        """A state row with the robot in its cell and the opponent in cell ``opponent``."""
+        return np.array([self.robot, opponent], dtype=np.float64)
 
     def update(self, action, obs):
         seen = obs >= OBS_SEEN
         new_robot = int(obs - OBS_SEEN if seen else obs)
-        row = self.row(0)
-        _advance_belief(row, self.robot, action, new_robot, seen, self.data[D_IN_CELLS],
-                        self.data[D_IN_PROB])
-        belief = _belief_view(row).copy()
-        return dataclasses.replace(self, robot=new_robot, opponent=belief / belief.sum())
+        belief = _advance_belief(self.opponent, self.robot, action, new_robot, seen,
+                                 self.data[D_IN_CELLS], self.data[D_IN_PROB])
+        return dataclasses.replace(self, robot=new_robot, opponent=belief)
 
 
 def make_problem(max_steps: int = 90) -> Problem:
