@@ -12,17 +12,17 @@ line for them and one with the ratios ours / C++.
     DESPOT_CXX_DIR=/path/to/despot-build python bench/despot.py --times 0.1 --episodes 10
     python bench/despot.py --profile --problems tag        # where a search's time goes
 
-Bounds. Both use the same ones where the C++ has them: on RockSample the
-east-moving default policy and the known-rocks MDP upper bound; on Tag the
-shortest-path upper bound and the MDP policy on the belief's mode as default
-policy (the C++'s MODE-MDP takes the mode of the node's particles at each
-rollout step and keeps the particles together; ours takes it from the exact
-belief each scenario carries along its own observations). Regularisation is
-off on both (the C++ Tag example sets 0.01 unless ``-p`` says otherwise, so
-it is passed ``-p 0``). The C++ keeps a particle belief between moves, ours an
-exact one; its rollouts stop at the search depth (90 steps from the root),
-ours run 90 steps from each new node; its RockSample(15, 15) draws its own
-rock layout.
+Bounds. Both use the same ones: on RockSample the east-moving default
+policy and the known-rocks MDP upper bound; on Tag the shortest-path upper
+bound and MODE-MDP as default policy (at each rollout step a node's
+scenarios take the MDP action at their most likely state, and part on what
+the robot sees). Regularisation is off on both (the C++ Tag example sets
+0.01 unless ``-p`` says otherwise, so it is passed ``-p 0``). The C++ keeps a
+particle belief between moves (on Tag from 841 particles over both cells:
+its robot starts not knowing its own), ours an exact one (its ``-b EXACT``
+stops at its first move: its particle weights sum to 0); its rollouts stop
+at the search depth (90 steps from the root), ours run 90 steps from each
+new node; its RockSample(15, 15) draws its own rock layout.
 
 Throughput is per CPU-second of the whole process over the episodes (for
 the C++, ``getrusage(RUSAGE_CHILDREN)`` of its process; for ours

@@ -48,13 +48,17 @@ def _planner(sim, memory_mb=LEADER_PLANNER.rollout_memory_mb, light=False, trial
     return DrivingPlanner(sim, config, light_rollouts=light)
 
 
-def test_a_recorded_rollout_and_its_shift_are_the_stepped_loop(magic):
+def _start(magic, seed):
+    """The default-memory planner on magic, its kernels and data, a generator and K start states from it."""
     sim, z, b, q = magic
     planner = _planner(sim)
-    k = planner.planner.kernels
-    data = planner.model_data(z)
-    rng = np.random.default_rng(3)
+    rng = np.random.default_rng(seed)
     states, _ = planner.start_states(z, b, q, rng)
+    return planner.planner.kernels, planner.model_data(z), rng, states
+
+
+def test_a_recorded_rollout_and_its_shift_are_the_stepped_loop(magic):
+    k, data, rng, states = _start(magic, 3)
     rand, prand = rng.random((len(states), 2 * DEPTH + 2)), rng.random((len(states), 2 * DEPTH + 2))
     store = tree_mod.Tree(8, dm.NUM_ACTIONS, 8, states.shape[1], 0, 2 * len(states), DEPTH)
     roll = store.roll
@@ -94,12 +98,7 @@ def test_a_leafs_carried_rollouts_are_fresh_rollouts_of_every_action(magic):
     """Every action's step and child rollout (:func:`_carried_rollouts`) against the stepped loop: the
     first action's carried on from the parent's stored rollout, twins (a stopped ego: DEC and CUR lead
     to the same state) taking one rollout, the rest afresh."""
-    sim, z, b, q = magic
-    planner = _planner(sim)
-    k = planner.planner.kernels
-    data = planner.model_data(z)
-    rng = np.random.default_rng(5)
-    states, _ = planner.start_states(z, b, q, rng)
+    k, data, rng, states = _start(magic, 5)
     states[1:3, dm.layout.EGO_SPEED] = 0.0
     n, dim, depth = len(states), states.shape[1], 2
     rand, prand = rng.random((n, depth + DEPTH + 1)), rng.random((n, depth + DEPTH + 1))
