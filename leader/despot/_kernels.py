@@ -301,6 +301,30 @@ def _unit_work(states, depth, rand, prand, data, discount, rollout_depth, repeat
 
 
 @nb.njit(cache=True)
+def _unit_tree_rollouts(b_int, scen, states, weights, rand, prand, data, discount, rollout_depth, counts):
+    """The profile's yardstick for a set policy: the rollouts of every expanded node of a
+    search's tree whose states it kept, from those states at the node's depth with the
+    search's random tables (the rollouts its leaves ran), their steps counted into
+    ``counts`` (its caller times the call)."""
+    total = 0.0
+    for b in range(counts[T.C_BELIEF]):
+        first = b_int[b, T.B_STATES]
+        if first < 0 or b_int[b, T.B_FIRST_CHILD] < 0:
+            continue
+        n = b_int[b, T.B_SCEN_COUNT]
+        start = b_int[b, T.B_SCEN_START]
+        rows = states[first:first + n].copy()
+        ks = np.empty(n, np.int64)
+        for i in range(n):
+            ks[i] = scen[start + i]
+        values = np.empty(n)
+        counts[T.C_ROLLOUT_STEPS] += _model_rollout_group(rows, np.arange(n), n, ks, weights, b_int[b, T.B_DEPTH],
+                                                          rand, prand, data, discount, rollout_depth, values)
+        total += values.sum()
+    return total
+
+
+@nb.njit(cache=True)
 def _unit_bounds(states, depth, data, discount, repeat):
     """``repeat`` upper bounds of every row of ``states`` (timed by the profile)."""
     total = 0.0

@@ -151,7 +151,9 @@ def profile_search(planner: Planner, states: np.ndarray, weights: np.ndarray,
     the expansion's own steps, default-policy steps, upper-bound calls), and
     the unit costs are timed apart on the same start states (the model's
     step and default action, the model's own rollout where it has one, per
-    step, and upper bounds). Phase time = count x unit cost; ``tree_s`` is what the trial
+    step, and upper bounds; for a set policy, whose cost follows the sets it
+    rolls out, the rollouts of the tree's expanded nodes, run again from
+    their kept states with the search's own random tables). Phase time = count x unit cost; ``tree_s`` is what the trial
     kernel spent besides (descent, WEU, backups, grouping scenarios by
     observation, copies, allocation), ``root_s`` the root's set-up, timed
     apart, and ``python_s`` the rest of the search's time. The fastest of
@@ -196,6 +198,20 @@ def profile_search(planner: Planner, states: np.ndarray, weights: np.ndarray,
     step_s = per_step(True)
     own = planner.model.rollout is not None or planner.model.rollout_group is not None
     rollout_step_s = per_step(False) if own else step_s
+    if planner.model.set_policy:  # a set policy's cost follows its sets: time the tree's own
+        again = np.random.Generator(type(rng.bit_generator)())
+        again.bit_generator.state = state
+        search_rand, search_prand = again.random((states.shape[0], columns)), again.random((states.shape[0], columns))
+        tree = planner.tree
+        unit = np.zeros_like(counts)
+        unit[tree_mod.C_BELIEF] = counts[tree_mod.C_BELIEF]
+        args = (tree.b_int, tree.scen, tree.states, weights, search_rand, search_prand, data, config.discount,
+                config.rollout_depth)
+        k._unit_tree_rollouts(*args, unit)
+        unit[tree_mod.C_ROLLOUT_STEPS] = 0
+        t0 = time.perf_counter()
+        k._unit_tree_rollouts(*args, unit)
+        rollout_step_s = (time.perf_counter() - t0) / max(1, int(unit[tree_mod.C_ROLLOUT_STEPS]))
     k._unit_bounds(states, 1, data, config.discount, 1)
     t0 = time.perf_counter()
     k._unit_bounds(states, 1, data, config.discount, 20 * reps)

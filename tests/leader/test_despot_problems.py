@@ -351,3 +351,44 @@ def test_tags_group_rollout_follows_the_set_not_a_scenarios_hidden_opponent(tag_
     assert data[tag.D_MDP_ACTION][16, 0] != data[tag.D_MDP_ACTION][16, 27]
     assert together[3] != alone[0]
 
+
+
+def test_a_tag_trees_kept_states_rerun_its_leaves_rollouts(tag_model):
+    """The profile's yardstick for a set policy reruns the rollouts of a search's expanded nodes from the
+    states the tree kept, with the search's own random tables: those are the rollouts the nodes got as
+    leaves (their default values, to rounding), and the kernel that times them runs the same ones."""
+    from leader.despot import tree as tree_mod
+
+    config = PlannerConfig(num_scenarios=100, depth=30, rollout_depth=30, max_trials=15, time_per_move=None,
+                           discount=GAMMA)
+    planner = Planner(tag_model, config)
+    rng = np.random.default_rng(8)
+    belief = tag.TagBelief(3, np.full(tag.NUM_CELLS, 1 / tag.NUM_CELLS), tag_model.data)
+    states, weights = belief.sample(config.num_scenarios, rng)
+    state = rng.bit_generator.state
+    planner.search(states, weights, rng)
+    rng.bit_generator.state = state  # the search's tables, drawn again
+    columns = config.depth + config.rollout_depth
+    rand, prand = rng.random((len(states), columns)), rng.random((len(states), columns))
+    tree = planner.tree
+    checked, total = 0, 0.0
+    for b in range(int(tree.counts[tree_mod.C_BELIEF])):
+        first = tree.b_int[b, tree_mod.B_STATES]
+        if first < 0 or tree.b_int[b, tree_mod.B_FIRST_CHILD] < 0:
+            continue
+        n, start, depth = (int(tree.b_int[b, f]) for f in (tree_mod.B_SCEN_COUNT, tree_mod.B_SCEN_START,
+                                                             tree_mod.B_DEPTH))
+        ks = tree.scen[start:start + n].astype(np.int64)
+        values = np.empty(n)
+        tag.rollout_group(tree.states[first:first + n].copy(), np.arange(n), n, ks, weights, depth, rand, prand,
+                          tag_model.data, GAMMA, config.rollout_depth, values)
+        default = sum(weights[k] * v for k, v in zip(ks, values)) * GAMMA**depth
+        assert default == pytest.approx(tree.b_float[b, tree_mod.B_DEFAULT], rel=1e-12, abs=1e-12)
+        checked += 1
+        total += values.sum()
+    assert checked > 3
+    unit = np.zeros(tree_mod.NUM_COUNTS, np.int64)
+    unit[tree_mod.C_BELIEF] = tree.counts[tree_mod.C_BELIEF]
+    got = planner.kernels._unit_tree_rollouts(tree.b_int, tree.scen, tree.states, weights, rand, prand,
+                                              tag_model.data, GAMMA, config.rollout_depth, unit)
+    assert got == pytest.approx(total, rel=1e-12) and unit[tree_mod.C_ROLLOUT_STEPS] > 0
