@@ -173,6 +173,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--profile", action="store_true",
                         help="instead of episodes: where a fixed-trial search's time goes, per phase")
     parser.add_argument("--profile-trials", type=int, default=200, help="trials per profiled search")
+    parser.add_argument("--particles", type=int, default=0,
+                        help="ours keeps a particle belief of this many particles instead of the exact one "
+                             "(0, the default: exact)")
     parser.add_argument("--no-progress", action="store_true")
     args = parser.parse_args(argv)
     config = dataclasses.replace(DESPOT_BENCHMARK, num_scenarios=args.scenarios)
@@ -186,7 +189,7 @@ def main(argv: list[str] | None = None) -> int:
         for seconds in (float(t) for t in args.times.split(",")):
             line = benchmark.run(problem, episodes=args.episodes, time_per_move=seconds,
                                  seed=args.seed, config=config,
-                                 progress=not args.no_progress)
+                                 progress=not args.no_progress, particles=args.particles)
             print(json.dumps({"planner": "ours", **line}), flush=True)
             if build is not None and problem != "tiger":  # the C++'s Tiger is another model
                 peer = run_cxx(build, problem, args.episodes, seconds,

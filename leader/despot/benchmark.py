@@ -15,6 +15,7 @@ import numpy as np
 from tqdm import tqdm
 
 from leader.despot import tree as tree_mod
+from leader.despot.belief import ParticleBelief
 from leader.despot.config import DESPOT_BENCHMARK, PlannerConfig
 from leader.despot.episode import Problem, episode_generators, run_episode
 from leader.despot.problems import rocksample, tag, tiger
@@ -44,6 +45,19 @@ def make_problem(name: str, max_steps: int | None = None) -> Problem:
     raise ValueError(f"unknown problem {name!r}; known: {', '.join(PROBLEM_NAMES)}")
 
 
+def with_particle_belief(problem: Problem, particles: int) -> Problem:
+    """``problem`` whose agent keeps a particle belief: ``particles`` draws from its exact
+    initial belief, updated by simulation and rejection."""
+
+    def initial(rng: np.random.Generator):
+        state, exact = problem.initial(rng)
+        filter_rng = np.random.default_rng(rng.integers(2**63))
+        start, _ = exact.sample(particles, filter_rng)
+        return state, ParticleBelief(problem.model, start, filter_rng)
+
+    return dataclasses.replace(problem, initial=initial)
+
+
 def run(
     problem_name: str,
     episodes: int,
@@ -53,6 +67,7 @@ def run(
     config: PlannerConfig = DESPOT_BENCHMARK,
     max_steps: int | None = None,
     progress: bool = True,
+    particles: int = 0,
 ) -> dict:
     """Play ``episodes`` episodes and summarise them.
 
@@ -60,6 +75,10 @@ def run(
         time_per_move: seconds per search, or None for the trial budget alone.
         max_trials: trials per search, or None for the time budget alone.
         config: the planner's other settings (its budgets are replaced).
+        particles: 0 for the problem's own (exact) belief; else the agent
+            keeps a :class:`leader.despot.belief.ParticleBelief` of this many
+            particles drawn from it at the start (its own stream, spawned
+            from the world's generator).
 
     Returns:
         problem, time_per_move, max_trials, episodes, reward (mean discounted
@@ -74,6 +93,10 @@ def run(
         on), seed, and the published figure where there is one.
     """
     problem = make_problem(problem_name, max_steps)
+    if particles < 0:
+        raise ValueError(f"particles must be 0 (the exact belief) or positive, got {particles}")
+    if particles:
+        problem = with_particle_belief(problem, particles)
     config = dataclasses.replace(
         config, time_per_move=time_per_move, max_trials=max_trials, discount=problem.discount
     )
@@ -123,6 +146,7 @@ def run(
         "compile_s": round(compile_s, 2),
         "cpu_share": round(cpu_share, 2),
         "seed": seed,
+        "belief": f"{particles} particles" if particles else "exact",
     }
     if problem_name in PUBLISHED:
         out["published_reward"], out["published_se"] = PUBLISHED[problem_name]

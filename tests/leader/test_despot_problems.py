@@ -11,7 +11,7 @@ import pytest
 
 from leader_cli import main as cli
 from leader.despot.belief import ParticleBelief
-from leader.despot.config import PlannerConfig
+from leader.despot.config import DESPOT_BENCHMARK, PlannerConfig
 from leader.despot.episode import episode_generators, run_episode
 from leader.despot.problems import rocksample, tag
 from leader.despot.search import Planner
@@ -234,6 +234,25 @@ def test_bench_command_prints_one_json_line(capsys):
     assert line["problem"] == "tag" and line["episodes"] == 2 and line["max_trials"] == 3
     with pytest.raises(SystemExit):
         cli.main(["bench", "despot", "--problem", "nowhere", "--episodes", "1"])
+
+
+def test_benchmark_episodes_on_a_particle_belief_track_it_and_refuse_a_negative_count():
+    """``particles=N``: the agent's belief is a particle filter of N draws from the exact one (the C++
+    DESPOT keeps one), the same seed giving the same episodes; a negative count is refused by name."""
+    from leader.despot import benchmark
+
+    config = dataclasses.replace(DESPOT_BENCHMARK, num_scenarios=20)
+    runs = [benchmark.run("tag", episodes=2, time_per_move=None, max_trials=3, seed=4, config=config,
+                          max_steps=6, progress=False, particles=300) for _ in range(2)]
+    assert runs[0]["belief"] == "300 particles" and runs[0]["reward"] == runs[1]["reward"]
+    exact = benchmark.run("tag", episodes=2, time_per_move=None, max_trials=3, seed=4, config=config,
+                          max_steps=6, progress=False)
+    assert exact["belief"] == "exact"
+    _, belief = benchmark.with_particle_belief(benchmark.make_problem("tag"), 300).initial(
+        np.random.default_rng(0))
+    assert isinstance(belief, ParticleBelief) and len(belief.particles) == 300
+    with pytest.raises(ValueError, match="particles"):
+        benchmark.run("tag", episodes=1, max_trials=3, time_per_move=None, particles=-1, progress=False)
 
 
 def stepped_rollout(model, row, depth, rand, prand, rollout_depth):
