@@ -221,8 +221,9 @@ def profile_search(planner: Planner, states: np.ndarray, weights: np.ndarray,
 
     step_s = per_step(True)
     own = planner.model.rollout is not None or planner.model.rollout_group is not None
-    rollout_step_s = per_step(False) if own else step_s
-    if planner.model.set_policy:  # a set policy's cost follows its sets: time the tree's own
+    if not planner.model.set_policy:
+        rollout_step_s = per_step(False) if own else step_s
+    else:  # a set policy's cost follows its sets: time the tree's own
         again = np.random.Generator(type(rng.bit_generator)())
         again.bit_generator.state = state
         search_rand, search_prand = again.random((states.shape[0], columns)), again.random((states.shape[0], columns))
