@@ -185,7 +185,8 @@ def bench_model_parts(repeat: int, steps: int = 2000) -> dict:
                 ego[:] = rows[t][:dm.EXO_START]
                 motion.choose_controls(tmp.xy, tmp.heading, tmp.speed, inp.kind, inp.length, inp.width, inp.valid,
                                        tmp.sees_now, tmp.resp_now, inp.pref_speed, inp.cand_points, inp.cand_n,
-                                       tmp.intent, tmp.progress, ego, inp.ego_length, inp.ego_width, inp.types,
+                                       tmp.intent, tmp.progress, ego, inp.ego_length, inp.ego_width, inp.route,
+                                       inp.params.route_n, inp.types,
                                        inp.gp, inp.resp, inp.sp, inp.params.ds, tmp.noise, tmp.no_grid, tmp.no_grid,
                                        tmp.vel, tmp.pref_vel, tmp.path_dir, tmp.path_off, tmp.vstar, tmp.ctrl)
                 if part >= 3:

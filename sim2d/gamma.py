@@ -78,13 +78,14 @@ from dataclasses import dataclass
 import numba
 import numpy as np
 
-from sim2d import spatial
+from sim2d import paths, spatial
 
 CAR, BIKE, PEDESTRIAN = 0, 1, 2
 TYPE_NAMES = ("car", "bike", "pedestrian")
 
-TIME_HORIZON, MAX_SPEED, CONE, R_FRONT, R_REAR, MAX_NEIGHBOURS, CORRIDOR, CORRIDOR_TIME = range(8)
-NUM_PARAMS = 8
+(TIME_HORIZON, MAX_SPEED, CONE, R_FRONT, R_REAR, MAX_NEIGHBOURS, CORRIDOR, CORRIDOR_TIME, FOLLOW_HALF,
+ FOLLOW_COS) = range(10)
+NUM_PARAMS = 10
 MAX_LINES = 18
 # Up to this many agents without the grid, each pair's gap is computed once per step.
 MEMO_AGENTS = 64
@@ -123,6 +124,13 @@ class GammaConfig:
     metres off the road."""
     corridor_time: float = 1.0
     """Time to come back into the band from outside it [s]."""
+    follow_half: tuple[float, float, float] = (1.6, 1.6, 0.0)
+    """Car-following (``gamma_velocities_on_paths`` with the agents' paths): a neighbour whose centre
+    lies within this of an agent's own path [m], ahead of it and heading its way (within
+    ``follow_deg``), is its leader: the agent takes the whole avoidance towards it, and the leader
+    none towards the agent (half a 3.2 m lane; 0: the type follows no one, pedestrians)."""
+    follow_deg: float = 45.0
+    """A leader's heading lies within this of the follower's path at the leader's foot point [deg]."""
     margin: float = 0.4
     """Added to the combined radius between two agents [m]."""
     ego_margin: float = 0.8
@@ -143,6 +151,8 @@ class GammaConfig:
             raise ValueError("GammaConfig.responsibility must be 3 x 3 in [0, 1] with r + r.T = 1")
         if len(self.corridor) != 3 or min(self.corridor) <= 0 or not self.corridor_time > 0:
             raise ValueError("GammaConfig.corridor must be three positive widths and corridor_time > 0")
+        if len(self.follow_half) != 3 or min(self.follow_half) < 0 or not 0 < self.follow_deg < 90:
+            raise ValueError("GammaConfig.follow_half must be three widths >= 0 and follow_deg in (0, 90)")
         if self.margin < 0 or self.ego_margin < 0:
             raise ValueError("GammaConfig.margin and ego_margin must be >= 0")
 
@@ -157,6 +167,8 @@ class GammaConfig:
         t[:, MAX_NEIGHBOURS] = self.max_neighbours
         t[:, CORRIDOR] = self.corridor
         t[:, CORRIDOR_TIME] = self.corridor_time
+        t[:, FOLLOW_HALF] = self.follow_half
+        t[:, FOLLOW_COS] = math.cos(math.radians(self.follow_deg))
         return t
 
     def resp(self) -> np.ndarray:
@@ -510,30 +522,52 @@ def gamma_velocities(xy, vel, heading, kind, length, width, pref_vel, valid, see
     arguments' shapes and units); no band around the agents' paths."""
     _gamma(xy, vel, heading, kind, length, width, pref_vel, valid, sees_ego, ego_resp, ego_x, ego_y, ego_vx,
            ego_vy, ego_heading, ego_length, ego_width, type_params, resp, margin, ego_margin, dt, bucket_start,
-           items, cell, _NO_PATHS, _NO_OFFSETS, out)
+           items, cell, _NO_PATHS, _NO_OFFSETS, _NO_CANDS, _NO_CAND_N, _NO_INTENT, _NO_OFFSETS, 1.0, _NO_PATHS, 0,
+           0.0, out)
 
 
 @numba.njit(cache=True, nogil=True)
 def gamma_velocities_on_paths(xy, vel, heading, kind, length, width, pref_vel, valid, sees_ego, ego_resp,
                               ego_x, ego_y, ego_vx, ego_vy, ego_heading, ego_length, ego_width, type_params, resp,
-                              margin, ego_margin, dt, bucket_start, items, cell, path_dir, path_offset, out):
+                              margin, ego_margin, dt, bucket_start, items, cell, path_dir, path_offset, cand_points,
+                              cand_n, intent, progress, ds, route, route_n, ego_s, out):
     """GAMMA velocities ``out`` (n, 2) [m/s], each agent held to a band around its path
-    (``path_dir`` (n, 2) unit tangents, ``path_offset`` (n,) [m]; no rows: no band)."""
+    (``path_dir`` (n, 2) unit tangents, ``path_offset`` (n,) [m]; no rows: no band), with
+    car-following on the agents' paths (``cand_points`` (n, M, P, 2), ``cand_n`` (n, M), ``intent``,
+    ``progress`` (n,), spacing ``ds`` [m]; no rows: none) and the ego's route (``route`` (R, 2),
+    ``route_n`` vertices, the ego's arc length ``ego_s`` [m])."""
     _gamma(xy, vel, heading, kind, length, width, pref_vel, valid, sees_ego, ego_resp, ego_x, ego_y, ego_vx,
            ego_vy, ego_heading, ego_length, ego_width, type_params, resp, margin, ego_margin, dt, bucket_start,
-           items, cell, path_dir, path_offset, out)
+           items, cell, path_dir, path_offset, cand_points, cand_n, intent, progress, ds, route, route_n, ego_s, out)
 
 
 _NO_PATHS = np.zeros((0, 2))
 _NO_OFFSETS = np.zeros(0)
+_NO_CANDS = np.zeros((0, 1, 2, 2))
+_NO_CAND_N = np.zeros((0, 1), dtype=np.int64)
+_NO_INTENT = np.zeros(0, dtype=np.int64)
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _follows(i, x, y, h, reach, kind, type_params, cand_points, cand_n, intent, progress, ds):
+    # Whether agent i follows a body at (x, y) heading h: it is ahead on i's own path, in its lane.
+    k = intent[i]
+    a = kind[i]
+    return paths.ahead_on_path(cand_points[i, k], cand_n[i, k], ds, progress[i], x, y, h, reach,
+                               type_params[a, FOLLOW_HALF], type_params[a, FOLLOW_COS])
 
 
 @numba.njit(cache=True, nogil=True)
 def _gamma(xy, vel, heading, kind, length, width, pref_vel, valid, sees_ego, ego_resp, ego_x, ego_y, ego_vx, ego_vy,
            ego_heading, ego_length, ego_width, type_params, resp, margin, ego_margin, dt, bucket_start, items, cell,
-           path_dir, path_offset, out):
+           path_dir, path_offset, cand_points, cand_n, intent, progress, ds, route, route_n, ego_s, out):
     n = xy.shape[0]
     on_paths = path_dir.shape[0] == n
+    following = cand_points.shape[0] == n
+    ego_c, ego_s_ = math.cos(ego_heading), math.sin(ego_heading)
+    # The ego's own lane half width for its leaders (a car's).
+    ego_half = type_params[CAR, FOLLOW_HALF]
+    ego_cos = type_params[CAR, FOLLOW_COS]
     use_grid = bucket_start.shape[0] > 0
     num_buckets = bucket_start.shape[0] - 1
     # Without the grid (the planner's few agents) every pair's gap is kept: it is the same both ways
@@ -612,9 +646,26 @@ def _gamma(xy, vel, heading, kind, length, width, pref_vel, valid, sees_ego, ego
                         memo[j, i] = gap
                 if gap > (r_front if rx * hx + ry * hy >= 0.0 else r_rear):
                     continue
+                # A leader takes none of the avoidance towards its follower: i is ahead of j on j's path.
+                if following and rx * cos_h[j] + ry * sin_h[j] < 0.0 and _follows(
+                        j, px, py, heading[i], d + 1.0, kind, type_params, cand_points, cand_n, intent, progress, ds):
+                    continue
                 count = _consider(j, gap, nb_idx, nb_gap, count, cap)
         ego_in = False
-        if sees_ego[i]:
+        ego_share = ego_resp[i]
+        ego_counts = sees_ego[i]
+        if following:
+            rx, ry = ego_x - px, ego_y - py
+            d = math.hypot(rx, ry)
+            if rx * hx + ry * hy > 0.0 and _follows(i, ego_x, ego_y, ego_heading, d + 1.0, kind, type_params,
+                                                    cand_points, cand_n, intent, progress, ds):
+                # The ego ahead in its lane: followed whatever the agent's attention, with the whole share.
+                ego_counts, ego_share = True, 1.0
+            elif rx * ego_c + ry * ego_s_ < 0.0 and paths.ahead_on_path(route, route_n, ds, ego_s, px, py, heading[i],
+                                                                          d + 1.0, ego_half, ego_cos):
+                # The agent is the ego's leader: it does not make room for the ego behind it.
+                ego_counts = False
+        if ego_counts:
             rx, ry = ego_x - px, ego_y - py
             d = math.hypot(rx, ry)
             gap = -1.0
@@ -646,12 +697,17 @@ def _gamma(xy, vel, heading, kind, length, width, pref_vel, valid, sees_ego, ego
             if j < 0:
                 ox, oy, ovx, ovy = ego_x, ego_y, ego_vx, ego_vy
                 oc, os_, ol, ow = math.cos(ego_heading), math.sin(ego_heading), ego_length, ego_width
-                share = ego_resp[i]
+                share = ego_share
                 pad = ego_margin
             else:
                 ox, oy, ovx, ovy = xy[j, 0], xy[j, 1], vel[j, 0], vel[j, 1]
                 oc, os_, ol, ow = cos_h[j], sin_h[j], length[j], width[j]
                 share = resp[a, kind[j]]
+                rx, ry = ox - px, oy - py
+                if following and rx * hx + ry * hy > 0.0 and _follows(
+                        i, ox, oy, heading[j], math.hypot(rx, ry) + 1.0, kind, type_params, cand_points, cand_n,
+                        intent, progress, ds):
+                    share = 1.0  # a follower takes the whole avoidance towards its leader
                 pad = margin
             if j < 0:
                 _orca_line_boxes(px, py, vx, vy, hl, hw, hx, hy, ox, oy, ovx, ovy, 0.5 * ol, 0.5 * ow, oc, os_,
@@ -693,7 +749,8 @@ def _gamma(xy, vel, heading, kind, length, width, pref_vel, valid, sees_ego, ego
 
 
 def choose_velocities(xy, vel, heading, kind, length, width, pref_vel, *, valid=None, config: GammaConfig = GammaConfig(),
-                      dt: float = 1.0 / 3.0, ego=None, sees_ego=None, ego_resp=None, use_grid: bool = True) -> np.ndarray:
+                      dt: float = 1.0 / 3.0, ego=None, sees_ego=None, ego_resp=None, use_grid: bool = True,
+                      paths=None, route=None, ds: float = 1.0) -> np.ndarray:
     """GAMMA velocity choice for n agents (the checked wrapper of :func:`gamma_velocities`).
 
     Args:
@@ -707,6 +764,10 @@ def choose_velocities(xy, vel, heading, kind, length, width, pref_vel, *, valid=
         sees_ego, ego_resp: (n,) whether each agent attends to the ego and its share
             of the avoidance (default: all, 1.0).
         use_grid: find neighbours through the hashed grid (else all pairs).
+        paths: optional (points (n, P, 2), num (n,), progress (n,)): each agent's own path
+            (``ds`` [m] spacing) and its arc length on it [m], for car-following; None: none.
+        route: optional (points (R, 2), ego_s): the ego's route and its arc length on it [m]
+            (with ``paths``; default: a route of no vertices, so the ego leads no one).
 
     Returns:
         (n, 2) chosen velocities [m/s].
@@ -738,9 +799,22 @@ def choose_velocities(xy, vel, heading, kind, length, width, pref_vel, *, valid=
         bucket_start = np.zeros(0, dtype=np.int64)
         items = np.zeros(0, dtype=np.int64)
     out = np.zeros((n, 2))
-    gamma_velocities(xy, arrays["vel"], flat["heading"], kind, flat["length"], flat["width"], arrays["pref_vel"],
-                     valid, sees_ego, ego_resp, *(float(v) for v in ego), config.type_params(), config.resp(),
-                     float(config.margin), float(config.ego_margin), float(dt), bucket_start, items, float(cell), out)
+    common = (xy, arrays["vel"], flat["heading"], kind, flat["length"], flat["width"], arrays["pref_vel"], valid,
+              sees_ego, ego_resp, *(float(v) for v in ego), config.type_params(), config.resp(), float(config.margin),
+              float(config.ego_margin), float(dt), bucket_start, items, float(cell))
+    if paths is None:
+        gamma_velocities(*common, out)
+        return out
+    pts, num, progress = paths
+    pts = np.ascontiguousarray(pts, dtype=np.float64)
+    if pts.ndim != 3 or pts.shape[0] != n or pts.shape[2] != 2:
+        raise ValueError(f"paths: the points must be ({n}, P, 2), not {pts.shape}")
+    num = np.ascontiguousarray(np.broadcast_to(num, (n,)), dtype=np.int64).reshape(n, 1)
+    progress = np.ascontiguousarray(np.broadcast_to(progress, (n,)), dtype=np.float64)
+    r_pts, ego_s = (np.zeros((0, 2)), 0.0) if route is None else route
+    r_pts = np.ascontiguousarray(r_pts, dtype=np.float64).reshape(-1, 2)
+    gamma_velocities_on_paths(*common, np.zeros((0, 2)), np.zeros(0), pts[:, None], num, np.zeros(n, np.int64),
+                              progress, float(ds), r_pts, len(r_pts), float(ego_s), out)
     return out
 
 

@@ -44,9 +44,15 @@ NUM_SP = 12
 
 @numba.njit(cache=True, nogil=True)
 def choose_controls(xy, heading, speed, kind, length, width, valid, sees_ego, ego_resp, pref_speed, cand_points,
-                    cand_n, intent, progress, ego, ego_length, ego_width, types, gp, resp, sp, ds, noise,
-                    bucket_start, items, vel, pref, path_dir, path_off, vstar, ctrl):
+                    cand_n, intent, progress, ego, ego_length, ego_width, route, route_n, types, gp, resp, sp, ds,
+                    noise, bucket_start, items, vel, pref, path_dir, path_off, vstar, ctrl):
     """Controls ``ctrl`` (n, 2) of every valid agent for the coming step.
+
+    Who yields to whom (``gamma.gamma_velocities_on_paths``): a vehicle follows whoever is ahead of
+    it on its own path and in its lane (the ego included, whatever its attention), taking the whole
+    avoidance, and a leader takes none towards its follower (the ego's leaders are those ahead on its
+    ``route`` (R, 2), ``route_n`` vertices); at conflicts (crossings, merges, cut-ins before they are
+    in the lane) the crowd's attention and shares apply.
 
     ``vel``, ``pref``, ``path_dir``, ``vstar`` (n, 2) and ``path_off`` (n,) are
     scratch buffers.
@@ -67,11 +73,12 @@ def choose_controls(xy, heading, speed, kind, length, width, valid, sees_ego, eg
         path_dir[i, 0], path_dir[i, 1] = math.cos(ph), math.sin(ph)
     ev = ego[EGO_SPEED]
     eh = ego[EGO_HEADING]
-    band = sp[SP_KEEP_TO_PATHS] > 0.5
+    band_dir = path_dir if sp[SP_KEEP_TO_PATHS] > 0.5 else path_dir[:0]
     gamma.gamma_velocities_on_paths(
         xy, vel, heading, kind, length, width, pref, valid, sees_ego, ego_resp, ego[EGO_X], ego[EGO_Y],
         ev * math.cos(eh), ev * math.sin(eh), eh, ego_length, ego_width, gp, resp, sp[SP_MARGIN], sp[SP_EGO_MARGIN],
-        dt, bucket_start, items, sp[SP_CELL], path_dir if band else path_dir[:0], path_off, vstar)
+        dt, bucket_start, items, sp[SP_CELL], band_dir, path_off, cand_points, cand_n, intent,
+        progress, ds, route, route_n, ego[EGO_PROGRESS], vstar)
     for i in range(n):
         if not valid[i]:
             continue

@@ -105,6 +105,26 @@ def path_project(points, n, ds, x, y, s_guess, back, ahead):
 
 
 @numba.njit(cache=True, nogil=True)
+def ahead_on_path(points, n, ds, s_self, x, y, heading, reach, lane_half, cos_tol):
+    """Whether a body at (x, y) [m] heading ``heading`` [rad] is ahead on the path, in its lane.
+
+    The path ``points`` (P, 2), ``n`` vertices ``ds`` [m] apart, is the follower's own (its
+    intention, or the ego's route), and ``s_self`` [m] the follower's arc length on it. The body is
+    ahead when its foot point lies past ``s_self`` and within ``reach`` [m] of it, its centre within
+    ``lane_half`` [m] of the path, and its heading within the angle of cosine ``cos_tol`` of the
+    path's direction at the foot point. Car-following is defined by this: a leader is whoever is
+    ahead on the follower's path, whatever way it came there (a cut-in once it is in the lane).
+    """
+    if n < 2 or lane_half <= 0.0:
+        return False
+    s, d = path_project(points, n, ds, x, y, s_self, 0.0, reach)
+    if s <= s_self + 1e-9 or s > s_self + reach or abs(d) > lane_half:
+        return False
+    _, _, ph = path_point(points, n, ds, s)
+    return math.cos(heading - ph) >= cos_tol
+
+
+@numba.njit(cache=True, nogil=True)
 def pursuit_velocity(points, n, ds, s, x, y, lookahead, speed):
     """Velocity (vx, vy) [m/s] of size ``speed`` from (x, y) [m] towards the path point ``lookahead`` [m]
     ahead of arc length ``s`` [m] (along the path's heading when already there)."""
@@ -214,3 +234,30 @@ def path_project_np(points, n, ds, x, y):
     k = int(np.argmin(d))
     cross = e[k, 0] * (y - a[k, 1]) - e[k, 1] * (x - a[k, 0])
     return (k + t[k]) * ds, float(np.copysign(d[k], cross))
+
+
+def ahead_on_path_np(points, n, ds, s_self, x, y, heading, reach, lane_half, cos_tol):
+    """NumPy twin of :func:`ahead_on_path`: the foot point searched over the window's segments with
+    array operations."""
+    if n < 2 or lane_half <= 0.0:
+        return False
+    k0 = max(int(np.floor(s_self / ds)), 0)
+    k1 = min(int(np.floor((s_self + reach) / ds)), n - 2)
+    k0 = min(k0, k1)
+    a, b = points[k0:k1 + 1], points[k0 + 1:k1 + 2]
+    e = b - a
+    len2 = np.einsum("ij,ij->i", e, e)
+    t = np.clip(np.where(len2 > 0, ((x - a[:, 0]) * e[:, 0] + (y - a[:, 1]) * e[:, 1]) / np.where(len2 > 0, len2, 1.0),
+                         0.0), 0.0, 1.0)
+    f = a + e * t[:, None]
+    dist = np.hypot(x - f[:, 0], y - f[:, 1])
+    k = int(np.argmin(dist))
+    s = (k0 + k + t[k]) * ds
+    if s <= s_self + 1e-9 or s > s_self + reach or dist[k] > lane_half:
+        return False
+    tangent = np.arctan2(e[k, 1], e[k, 0]) if t[k] < 1.0 or k0 + k + 1 >= n - 1 else None
+    if tangent is None:  # the foot point is a vertex: the next segment's direction, as path_point
+        nxt = points[k0 + k + 2] - points[k0 + k + 1]
+        tangent = np.arctan2(nxt[1], nxt[0])
+    return bool(np.cos(heading - tangent) >= cos_tol)
+

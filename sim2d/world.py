@@ -304,7 +304,7 @@ def _step(ego, accel, route, route_n, exo, counters, net, types, gp, resp, sp, c
     spatial.grid_build(exo.xy, exo.valid, sp[SP_CELL], wk.bucket_start, wk.items)
     motion.choose_controls(exo.xy, exo.heading, exo.speed, exo.kind, exo.length, exo.width, exo.valid, exo.sees_ego,
                            exo.ego_resp, exo.pref_speed, exo.cand_points, exo.cand_n, exo.intent, exo.progress, ego,
-                           ego[EGO_LENGTH], ego[EGO_WIDTH], types, gp, resp, sp, ds, noise, wk.bucket_start, wk.items,
+                           ego[EGO_LENGTH], ego[EGO_WIDTH], route, route_n, types, gp, resp, sp, ds, noise, wk.bucket_start, wk.items,
                            wk.vel, wk.pref, wk.path_dir, wk.path_off, wk.vstar, wk.ctrl)
     motion.advance(ego, ego[EGO_LENGTH], ego[EGO_WIDTH], accel, route, route_n, exo.xy, exo.heading, exo.speed,
                    exo.kind, exo.length, exo.width, exo.valid, wk.ctrl, types, sp, ds, exo.collided)
