@@ -25,10 +25,13 @@ Transition: the simulator's own motion kernels (:mod:`sim2d.motion`, which
 velocities by pursuit on each agent's path, GAMMA velocities against each
 other and the ego (all pairs: at most 20 agents), controls with noise,
 ``num_substeps`` substeps of the ego's pure pursuit and the agents' bicycles,
-exact box collisions after each. One cautious difference: an agent yields to
-the ego only while the ego lies ahead of it (within the yield cone, 30 deg by
-default), so an agent that crosses or merges keeps to its intention, and
-which intention it has decides a collision. The transition noise is drawn
+exact box collisions after each. Who yields to whom is the world's rule
+(:func:`sim2d.motion.choose_controls`): an agent follows the ego when the ego
+is ahead of it in its lane, whatever its behaviour; an agent ahead of the ego
+on the ego's route takes none of the avoidance towards it; at conflicts the
+hypothesised behaviour (``A_BEHAVIOUR``) decides. An optional cautious
+difference (``yield_cone_deg``, off by default) lets agents yield at conflicts
+only while the ego lies ahead of them. The transition noise is drawn
 from the scenario's random number (a splitmix64 stream seeded by its bits),
 so a step is deterministic given it.
 
@@ -311,7 +314,7 @@ def _transition(state, action, rand, data, alone):
     grid = tmp.empty_grid if alone else tmp.no_grid
     motion.choose_controls(xy, heading, speed, inp.kind, inp.length, inp.width, valid, sees_now, resp_now,
                            inp.pref_speed, inp.cand_points, inp.cand_n, intent, progress, ego, inp.ego_length,
-                           inp.ego_width, inp.types, inp.gp, inp.resp, inp.sp, prm.ds, noise, grid, tmp.no_grid,
+                           inp.ego_width, inp.route, prm.route_n, inp.types, inp.gp, inp.resp, inp.sp, prm.ds, noise, grid, tmp.no_grid,
                            tmp.vel, tmp.pref_vel, tmp.path_dir, tmp.path_off, tmp.vstar, tmp.ctrl)
     hits = motion.advance(ego, inp.ego_length, inp.ego_width, accel, inp.route, prm.route_n, xy, heading, speed,
                           inp.kind, inp.length, inp.width, valid, tmp.ctrl, inp.types, inp.sp, prm.ds, tmp.collided)
@@ -429,7 +432,7 @@ def upper_bound(state, depth, discount, data):
 # ---------------------------------------------------------------- data
 def model_params(route_n: int, ds: float, v_max: float, *, noise: bool = True, obs_res: float = 1.0,
                  headway: float = 3.0, standoff: float = 3.0, corridor: float = 2.0,
-                 yield_cone_deg: float | None = 30.0, discount: float = 0.95,
+                 yield_cone_deg: float | None = None, discount: float = 0.95,
                  nonyield_share: float = 0.2, light_rollouts: bool = False) -> Params:
     """The model's scalars for one decision.
 

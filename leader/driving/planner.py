@@ -79,7 +79,7 @@ class DrivingPlanner:
     """
 
     def __init__(self, sim, config: PlannerConfig = LEADER_PLANNER, num_slots: int = 20, noise: bool = True,
-                 yield_cone_deg: float | None = 30.0, light_rollouts: bool = False):
+                 yield_cone_deg: float | None = None, light_rollouts: bool = False):
         c = sim.config
         self.sim = sim
         self.config = config

@@ -110,30 +110,33 @@ def test_without_behaviours_every_agent_yields_and_the_draws_do_not_change(plann
                      behaviour=(np.ones((N, 3)) / 3, np.ones((N, 3)) / 3))
 
 
-def test_the_rare_hypothesis_drawn_lowers_the_value_of_a_car_closing_from_behind(planner):
-    """The ego at its speed limit, 6 m/s, with a car 10 m behind it at 9 m/s on the same lane: an
-    attentive car brakes for it; one that does not see the ego runs into it whatever the ego does.
-    Scenarios drawn all yielding miss that; drawn uniformly over the behaviours they hold it, and
-    their weights price it at the crowd's rate."""
+def test_the_rare_hypothesis_drawn_lowers_the_value_of_a_car_crossing_ahead(planner):
+    """The ego at its speed limit, 6 m/s, with a car 5 m to its right and 6 m ahead crossing its path
+    at 3 m/s: an attentive car stops for it (a crossing is a conflict: the crowd's attention
+    decides); one that does not see the ego runs into it whatever the ego does. Scenarios drawn all
+    yielding miss that; drawn uniformly over the behaviours they hold it, and their weights price it
+    at the crowd's rate."""
     from leader.observation import DrivingObs
     from obs_factory import line
 
     paths = np.zeros((N, M, 64, 2))
     num = np.ones((N, M), np.int64)
     valid = np.zeros((N, M), bool)
-    pts = line((-10.0, 0.0), (53.0, 0.0), 64)
+    pts = line((6.0, -5.0), (6.0, 58.0), 64)
     paths[0, 0] = pts
     num[0, 0], valid[0, 0] = 64, True
     exo_valid = np.zeros(N, bool)
     exo_valid[0] = True
     xy = np.zeros((N, 2))
-    xy[0] = (-10.0, 0.0)
+    xy[0] = (6.0, -5.0)
     speed = np.zeros(N)
-    speed[0] = 9.0
+    speed[0] = 3.0
+    heading = np.zeros(N)
+    heading[0] = np.pi / 2
     obs = DrivingObs(
         ego_xy=np.zeros(2), ego_heading=0.0, ego_speed=6.0, ego_length=4.5, ego_width=1.8,
         ego_path=line((0, 0), (150, 0), 151), ego_s=0.0, exo_valid=exo_valid,
-        exo_id=np.where(exo_valid, 3, -1), exo_xy=xy, exo_heading=np.zeros(N), exo_speed=speed,
+        exo_id=np.where(exo_valid, 3, -1), exo_xy=xy, exo_heading=heading, exo_speed=speed,
         exo_length=np.full(N, 4.5), exo_width=np.full(N, 1.8), exo_type=np.zeros(N, np.int64),
         paths=paths, path_num_points=num, path_valid=valid, path_s=np.zeros((N, M)),
         path_version=np.zeros(N, np.int64))

@@ -72,14 +72,17 @@ def crossing_obs(ego_speed=6.0):
 
 def test_attention_on_the_unlikely_cut_in_makes_the_planner_brake(planner):
     """K = 5 scenarios drawn from the belief rarely hold the 3 % cut-in; drawn
-    from TTC attention they mostly do, and their weights keep the estimate honest."""
+    from TTC attention they mostly do, and their weights keep the estimate honest. The car does not
+    see the ego (a crossing is a conflict: an attentive car would yield there, in the model as in the
+    world), so on "cut" only the ego's braking avoids the collision."""
     obs = crossing_obs()
     b = np.zeros((N, M))
     b[0, :2] = (0.97, 0.03)
+    blind = (np.zeros(N, bool), np.ones(N))
     brakes = {}
     for name, att in (("belief", BeliefAttention()), ("ttc", TTCAttention())):
         q = att(b, obs)
-        brakes[name] = sum(planner.plan(obs, b, q, np.random.default_rng(seed)).action == reward.DEC
+        brakes[name] = sum(planner.plan(obs, b, q, np.random.default_rng(seed), yielding=blind).action == reward.DEC
                            for seed in range(6))
     assert brakes["ttc"] >= 4
     assert brakes["belief"] <= 2

@@ -31,9 +31,12 @@ PROBLEMS = {
 # seed -> the same, for the driving planner on magic with 20 agents and TTC attention. Re-pinned when
 # the crowd's constraint towards the ego became the boxes' exact velocity obstacle (sim2d.gamma): the
 # model's agents move differently near the ego, so the trees are meant to change; the search is as it was.
+# Re-pinned again when the crowd (and so the model) gained car-following and the model lost its yield
+# cone (sim2d.gamma, leader.driving.model): agents ahead of the ego no longer make room for it, agents
+# behind follow it, and attentive agents yield at conflicts in the model as in the world.
 DRIVING = {
-    0: (0, "-4.845370759143796", "-4.630279205698672", "-2.9635020876918934", 631, 206, 12),
-    1: (0, "-4.322697787276217", "-4.322697787276217", "-2.876182551306174", 499, 162, 12),
+    0: (0, "-3.7240958994221445", "-3.7240958994221445", "-2.988182689052152", 502, 163, 12),
+    1: (0, "-4.161299158121145", "-4.161299158121145", "-2.994859101286273", 493, 160, 12),
 }
 
 
