@@ -3,7 +3,10 @@
 :class:`Episode` drives one route of a scene with one attention and records,
 per step, exactly what the learner consumes: the belief b, the observation z,
 the attention q, the action and the planner's value V-hat (plus the reward,
-collisions, speed and decision latency that the metrics need).
+collisions, speed and decision latency that the metrics need). Each new
+collision is classified at its step (:class:`Contact`): where it lay around
+the ego, who closed the gap, and whether it counts against the ego
+(:func:`leader.metrics.at_fault`).
 
     ep = Episode(scene, route, leader.attention.make_attention("ttc"), DriveConfig(), seed=1)
     while not ep.done:
@@ -19,6 +22,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from leader import metrics as metrics_mod
 from leader.belief import BeliefConfig, IntentionBelief
 from leader.despot.config import PlannerConfig
 from leader.driving import model as dm
@@ -27,6 +31,7 @@ from leader.driving.observe import observe
 from leader.driving.planner import LEADER_PLANNER, DrivingPlanner
 from leader.metrics import EpisodeMetrics, episode_metrics
 from leader.observation import DrivingObs
+from sim2d import collision as collision_mod
 from sim2d import crowd as crowd_mod
 from sim2d import world as world_mod
 from sim2d.scene import Route, Scene
@@ -93,6 +98,7 @@ class StepRecord:
         latency_s: time from observation to action (belief, attention, search) [s].
         reward: the step's reward in the world (the POMDP's reward function).
         collisions: new ego-exo collisions during the step.
+        at_fault_collisions: how many of them count against the ego (:attr:`Contact.at_fault`).
         ego_xy: (2,) ego position after the step [m].
         speed: ego speed after the step [m/s].
         behaviour: (N, B) the behaviour belief and (N, B) the attention's proposal over the
@@ -109,9 +115,77 @@ class StepRecord:
     latency_s: float
     reward: float
     collisions: int
+    at_fault_collisions: int
     ego_xy: np.ndarray
     speed: float
     behaviour: tuple[np.ndarray, np.ndarray] | None = None
+
+
+class StepStart:
+    """What a step's new collisions are classified by, of the world just before the step (copies: the
+    step updates the state in place): the ego vector (``EGO_DIM``,), the agents' centres (n, 2) [m]
+    and headings (n,) [rad], by slot."""
+
+    __slots__ = ("ego", "xy", "heading")
+
+    def __init__(self, state: world_mod.WorldState):
+        self.ego = state.ego.copy()
+        self.xy, self.heading = state.exo.xy.copy(), state.exo.heading.copy()
+
+
+@dataclass(frozen=True)
+class Contact:
+    """One new ego-exo collision of a step: its geometry and whether it counts against the ego.
+
+    The geometry is the world's just before the step, while the two boxes were
+    still apart (the step moves both by up to a few metres, and the world does
+    not stop bodies that overlap).
+
+    Attributes:
+        agent_id: the agent's id.
+        slot: its slot in the crowd's arrays (an agent in contact after a step held its slot before
+            it: the crowd clears the contact flag of a slot it fills).
+        bearing_deg, face: where the agent's centre lay around the ego's box
+            (:func:`leader.metrics.contact_face`).
+        gap_before: the box gap between the two [m].
+        ego_closes, agent_closes: how much of that gap each one's own motion over the step closed,
+            the other held where it was (the gap less the gap with that one moved) [m].
+        ego_speed_before, ego_speed_after: the ego's speed [m/s].
+        at_fault: :func:`leader.metrics.at_fault` of the speed after the step, the face and the closing.
+    """
+
+    agent_id: int
+    slot: int
+    bearing_deg: float
+    face: str
+    gap_before: float
+    ego_closes: float
+    agent_closes: float
+    ego_speed_before: float
+    ego_speed_after: float
+    at_fault: bool
+
+
+def contact(before: StepStart, state: world_mod.WorldState, agent_id: int) -> Contact:
+    """The :class:`Contact` of agent ``agent_id``, in contact with the ego after the step from ``before``
+    to ``state``."""
+    exo = state.exo
+    i = int(np.flatnonzero(exo.valid & (exo.agent_id == agent_id))[0])
+    xy, heading = before.xy[i], float(before.heading[i])
+    motion = [world_mod.EGO_X, world_mod.EGO_Y, world_mod.EGO_HEADING, world_mod.EGO_SPEED]
+    ex, ey, eh, ev = before.ego[motion]
+    el, ew = before.ego[[world_mod.EGO_LENGTH, world_mod.EGO_WIDTH]]
+    al, aw = exo.length[i], exo.width[i]
+    bearing, face = metrics_mod.contact_face((ex, ey), eh, el, ew, xy)
+    gap = collision_mod.box_separation(ex, ey, eh, el, ew, xy[0], xy[1], heading, al, aw)
+    ax, ay, ah, speed = state.ego[motion]
+    ego_closes = gap - collision_mod.box_separation(ax, ay, ah, el, ew, xy[0], xy[1], heading, al, aw)
+    agent_closes = gap - collision_mod.box_separation(ex, ey, eh, el, ew, exo.xy[i, 0], exo.xy[i, 1],
+                                                      exo.heading[i], al, aw)
+    return Contact(agent_id=int(agent_id), slot=i, bearing_deg=bearing, face=face, gap_before=float(gap),
+                   ego_closes=float(ego_closes), agent_closes=float(agent_closes), ego_speed_before=float(ev),
+                   ego_speed_after=float(speed),
+                   at_fault=metrics_mod.at_fault(float(speed), face, float(ego_closes), float(agent_closes)))
 
 
 # One compiled planner per simulator settings and search shape, shared by episodes.
@@ -137,8 +211,8 @@ def crowd_config(crowd) -> crowd_mod.CrowdConfig:
 class WorldLoop:
     """The world side of the closed loop: one route of a scene, stepped with the ego's acceleration.
 
-    It owns the world, its random streams, the collision count and the
-    episode's end; :class:`Episode` adds the belief, the attention and the
+    It owns the world, its random streams, the collisions (each new one
+    classified at its step: :attr:`contacts`) and the episode's end; :class:`Episode` adds the belief, the attention and the
     planner on top, and a reinforcement-learning environment drives it
     directly, so both see the same world, crowd, collisions and end.
 
@@ -167,6 +241,8 @@ class WorldLoop:
         self.state = self.sim.reset(scene.route_path(route), self.streams)
         self.start_xy = self.state.ego[[world_mod.EGO_X, world_mod.EGO_Y]].copy()
         self._in_contact: set[int] = set()
+        self.contacts: tuple[Contact, ...] = ()
+        """The new collisions of the last step, by agent id."""
         self.num_steps = 0
         self.done = False
 
@@ -189,18 +265,26 @@ class WorldLoop:
 
         Returns:
             The new ego-exo collisions of the step (agents in contact now and
-            not during the step before) and the ego's speed after it [m/s].
+            not during the step before) and the ego's speed after it [m/s];
+            :attr:`contacts` holds each new collision's :class:`Contact`.
         """
         if self.done:
             raise RuntimeError("the episode is over")
+        before = StepStart(self.state)
         self.sim.step_inplace(self.state, accel, self.streams)
         hit_ids = set(int(a) for a in self.state.collision_ids)
-        new = len(hit_ids - self._in_contact)
+        self.contacts = tuple(contact(before, self.state, a) for a in sorted(hit_ids - self._in_contact))
+        new = len(self.contacts)
         self._in_contact = hit_ids
         self.num_steps += 1
         if self.num_steps >= self.config.max_steps or self.at_goal:
             self.done = True
         return new, float(self.state.ego[world_mod.EGO_SPEED])
+
+    @property
+    def at_fault_collisions(self) -> int:
+        """How many of the last step's new collisions count against the ego."""
+        return sum(c.at_fault for c in self.contacts)
 
     @property
     def ego_xy(self) -> np.ndarray:
@@ -288,7 +372,8 @@ class Episode(WorldLoop):
         reward = reward_mod.reward(v, self.config.sim.ego_v_max, result.action, new > 0)
         rec = StepRecord(t=len(self.records), belief=b, obs=z, q=q, action=int(result.action),
                          value=float(result.value), trials=int(result.trials), latency_s=latency, reward=reward,
-                         collisions=new, ego_xy=self.ego_xy, speed=v, behaviour=behaviour)
+                         collisions=new, at_fault_collisions=self.at_fault_collisions, ego_xy=self.ego_xy,
+                         speed=v, behaviour=behaviour)
         self.records.append(rec)
         return rec
 
@@ -305,5 +390,6 @@ class Episode(WorldLoop):
         return episode_metrics(
             actions=[x.action for x in r], rewards=[x.reward for x in r], speeds=[x.speed for x in r],
             positions=[self.start_xy] + [x.ego_xy for x in r], collisions=[x.collisions for x in r],
-            latencies=[x.latency_s for x in r])
+            latencies=[x.latency_s for x in r],
+            at_fault_collisions=[x.at_fault_collisions for x in r])
 

@@ -3,11 +3,12 @@
 Replays episodes of the evaluation protocol (the same jobs as the other
 diagnoses, hence the same seeds, routes and crowds) step by step. At every
 step whose record has ``collisions > 0`` it writes one record per agent that
-came into contact with the ego during the step (the world's
-``state.collision_ids`` less those already in contact, as the episode counts
-them). The geometry is taken from the world just before the step, when the
-two boxes were still apart (the step moves both by up to a few metres and
-the world does not stop bodies that overlap):
+came into contact with the ego during the step (the episode's own
+:attr:`leader.driving.loop.WorldLoop.contacts`, as it counts them). The
+geometry is the episode's (:class:`leader.driving.loop.Contact`), taken from
+the world just before the step, when the two boxes were still apart (the
+step moves both by up to a few metres and the world does not stop bodies
+that overlap):
 
 - the ego's speed before and after the step [m/s], its action and the last
   few actions, whether it was braking (action DEC, or slower after the step);
@@ -17,9 +18,14 @@ the world does not stop bodies that overlap):
   the step closed (``ego_closes``, ``agent_closes`` [m]: the gap less the gap
   with that one moved and the other held); ``struck_by_agent`` when the
   agent's motion closed more of it than the ego's;
-- where the contact is on the ego's box (:func:`contact_face`): the bearing
-  of the agent's centre in the ego frame [deg, 0 ahead, > 0 to the left] and
-  the face it lies beyond: ``front``, ``rear``, ``left`` or ``right``;
+- where the contact is on the ego's box (:func:`leader.metrics.contact_face`):
+  the bearing of the agent's centre in the ego frame [deg, 0 ahead, > 0 to
+  the left] and the face it lies beyond: ``front``, ``rear``, ``left`` or
+  ``right``;
+- ``at_fault``: whether the collision counts against the ego
+  (:func:`leader.metrics.at_fault`, the rule the episode metrics count by: the
+  ego is at fault unless it stood and was struck, or the agent closed on its
+  rear or side; what the agent attends to decides nothing);
 - the agent's behaviour from the crowd (:mod:`sim2d.crowd`): ``inattentive``
   (it does not see the ego), ``non_yielding`` (it takes less than the full
   avoidance towards the ego), and the kind of its true path (``cut_in`` and
@@ -30,25 +36,32 @@ the world does not stop bodies that overlap):
   :func:`leader.evaluation.truth.true_intentions`), the favourite of the b the
   planner was given, and b and q on the truth.
 
-Classes (:func:`classify`), the first rule that holds wins:
+Classes (:func:`classify`), the first rule that holds wins; a collision at
+the ego's fault is never ``stopped_struck`` or ``rule_breaker``:
 
-1. ``stopped_struck``: the ego was (nearly) standing, under
-   :data:`STOPPED_SPEED` after the step, or it was braking and the agent
-   struck its rear or its side (``struck_by_agent``). The ego could hardly
-   have done more.
-2. ``rule_breaker``: the agent is inattentive, non-yielding, cutting in or
-   crossing: one of the crowd's rare behaviours (rates in ``CrowdConfig``).
-3. ``unobserved``: the agent was not among the planner's observed slots.
-4. ``misread``: observed and rule-abiding, but the b the planner was given
-   did not favour the agent's true intention (or the truth was none of its
-   candidates). The ceiling's b is the truth, so it has no such collisions
-   unless the truth is off its candidates.
-5. ``side_swept``: as ``planner`` below, but at the ego's side or rear: the
+1. ``stopped_struck``: not at fault, and the ego was (nearly) standing,
+   under :data:`STOPPED_SPEED` after the step, or it was braking and the
+   agent struck its rear or its side (``struck_by_agent``). The ego could
+   hardly have done more.
+2. ``ego_into_agent``: at fault, at the ego's front, and the ego's own
+   motion closed the gap (:func:`leader.metrics.ego_closed`): it drove into
+   a slower agent ahead, whatever that agent attends to.
+3. ``rule_breaker``: not at fault, and the agent is inattentive,
+   non-yielding, cutting in or crossing: one of the crowd's rare behaviours
+   (rates in ``CrowdConfig``).
+4. ``unobserved``: the agent was not among the planner's observed slots.
+5. ``misread``: observed, but the b the planner was given did not favour the
+   agent's true intention (or the truth was none of its candidates). The
+   ceiling's b is the truth, so it has no such collisions unless the truth
+   is off its candidates.
+6. ``side_swept``: as ``planner`` below, but at the ego's side or rear: the
    ego, on its route, swept into an agent beside it (mostly a bike or a
-   pedestrian on the inside of a turn, where the box's rear cuts the corner).
-   The ego cannot steer off its route; only its speed could have helped.
-6. ``planner``: the ego was moving, saw a rule-abiding agent ahead and knew
-   (or favoured) its intention, and drove into it.
+   pedestrian on the inside of a turn, where the box's rear cuts the corner),
+   or one came onto it there. The ego cannot steer off its route; only its
+   speed could have helped.
+7. ``planner``: the ego was moving, saw the agent ahead and knew (or
+   favoured) its intention, and the agent came onto its front (the agent's
+   motion closed the gap, else it is ``ego_into_agent``).
 
 A record is also marked ``crowd_suspect`` when it is ``stopped_struck`` by a
 rule-abiding agent: a crowd that sees and yields to the ego struck an ego
@@ -65,46 +78,17 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from leader.driving import reward
-from leader.evaluation.diagnostics import STOPPED_SPEED
-from sim2d import collision, intentions
+from leader import metrics
+from leader.driving import loop, reward
+from leader.metrics import FACES, STOPPED_SPEED
+from sim2d import intentions
 from sim2d import world as world_mod
 
-CLASSES = ("stopped_struck", "rule_breaker", "unobserved", "misread", "side_swept", "planner")
-FACES = ("front", "left", "right", "rear")
+CLASSES = ("stopped_struck", "ego_into_agent", "rule_breaker", "unobserved", "misread", "side_swept", "planner")
 RULE_FLAGS = ("inattentive", "non_yielding", "cut_in", "crossing")
 TYPE_NAMES = ("car", "bike", "pedestrian")
 RECENT_ACTIONS = 5  # actions kept per record, this step's last
 SLOWER = 0.05  # [m/s] an ego this much slower after the step than before it was braking
-
-
-def contact_face(ego_xy, ego_heading: float, ego_length: float, ego_width: float, agent_xy) -> tuple[float, str]:
-    """Where a point lies around the ego's box: its bearing in the ego frame and the face it is beyond.
-
-    Args:
-        ego_xy: (2,) the ego box's centre [m].
-        ego_heading: [rad].
-        ego_length, ego_width: the ego's box [m].
-        agent_xy: (2,) the other agent's centre [m].
-
-    Returns:
-        ``(bearing_deg, face)``: the bearing of ``agent_xy`` from the ego's
-        centre, relative to its heading, in (-180, 180] degrees (0 straight
-        ahead, positive to the left); and the face of the box whose outward
-        distance to the point is the largest: ``front`` or ``rear`` when the
-        point is farther beyond the half length than beyond the half width,
-        else ``left`` or ``right``. (Of two separated boxes this is the face
-        the other one comes from.)
-    """
-    dx, dy = float(agent_xy[0]) - float(ego_xy[0]), float(agent_xy[1]) - float(ego_xy[1])
-    c, s = math.cos(ego_heading), math.sin(ego_heading)
-    along, across = c * dx + s * dy, -s * dx + c * dy
-    bearing = math.degrees(math.atan2(across, along))
-    if abs(along) - 0.5 * ego_length >= abs(across) - 0.5 * ego_width:
-        face = "front" if along >= 0.0 else "rear"
-    else:
-        face = "left" if across > 0.0 else "right"
-    return bearing, face
 
 
 def wrap_deg(angle: float) -> float:
@@ -116,13 +100,18 @@ def wrap_deg(angle: float) -> float:
 def classify(record: dict) -> str:
     """The class of one collision record (see the module docstring for the rules and their order).
 
-    Reads ``ego_speed_after``, ``braking``, ``face``, ``struck_by_agent``,
-    the flags of :data:`RULE_FLAGS`, ``observed`` and ``belief_right``.
+    Reads ``ego_speed_after``, ``braking``, ``face``, ``struck_by_agent``, ``ego_closes``,
+    ``agent_closes``, the flags of :data:`RULE_FLAGS`, ``observed`` and ``belief_right``; whether the
+    ego was at fault it decides from them by the metrics' rule (:func:`is_at_fault`).
     """
     side = record["face"] != "front"
-    if record["ego_speed_after"] < STOPPED_SPEED or (record["braking"] and side and record["struck_by_agent"]):
+    fault = is_at_fault(record)
+    if not fault and (record["ego_speed_after"] < STOPPED_SPEED
+                      or (record["braking"] and side and record["struck_by_agent"])):
         return "stopped_struck"
-    if is_rule_breaker(record):
+    if fault and not side and metrics.ego_closed(record["ego_closes"], record["agent_closes"]):
+        return "ego_into_agent"
+    if not fault and is_rule_breaker(record):
         return "rule_breaker"
     if not record["observed"]:
         return "unobserved"
@@ -131,55 +120,53 @@ def classify(record: dict) -> str:
     return "side_swept" if side else "planner"
 
 
+def is_at_fault(record: dict) -> bool:
+    """:func:`leader.metrics.at_fault` of a record's ego speed after the step, face and closing."""
+    return metrics.at_fault(record["ego_speed_after"], record["face"], record["ego_closes"], record["agent_closes"])
+
+
 def is_rule_breaker(record: dict) -> bool:
     return any(record[f] for f in RULE_FLAGS)
 
 
-class _Before:
-    """What the collision records need of the world just before a step (copies: the step updates in place)."""
+class _Before(loop.StepStart):
+    """What the records need of the world just before a step: the episode's own snapshot
+    (:class:`leader.driving.loop.StepStart`) and the agents' speeds and the kinds of their true paths,
+    by slot (copies: the step updates in place)."""
+
+    __slots__ = ("speed", "path_kind")
 
     def __init__(self, state):
+        super().__init__(state)
         exo = state.exo
-        self.ego = state.ego.copy()
-        self.in_contact = {int(a) for a in state.collision_ids}
-        self.slot = {int(exo.agent_id[i]): int(i) for i in np.flatnonzero(exo.valid)}
-        self.xy, self.heading, self.speed = exo.xy.copy(), exo.heading.copy(), exo.speed.copy()
+        self.speed = exo.speed.copy()
         intent = np.clip(exo.intent, 0, exo.cand_kind.shape[1] - 1)
         self.path_kind = np.take_along_axis(exo.cand_kind, intent[:, None], axis=1)[:, 0].copy()
 
 
-def _agent_record(state, before: _Before, agent_id: int, rec, truth: np.ndarray, actions: list[int]) -> dict:
-    # The crowd pass clears the contact flag of a slot it fills, so an agent in
-    # contact after the step held its slot before it.
+def _agent_record(state, before: _Before, hit: loop.Contact, rec, truth: np.ndarray, actions: list[int]) -> dict:
+    """One collision's record: the episode's :class:`leader.driving.loop.Contact` and what the evaluation adds."""
     exo = state.exo
-    i = before.slot[agent_id]
+    i = hit.slot
     xy, heading, speed = before.xy[i], float(before.heading[i]), float(before.speed[i])
     e = before.ego
     ex, ey, eh, ev = e[world_mod.EGO_X], e[world_mod.EGO_Y], e[world_mod.EGO_HEADING], e[world_mod.EGO_SPEED]
-    el, ew = e[world_mod.EGO_LENGTH], e[world_mod.EGO_WIDTH]
-    bearing, face = contact_face((ex, ey), eh, el, ew, xy)
-    al, aw = exo.length[i], exo.width[i]
-    gap = collision.box_separation(ex, ey, eh, el, ew, xy[0], xy[1], heading, al, aw)
-    # How far each one's own motion over the step closed the gap, the other held where it was.
-    ax, ay, ah = state.ego[[world_mod.EGO_X, world_mod.EGO_Y, world_mod.EGO_HEADING]]
-    ego_closes = gap - collision.box_separation(ax, ay, ah, el, ew, xy[0], xy[1], heading, al, aw)
-    agent_closes = gap - collision.box_separation(ex, ey, eh, el, ew, *exo.xy[i], exo.heading[i], al, aw)
     rx, ry = xy[0] - ex, xy[1] - ey
     d = max(math.hypot(rx, ry), 1e-9)
     rvx = speed * math.cos(heading) - ev * math.cos(eh)
     rvy = speed * math.sin(heading) - ev * math.sin(eh)
     path_kind = int(before.path_kind[i])
     z = rec.obs
-    slots = np.flatnonzero(z.exo_valid & (z.exo_id == agent_id))
-    out = dict(agent_id=agent_id, agent_type=TYPE_NAMES[int(exo.kind[i])],
-               ego_speed_before=float(ev), ego_speed_after=float(rec.speed),
+    slots = np.flatnonzero(z.exo_valid & (z.exo_id == hit.agent_id))
+    out = dict(agent_id=hit.agent_id, agent_type=TYPE_NAMES[int(exo.kind[i])],
+               ego_speed_before=hit.ego_speed_before, ego_speed_after=float(rec.speed),
                action=reward.ACTION_NAMES[rec.action], recent_actions=[reward.ACTION_NAMES[a] for a in actions],
                braking=bool(rec.action == reward.DEC or rec.speed < ev - SLOWER),
                agent_speed=speed, relative_heading_deg=wrap_deg(math.degrees(heading - eh)),
-               closing_speed=float(-(rvx * rx + rvy * ry) / d), gap_before=float(gap),
-               ego_closes=float(ego_closes), agent_closes=float(agent_closes),
-               struck_by_agent=bool(agent_closes > ego_closes),
-               bearing_deg=bearing, face=face,
+               closing_speed=float(-(rvx * rx + rvy * ry) / d), gap_before=hit.gap_before,
+               ego_closes=hit.ego_closes, agent_closes=hit.agent_closes,
+               struck_by_agent=bool(hit.agent_closes > hit.ego_closes),
+               bearing_deg=hit.bearing_deg, face=hit.face, at_fault=hit.at_fault,
                inattentive=not bool(exo.sees_ego[i]), non_yielding=bool(exo.ego_resp[i] < 1.0),
                cut_in=path_kind == intentions.CUT_IN, crossing=path_kind == intentions.CROSS,
                path_kind=intentions.KIND_NAMES[path_kind] if path_kind >= 0 else None,
@@ -215,9 +202,8 @@ def episode_collisions(ep, context: dict | None = None) -> list[dict]:
         if not rec.collisions:
             continue
         actions = [r.action for r in ep.records[-RECENT_ACTIONS:]]
-        new = [int(a) for a in ep.state.collision_ids if int(a) not in before.in_contact]
-        for agent_id in new:
-            out.append(dict(context or {}, t=rec.t, **_agent_record(ep.state, before, agent_id, rec, truth, actions)))
+        for hit in ep.contacts:
+            out.append(dict(context or {}, t=rec.t, **_agent_record(ep.state, before, hit, rec, truth, actions)))
     return out
 
 
@@ -232,8 +218,10 @@ class CollisionTally:
     records: list = field(default_factory=list)
 
     def summary(self) -> dict:
-        """Counts per class, per face and per agent type; the class shares; the crowd suspects."""
+        """Counts per class, per face and per agent type; the class shares; the crowd suspects; the
+        collisions at the ego's fault (``at_fault``, ``at_fault_per_1000_steps``)."""
         n = len(self.records)
+        at_fault = sum(1 for r in self.records if r["at_fault"])
 
         def count(key, names):
             return {name: sum(1 for r in self.records if r[key] == name) for name in names}
@@ -241,6 +229,7 @@ class CollisionTally:
         classes = count("class", CLASSES)
         return dict(planner=self.planner, episodes=self.episodes, steps=self.steps, collisions=n,
                     collisions_per_1000_steps=1000.0 * n / max(self.steps, 1),
+                    at_fault=at_fault, at_fault_per_1000_steps=1000.0 * at_fault / max(self.steps, 1),
                     episodes_with_collision=self.episodes_with_collision,
                     classes=classes, class_shares={k: v / n if n else None for k, v in classes.items()},
                     crowd_suspect=sum(1 for r in self.records if r["crowd_suspect"]),
@@ -280,5 +269,6 @@ def payload(tallies: dict[str, CollisionTally], settings: dict) -> dict:
 
 def short_summary(summary: dict) -> dict:
     """One line of a planner's summary: its counts and classes."""
-    keys = ("planner", "episodes", "steps", "collisions", "episodes_with_collision", "classes", "crowd_suspect")
+    keys = ("planner", "episodes", "steps", "collisions", "at_fault", "episodes_with_collision", "classes",
+            "crowd_suspect")
     return {k: summary[k] for k in keys}

@@ -1,14 +1,20 @@
 """The paper's table (Table 1) from a run log: Markdown and CSV, mean +- two standard deviations of the mean.
 
 Rows are planners; the columns are the paper's four (cumulative reward,
-collision rate per 1000 steps, travelled distance, smoothness factor), then
-mean speed, the share of episodes with any collision, and what the fixed trial
-budget cost in wall time per decision (mean, and the mean over episodes of
-each episode's 99th percentile). One table over all maps, one per map.
+collision rate per 1000 steps, travelled distance, smoothness factor) with
+the at-fault collision rate beside the collision rate (the collisions that
+count against the ego, :func:`leader.metrics.at_fault`; the collision rate
+counts them all), then mean speed, the share of episodes with any collision,
+and what the fixed trial budget cost in wall time per decision (mean, and the
+mean over episodes of each episode's 99th percentile). One table over all
+maps, one per map.
 
 Because every planner drives run ``k`` from the same seed on the same route,
 LEADER's differences to a baseline are also given run by run (paired), which
 removes the spread that routes and crowds share.
+
+Run logs from before the at-fault count have no such field: a figure over
+rows of which any lacks it is "n/a" (blank in the CSV), never a zero.
 """
 
 from __future__ import annotations
@@ -21,7 +27,7 @@ from pathlib import Path
 
 import numpy as np
 
-from leader import attention
+from leader import attention, metrics
 from leader.metrics import summarise
 
 PLANNER_LABELS = {p.name: p.label for p in attention.PLANNERS}
@@ -29,7 +35,8 @@ PLANNER_ORDER = attention.planner_names()
 # (metric, column title, scale, higher is better); the paper's four first.
 COLUMNS = (
     ("reward", "Cumulative reward", 1.0, True),
-    ("collisions_per_1000_steps", "Collision rate [/1000 steps]", 1.0, False),
+    ("collisions_per_1000_steps", "Collision rate, all [/1000 steps]", 1.0, False),
+    ("at_fault_per_1000_steps", "At-fault collision rate [/1000 steps]", 1.0, False),
     ("distance_m", "Travelled distance [m]", 1.0, True),
     ("smoothness", "Smoothness factor", 1.0, True),
     ("mean_speed", "Mean speed [m/s]", 1.0, True),
@@ -37,8 +44,11 @@ COLUMNS = (
     ("latency_mean_s", "Decision latency mean [ms]", 1000.0, None),
     ("latency_p99_s", "Decision latency p99 [ms]", 1000.0, None),
 )
-PAIRED = ("reward", "collisions_per_1000_steps", "distance_m", "smoothness", "mean_speed")
+PAIRED = ("reward", "collisions_per_1000_steps", "at_fault_per_1000_steps", "distance_m", "smoothness",
+          "mean_speed")
 ALL = "all"
+MISSING = "n/a"
+"""A cell whose figure some of its runs lack (logs from before a metric was recorded)."""
 
 
 def label(planner: str) -> str:
@@ -69,9 +79,12 @@ def summaries(rows: list[dict]) -> dict[tuple[str, str], dict]:
     return out
 
 
-def fmt(mean: float, err: float, scale: float = 1.0) -> str:
-    """``mean +- err`` with the error to two significant digits and the mean to the same place."""
-    mean, err = mean * scale, err * scale
+def fmt(mean: float | None, err: float | None, scale: float = 1.0) -> str:
+    """``mean +- err`` with the error to two significant digits and the mean to the same place;
+    :data:`MISSING` for a figure that is not there (None)."""
+    if mean is None:
+        return MISSING
+    mean, err = mean * scale, (float("nan") if err is None else err * scale)
     if not math.isfinite(err) or err == 0.0:
         return f"{mean:.3g}"
     decimals = max(0, 1 - int(math.floor(math.log10(abs(err)))))
@@ -96,7 +109,8 @@ def paired(rows: list[dict], a: str, b: str, scope: str = ALL) -> dict:
     """Planner ``a`` minus planner ``b`` on the runs both drove (same map, route, run index).
 
     Returns:
-        ``{"pairs": n, METRIC: mean difference, METRIC + "_2sem": two SEM}``.
+        ``{"pairs": n, METRIC: mean difference, METRIC + "_2sem": two SEM}``; both None for a metric
+        that some of the pairs lack (:data:`leader.metrics.OPTIONAL_NAMES`).
     """
     def keyed(p):
         return {(r["map"], r["route"], int(r["run"])): r for r in rows
@@ -106,6 +120,9 @@ def paired(rows: list[dict], a: str, b: str, scope: str = ALL) -> dict:
     both = sorted(set(ra) & set(rb))
     out: dict = {"pairs": len(both)}
     for m in PAIRED:
+        if not all(metrics.has_all([ra[k], rb[k]], m) for k in both):
+            out[m] = out[m + "_2sem"] = None
+            continue
         d = np.array([ra[k][m] - rb[k][m] for k in both], dtype=np.float64)
         out[m] = float(d.mean()) if len(d) else float("nan")
         out[m + "_2sem"] = float(2 * d.std(ddof=1) / math.sqrt(len(d))) if len(d) > 1 else float("nan")
@@ -182,7 +199,14 @@ def markdown(rows: list[dict], title: str = "Results") -> str:
     out = [f"## {title}", ""]
     out.append(f"Runs per planner over {len(maps)} map(s) ({', '.join(maps)}); episodes of at most "
                f"{'/'.join(map(str, steps))} decisions, {'/'.join(map(str, trials))} IS-DESPOT trials per "
-               "decision for every planner. Mean ± two standard deviations of the mean (2 SEM).")
+               "decision for every planner. Mean ± two standard deviations of the mean (2 SEM). The "
+               "collision rate counts every collision, the at-fault rate those that count against the ego "
+               "(all but those where it stood and was struck, or an agent closed on its rear or side).")
+    old = sum(1 for r in rows if r.get("at_fault_collisions") is None)
+    if old:
+        out.append("")
+        out.append(f"{old} of the {len(rows)} runs were logged before at-fault collisions were counted: "
+                   f"at-fault figures over any of them are {MISSING}.")
     counts = {p: stats[ALL, p]["episodes"] for p in planners}
     if len(set(counts.values())) > 1:
         out.append("")
@@ -234,17 +258,18 @@ def behaviour_pairs(rows: list[dict], planners: list[str]) -> list[str]:
 
 
 def csv_text(rows: list[dict]) -> str:
-    """One CSV row per (scope, planner): runs, each metric's mean and 2 SEM, the pooled collision rate."""
+    """One CSV row per (scope, planner): runs, each metric's mean and 2 SEM, the pooled collision rates
+    (all and at fault); a figure that some of the runs lack is blank."""
     stats = summaries(rows)
     names = [m for m, *_ in COLUMNS]
-    head = ["scope", "planner", "runs"] + [x for m in names for x in (m, m + "_2sem")]
-    head.append("collisions_per_1000_steps_pooled")
+    pooled = ["collisions_per_1000_steps_pooled", "at_fault_per_1000_steps_pooled"]
+    head = ["scope", "planner", "runs"] + [x for m in names for x in (m, m + "_2sem")] + pooled
     buf = io.StringIO()
     w = csv.writer(buf, lineterminator="\n")
     w.writerow(head)
     for (scope, planner), s in stats.items():
-        w.writerow([scope, planner, s["episodes"]] + [f"{s[x]:.6g}" for m in names for x in (m, m + "_2sem")]
-                   + [f"{s['collisions_per_1000_steps_pooled']:.6g}"])
+        figures = [x for m in names for x in (m, m + "_2sem")] + pooled
+        w.writerow([scope, planner, s["episodes"]] + ["" if s[x] is None else f"{s[x]:.6g}" for x in figures])
     return buf.getvalue()
 
 

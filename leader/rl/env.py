@@ -28,6 +28,7 @@ collision does not end it (the planners drive on too); it costs the
 paper's collision penalty.
 
 ``info`` after a step: ``collisions`` (new ego-exo collisions of the step),
+``at_fault_collisions`` (those of them at the ego's fault, :func:`leader.metrics.at_fault`),
 ``speed`` (after the step [m/s]), ``distance`` (driven in the step [m]),
 ``ego_xy`` (after the step [m]), ``accel`` [m/s^2] and ``action`` (the
 planners' action it equals or is nearest to: ACC for ``a >= ACCEL / 2``, DEC
@@ -453,7 +454,8 @@ class DriveEnv(gym.Env):
         else:
             r = reward_mod.accel_reward(speed, v_max, accel, collisions > 0)
         after = loop.ego_xy
-        info = dict(collisions=collisions, speed=speed, distance=float(np.hypot(*(after - before))), ego_xy=after,
+        info = dict(collisions=collisions, at_fault_collisions=loop.at_fault_collisions, speed=speed,
+                    distance=float(np.hypot(*(after - before))), ego_xy=after,
                     accel=accel, action=planner_action)
         terminated = loop.done and loop.at_goal
         truncated = loop.done and not terminated

@@ -149,7 +149,8 @@ class PolicyEpisode:
     def run(self) -> EpisodeMetrics:
         """Drive until the episode ends; its metrics (the latency is the policy's decision time)."""
         obs, info = self.env.reset(seed=self.seed)
-        record = dict(actions=[], rewards=[], speeds=[], positions=[info["ego_xy"]], collisions=[], latencies=[])
+        record = dict(actions=[], rewards=[], speeds=[], positions=[info["ego_xy"]], collisions=[], latencies=[],
+                      at_fault_collisions=[])
         done = False
         while not done:
             t0 = time.perf_counter()
@@ -157,7 +158,8 @@ class PolicyEpisode:
             record["latencies"].append(time.perf_counter() - t0)
             obs, reward, terminated, truncated, info = self.env.step(action)
             for key, value in (("actions", info["action"]), ("rewards", reward), ("speeds", info["speed"]),
-                               ("positions", info["ego_xy"]), ("collisions", info["collisions"])):
+                               ("positions", info["ego_xy"]), ("collisions", info["collisions"]),
+                               ("at_fault_collisions", info["at_fault_collisions"])):
                 record[key].append(value)
             done = terminated or truncated
         return episode_metrics(**record)

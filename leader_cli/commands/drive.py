@@ -1,4 +1,5 @@
-"""``leader drive``: one closed-loop episode, headless, with a progress bar and its metrics."""
+"""``leader drive``: one closed-loop episode, headless, with a progress bar and its metrics (the collisions
+counted twice: all of them, and those at the ego's fault, :func:`leader.metrics.at_fault`)."""
 
 from __future__ import annotations
 
@@ -85,7 +86,8 @@ def run(args) -> int:
 
     def tick(rec):
         bar.update(1)
-        bar.set_postfix(v=f"{rec.speed:.1f}", col=sum(r.collisions for r in episode.records))
+        bar.set_postfix(v=f"{rec.speed:.1f}", col=sum(r.collisions for r in episode.records),
+                        at_fault=sum(r.at_fault_collisions for r in episode.records))
 
     metrics = episode.run(tick)
     bar.close()

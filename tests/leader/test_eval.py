@@ -172,6 +172,45 @@ def test_table_aggregation_by_hand(tmp_path):
     assert {r["scope"] for r in got} == {"all", "magic", "meskel"}
 
 
+def test_tables_give_all_and_at_fault_collisions_and_na_for_old_rows(tmp_path):
+    def new(planner, run, col, fault):
+        return row(planner, "magic", f"test-{run}", run, collisions=col, collisions_per_1000_steps=100.0 * col,
+                   at_fault_collisions=fault, at_fault_per_1000_steps=100.0 * fault)
+
+    rows = [new("uniform", 0, 2, 1), new("uniform", 1, 1, 0), new("uniform", 2, 0, 0),
+            new("leader", 0, 1, 0), new("leader", 1, 0, 0), new("leader", 2, 0, 0)]
+    md = tables.markdown(rows, "Hand")
+    head = next(x for x in md.splitlines() if x.startswith("| Planner | Runs |"))
+    assert "| Collision rate, all [/1000 steps] | At-fault collision rate [/1000 steps] |" in head
+    # uniform: all 100 (2 SEM 2 * 100 / sqrt(3) = 115), at fault 33 (2 SEM 2 * 57.7 / sqrt(3) = 67).
+    assert "| DESPOT-Uniform | 3 | -1 | 100 ± 115 | 33 ± 67 |" in md
+    assert "logged before at-fault" not in md
+    # Paired, leader minus uniform: all -100, -100, 0; at fault -100, 0, 0.
+    d = tables.paired(rows, "leader", "uniform")
+    assert d["collisions_per_1000_steps"] == pytest.approx(-200 / 3)
+    assert d["at_fault_per_1000_steps"] == pytest.approx(-100 / 3)
+    pair_line = next(x for x in md.splitlines() if x.startswith("| DESPOT-Uniform | 3 | 0 |"))
+    assert "| -67 ± 67 | -33 ± 67 |" in pair_line
+    csv_rows = {(r["scope"], r["planner"]): r for r in csv.DictReader(io.StringIO(tables.csv_text(rows)))}
+    assert float(csv_rows["all", "uniform"]["at_fault_per_1000_steps"]) == pytest.approx(100 / 3, rel=1e-5)
+    assert float(csv_rows["all", "uniform"]["at_fault_per_1000_steps_pooled"]) == pytest.approx(1000 / 30, rel=1e-5)
+
+    # A run log from before the at-fault count: its rows have no such field. Never a zero for them.
+    old = [row("uniform", "magic", f"test-{k}", k, collisions=1, collisions_per_1000_steps=100.0) for k in range(3)]
+    md_old = tables.markdown(old + rows[3:], "Old")
+    line = next(x for x in md_old.splitlines() if x.startswith("| DESPOT-Uniform | 3 |"))
+    assert line.startswith("| DESPOT-Uniform | 3 | -1 | 100 | n/a |")
+    assert "3 of the 6 runs were logged before at-fault collisions were counted" in md_old
+    pair_old = next(x for x in md_old.splitlines() if x.startswith("| DESPOT-Uniform | 3 | 0 |"))
+    assert "| -67 ± 67 | n/a |" in pair_old
+    assert tables.paired(old + rows[3:], "leader", "uniform")["at_fault_per_1000_steps"] is None
+    csv_old = {(r["scope"], r["planner"]): r for r in csv.DictReader(io.StringIO(tables.csv_text(old + rows[3:])))}
+    assert csv_old["all", "uniform"]["at_fault_per_1000_steps"] == ""
+    assert csv_old["all", "uniform"]["at_fault_per_1000_steps_pooled"] == ""
+    assert float(csv_old["all", "leader"]["at_fault_per_1000_steps"]) == 0.0  # leader's rows have the field
+    tables.write_tables(old, tmp_path, "Old only")
+
+
 def test_tables_pair_each_planner_with_behaviours_with_its_base():
     rows = [row("belief", "magic", "test-0", k, reward=-10.0 - k) for k in range(3)]
     rows += [row("belief_beh", "magic", "test-0", k, reward=-8.0 - 2 * k) for k in range(3)]

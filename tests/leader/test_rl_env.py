@@ -91,7 +91,8 @@ def test_reward_and_collisions_equal_the_planners_closed_loop_on_the_same_action
     assert sum(i["collisions"] for i in infos) > 0  # the stopped car is hit
     mine = episode_metrics(actions=[i["action"] for i in infos], rewards=rewards, speeds=[i["speed"] for i in infos],
                            positions=[info0["ego_xy"]] + [i["ego_xy"] for i in infos],
-                           collisions=[i["collisions"] for i in infos], latencies=[0.0] * len(infos)).to_dict()
+                           collisions=[i["collisions"] for i in infos], latencies=[0.0] * len(infos),
+                           at_fault_collisions=[i["at_fault_collisions"] for i in infos]).to_dict()
     theirs = ep.metrics().to_dict()
     drop = ("latency_mean_s", "latency_p99_s")
     assert {k: v for k, v in mine.items() if k not in drop} == {k: v for k, v in theirs.items() if k not in drop}

@@ -34,7 +34,7 @@ def direct_rollout(checkpoint, route: str, seed: int) -> dict:
     rl_train.load_state(checkpoint, model)
     env = DriveEnv(map="straight", route=route, split="test", drive=DriveConfig(max_steps=STEPS))
     obs, info = env.reset(seed=seed)
-    actions, rewards, speeds, positions, collisions = [], [], [], [info["ego_xy"]], []
+    actions, rewards, speeds, positions, collisions, at_fault = [], [], [], [info["ego_xy"]], [], []
     done = False
     while not done:
         with torch.no_grad():
@@ -42,8 +42,10 @@ def direct_rollout(checkpoint, route: str, seed: int) -> dict:
         obs, r, terminated, truncated, info = env.step(action)
         actions.append(info["action"]), rewards.append(r), speeds.append(info["speed"])
         positions.append(info["ego_xy"]), collisions.append(info["collisions"])
+        at_fault.append(info["at_fault_collisions"])
         done = terminated or truncated
-    return episode_metrics(actions, rewards, speeds, positions, collisions, [0.0] * len(actions)).to_dict()
+    return episode_metrics(actions, rewards, speeds, positions, collisions, [0.0] * len(actions),
+                           at_fault_collisions=at_fault).to_dict()
 
 
 def test_an_esac_checkpoint_gets_rows_equal_to_a_direct_rollout(esac_run, tmp_path):
