@@ -192,7 +192,8 @@ def bench_model_parts(repeat: int, steps: int = 2000) -> dict:
                 if part >= 3:
                     total += motion.advance(ego, inp.ego_length, inp.ego_width, 0.0, inp.route, inp.params.route_n,
                                             tmp.xy, tmp.heading, tmp.speed, inp.kind, inp.length, inp.width,
-                                            inp.valid, tmp.ctrl, inp.types, inp.sp, inp.params.ds, tmp.collided)
+                                            inp.valid, tmp.ctrl, inp.types, inp.sp, inp.params.ds, tmp.collided,
+                                            inp.params.front_margin)
                 if part >= 4:
                     motion.update_progress(tmp.xy, tmp.speed, inp.valid, inp.cand_points, inp.cand_n, tmp.intent,
                                            tmp.progress, inp.sp, inp.params.ds)

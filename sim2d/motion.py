@@ -92,13 +92,15 @@ def choose_controls(xy, heading, speed, kind, length, width, valid, sees_ego, eg
 
 @numba.njit(cache=True, nogil=True)
 def advance(ego, ego_length, ego_width, accel, route, route_n, xy, heading, speed, kind, length, width, valid, ctrl,
-            types, sp, ds, collided):
+            types, sp, ds, collided, front_margin):
     """Move the ego and the agents through one step's substeps.
 
     ``collided`` (n,) bool is set for every agent that overlaps the ego after
-    any substep (never cleared here). Returns the number of (substep, agent)
-    contacts.
+    any substep (never cleared here). The ego's box for this test reaches
+    ``front_margin`` [m] beyond its front (the world: 0; the planner's model:
+    its safety margin ahead). Returns the number of (substep, agent) contacts.
     """
+    shift = 0.5 * front_margin
     n = valid.shape[0]
     num_sub = int(sp[SP_SUBSTEPS])
     h = sp[SP_DT] / num_sub
@@ -116,8 +118,9 @@ def advance(ego, ego_length, ego_width, accel, route, route_n, xy, heading, spee
                 xy[i, 0], xy[i, 1], heading[i], speed[i], ctrl[i, 0], ctrl[i, 1],
                 types[t, crowd_mod.TT_HOLONOMIC] > 0.5, types[t, crowd_mod.TT_WHEELBASE],
                 types[t, crowd_mod.TT_V_MAX], h)
-        hits += collision.ego_hits(ego[EGO_X], ego[EGO_Y], ego[EGO_HEADING], ego_length, ego_width, xy, heading,
-                                   length, width, valid, collided)
+        eh = ego[EGO_HEADING]
+        hits += collision.ego_hits(ego[EGO_X] + shift * math.cos(eh), ego[EGO_Y] + shift * math.sin(eh), eh,
+                                   ego_length + front_margin, ego_width, xy, heading, length, width, valid, collided)
     return hits
 
 

@@ -307,7 +307,7 @@ def _step(ego, accel, route, route_n, exo, counters, net, types, gp, resp, sp, c
                            ego[EGO_LENGTH], ego[EGO_WIDTH], route, route_n, types, gp, resp, sp, ds, noise, wk.bucket_start, wk.items,
                            wk.vel, wk.pref, wk.path_dir, wk.path_off, wk.vstar, wk.ctrl)
     motion.advance(ego, ego[EGO_LENGTH], ego[EGO_WIDTH], accel, route, route_n, exo.xy, exo.heading, exo.speed,
-                   exo.kind, exo.length, exo.width, exo.valid, wk.ctrl, types, sp, ds, exo.collided)
+                   exo.kind, exo.length, exo.width, exo.valid, wk.ctrl, types, sp, ds, exo.collided, 0.0)
     motion.update_progress(exo.xy, exo.speed, exo.valid, exo.cand_points, exo.cand_n, exo.intent, exo.progress, sp, ds)
     num_hit = 0
     for i in range(exo.valid.shape[0]):

@@ -98,6 +98,10 @@ class Params(NamedTuple):
     """The planner's own charge on a collision on top of the reward's: 1 / (1 - discount)."""
     nonyield_share: float
     """Share of the avoidance towards the ego that a ``NONYIELDING`` agent takes (the crowd's)."""
+    front_margin: float
+    """The model's collision test reaches this far beyond the ego's front [m]: a gap ahead under it
+    counts as a collision, so the planner keeps it (its safety margin, as driving planners keep one;
+    the world's test has none)."""
     light_rollouts: bool
     """Default-policy rollouts step a lighter crowd: each agent avoids the ego but no other agent
     (:func:`rollout`); the tree's own steps are always the full model."""
@@ -317,7 +321,8 @@ def _transition(state, action, rand, data, alone):
                            inp.ego_width, inp.route, prm.route_n, inp.types, inp.gp, inp.resp, inp.sp, prm.ds, noise, grid, tmp.no_grid,
                            tmp.vel, tmp.pref_vel, tmp.path_dir, tmp.path_off, tmp.vstar, tmp.ctrl)
     hits = motion.advance(ego, inp.ego_length, inp.ego_width, accel, inp.route, prm.route_n, xy, heading, speed,
-                          inp.kind, inp.length, inp.width, valid, tmp.ctrl, inp.types, inp.sp, prm.ds, tmp.collided)
+                          inp.kind, inp.length, inp.width, valid, tmp.ctrl, inp.types, inp.sp, prm.ds, tmp.collided,
+                          prm.front_margin)
     motion.update_progress(xy, speed, valid, inp.cand_points, inp.cand_n, intent, progress, inp.sp, prm.ds)
     for i in range(n):
         if valid[i]:
@@ -433,7 +438,7 @@ def upper_bound(state, depth, discount, data):
 def model_params(route_n: int, ds: float, v_max: float, *, noise: bool = True, obs_res: float = 1.0,
                  headway: float = 3.0, standoff: float = 3.0, corridor: float = 2.0,
                  yield_cone_deg: float | None = None, discount: float = 0.95,
-                 nonyield_share: float = 0.2, light_rollouts: bool = False) -> Params:
+                 nonyield_share: float = 0.2, light_rollouts: bool = False, front_margin: float = 0.0) -> Params:
     """The model's scalars for one decision.
 
     Args:
@@ -451,14 +456,17 @@ def model_params(route_n: int, ds: float, v_max: float, *, noise: bool = True, o
             (the crowd's ``nonyielding_share``).
         light_rollouts: the default policy's rollouts step agents that avoid only the ego
             (:func:`rollout`).
+        front_margin: the model's collision test reaches this far beyond the ego's front [m].
     """
+    if not 0.0 <= front_margin <= 5.0:
+        raise ValueError(f"model_params: front_margin must lie in [0, 5] m, not {front_margin!r}")
     if not 0.0 <= discount < 1.0:
         raise ValueError(f"model_params: discount must lie in [0, 1) for a finite terminal value, not {discount!r}")
     cone = -2.0 if yield_cone_deg is None else math.cos(math.radians(yield_cone_deg))
     return Params(route_n=int(route_n), ds=float(ds), v_max=float(v_max), noise=bool(noise), obs_res=float(obs_res),
                   headway=float(headway), standoff=float(standoff), corridor=float(corridor), yield_cos=float(cone),
                   terminal=1.0 / (1.0 - float(discount)), nonyield_share=float(nonyield_share),
-                  light_rollouts=bool(light_rollouts))
+                  light_rollouts=bool(light_rollouts), front_margin=float(front_margin))
 
 
 def empty_data(num_slots: int, num_intentions: int, path_points: int, route_points: int) -> Data:

@@ -35,6 +35,11 @@ LEADER_PLANNER = PlannerConfig(num_scenarios=5, depth=12, rollout_depth=20, disc
 
 # Share of uniform mixed into q before sampling, so that q > 0 wherever b > 0.
 Q_FLOOR = 1e-3
+FRONT_MARGIN = 1.0
+"""The planner's safety margin ahead [m]: its model counts a gap ahead of the ego under this as a
+collision, so that it does not tailgate. Without it every planner, the ceiling included, followed
+slower agents at 0.1-0.3 m and struck them when their speed wavered, its speed moving in steps of
+1 m/s (``tests/leader/test_driving.py`` drives the case)."""
 
 
 def make_model(num_slots: int, num_intentions: int, path_points: int) -> Model:
@@ -76,10 +81,13 @@ class DrivingPlanner:
         light_rollouts: the search's default-policy rollouts step a crowd whose agents
             avoid the ego but not each other (:func:`leader.driving.model.rollout`); the
             tree's steps stay the full model.
+        front_margin: the model's collision test reaches this far beyond the ego's front [m]
+            (default :data:`FRONT_MARGIN`; 0 for tests that compare the model with the world).
     """
 
     def __init__(self, sim, config: PlannerConfig = LEADER_PLANNER, num_slots: int = 20, noise: bool = True,
-                 yield_cone_deg: float | None = None, light_rollouts: bool = False):
+                 yield_cone_deg: float | None = None, light_rollouts: bool = False,
+                 front_margin: float | None = None):
         c = sim.config
         self.sim = sim
         self.config = config
@@ -87,6 +95,7 @@ class DrivingPlanner:
         self.noise = noise
         self.yield_cone_deg = yield_cone_deg
         self.light_rollouts = bool(light_rollouts)
+        self.front_margin = FRONT_MARGIN if front_margin is None else float(front_margin)
         self.model = make_model(num_slots, c.max_candidates, c.path_points)
         self.planner = Planner(self.model, config)
         self._data = dm.empty_data(num_slots, c.max_candidates, c.path_points, 8)
@@ -132,7 +141,7 @@ class DrivingPlanner:
             params=dm.model_params(len(obs.ego_path), c.ds, c.ego_v_max, noise=self.noise,
                                    yield_cone_deg=self.yield_cone_deg, discount=self.config.discount,
                                    nonyield_share=self.sim.crowd.nonyielding_share,
-                                   light_rollouts=self.light_rollouts))
+                                   light_rollouts=self.light_rollouts, front_margin=self.front_margin))
         if yielding is not None:
             sees, resp = yielding
             if np.shape(sees) != (n,) or np.shape(resp) != (n,):

@@ -37,7 +37,8 @@ def test_behaviour_slots_drive_the_model_as_the_simulator_drives_its_agents():
     streams = world_mod.make_streams(5)
     state = sim.reset(scene.route_path(route), streams)
     planner = DrivingPlanner(sim, dataclasses.replace(LEADER_PLANNER, time_per_move=None, max_trials=10),
-                             num_slots=N, noise=False, yield_cone_deg=None)
+                             num_slots=N, noise=False, yield_cone_deg=None,
+                             front_margin=0.0)
     kinds = set()
     compared = 0
     for t in range(10):

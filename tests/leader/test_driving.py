@@ -70,7 +70,15 @@ def crossing_obs(ego_speed=6.0):
         path_version=np.zeros(N, np.int64))
 
 
-def test_attention_on_the_unlikely_cut_in_makes_the_planner_brake(planner):
+@pytest.fixture(scope="module")
+def bare_planner(straight_sim):
+    """The planner without its safety margin ahead: the crossing case below is laid out for the bare
+    boxes (with the margin, the likely intention's pass 4 m ahead of the ego counts as a hit too)."""
+    cfg = dataclasses.replace(LEADER_PLANNER, time_per_move=None, max_trials=300)
+    return DrivingPlanner(straight_sim, cfg, num_slots=N, front_margin=0.0)
+
+
+def test_attention_on_the_unlikely_cut_in_makes_the_planner_brake(bare_planner):
     """K = 5 scenarios drawn from the belief rarely hold the 3 % cut-in; drawn
     from TTC attention they mostly do, and their weights keep the estimate honest. The car does not
     see the ego (a crossing is a conflict: an attentive car would yield there, in the model as in the
@@ -82,7 +90,7 @@ def test_attention_on_the_unlikely_cut_in_makes_the_planner_brake(planner):
     brakes = {}
     for name, att in (("belief", BeliefAttention()), ("ttc", TTCAttention())):
         q = att(b, obs)
-        brakes[name] = sum(planner.plan(obs, b, q, np.random.default_rng(seed), yielding=blind).action == reward.DEC
+        brakes[name] = sum(bare_planner.plan(obs, b, q, np.random.default_rng(seed), yielding=blind).action == reward.DEC
                            for seed in range(6))
     assert brakes["ttc"] >= 4
     assert brakes["belief"] <= 2
@@ -163,7 +171,8 @@ def test_model_and_simulator_agree_step_for_step():
     streams = world_mod.make_streams(5)
     state = sim.reset(scene.route_path(route), streams)
     planner = DrivingPlanner(sim, dataclasses.replace(LEADER_PLANNER, time_per_move=None, max_trials=10),
-                             num_slots=N, noise=False, yield_cone_deg=None)
+                             num_slots=N, noise=False, yield_cone_deg=None,
+                             front_margin=0.0)
     compared = 0
     for t in range(12):
         obs = observe(state, QUIET.ds, N)
@@ -206,7 +215,8 @@ def test_the_world_and_the_model_pay_the_same_reward(case):
     ep = Episode(scene, route, UniformAttention(), cfg, seed=5, crowd=crowd)
     if case == "collision":
         stopped_car_ahead(ep, 12.0)
-    model_planner = DrivingPlanner(ep.sim, cfg.planner, num_slots=N, noise=False, yield_cone_deg=None)
+    model_planner = DrivingPlanner(ep.sim, cfg.planner, num_slots=N, noise=False, yield_cone_deg=None,
+                             front_margin=0.0)
     ep.planner = Forced(ep.planner, actions)
     terminal = 1.0 / (1.0 - cfg.planner.discount)
     collided = False
@@ -267,3 +277,36 @@ def test_belief_converges_once_an_agent_commits_to_a_branch():
             hits += rec.belief[i, k] > 0.8
     assert total >= 20, total
     assert hits >= 0.8 * total, (hits, total)
+
+
+@pytest.mark.parametrize("name", ["uniform", "ttc", "belief_beh", "oracle_yield"])
+def test_every_planner_brakes_in_time_behind_a_slower_inattentive_bike(name):
+    """The ego closes at up to 6 m/s on a bike 15 m ahead in its lane, riding at 2 m/s and blind to the
+    ego. Every planner, the ceiling included, slows to its pace and keeps behind it (without the
+    model's safety margin ahead they all followed at 0.1-0.3 m, and struck it when its speed wavered)."""
+    from leader.attention import make_attention, planner as planner_spec
+    from sim2d import collision, crowd as crowd_mod, gamma
+
+    scene = project_scene("straight")
+    route = scene.route(0)
+    crowd = {"num_cars": 1, "num_bikes": 0, "num_pedestrians": 0, "stuck_time": 1e6}
+    cls = planner_spec(name).episode_class() or Episode
+    for seed in range(2):
+        ep = cls(scene, route, make_attention(name, seed=seed, evaluation=True),
+                 DriveConfig(max_steps=45).with_trials(50), seed=seed, crowd=crowd)
+        i = stopped_car_ahead(ep, 15.0)
+        e, t = ep.state.exo, ep.sim.types
+        e.kind[i] = gamma.BIKE
+        e.length[i], e.width[i] = t[gamma.BIKE, crowd_mod.TT_LENGTH], t[gamma.BIKE, crowd_mod.TT_WIDTH]
+        e.speed[i] = e.pref_speed[i] = 2.0
+        closest, fastest = np.inf, 0.0
+        while not ep.done:
+            rec = ep.step()
+            st = ep.state
+            fastest = max(fastest, rec.speed)
+            closest = min(closest, collision.box_separation(*st.ego[:3], st.ego[layout.EGO_LENGTH],
+                                                            st.ego[layout.EGO_WIDTH], *st.exo.xy[i],
+                                                            st.exo.heading[i], st.exo.length[i], st.exo.width[i]))
+        assert ep.metrics().collisions == 0, (name, seed)
+        assert fastest >= 4.0           # it did close in
+        assert 0.3 < closest < 6.0      # and kept behind the bike, not far back
