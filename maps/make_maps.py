@@ -284,6 +284,7 @@ def build_magic(p: MagicParams = MAGIC) -> tuple[OsmBuilder, tuple[RouteSpec, ..
     # the links leave radially and bend round onto the big ring.
     beta = math.radians(p.link_attach_deg)
     ends = []
+    curves = {}  # the link from mini i to mini i + 1, as drawn
     for i in range(n):
         phi = magic_angle(p, i)
         centre = polar((0.0, 0.0), p.ring_radius, phi)
@@ -305,6 +306,7 @@ def build_magic(p: MagicParams = MAGIC) -> tuple[OsmBuilder, tuple[RouteSpec, ..
         p0 = polar(polar((0.0, 0.0), p.ring_radius, magic_angle(p, i)), p.mini_radius, a0)
         p3 = polar(polar((0.0, 0.0), p.ring_radius, magic_angle(p, j)), p.mini_radius, a1)
         curve = bezier(p0, add(p0, unit(a0), p.link_handle), add(p3, unit(a1), p.link_handle), p3, 8)
+        curves[i] = curve
         osm.way([ends[i][0], *osm.nodes_at(curve[1:-1]), ends[j][1]], {
             "highway": "primary", "lanes": 2 * p.link_lanes, "maxspeed": p.ring_speed_kmh,
             "name": f"Ring {i}-{j}"})
@@ -315,17 +317,27 @@ def build_magic(p: MagicParams = MAGIC) -> tuple[OsmBuilder, tuple[RouteSpec, ..
     def arm_out(i, dist=60.0):  # driving away from it
         return Anchor(magic_arm_point(p, i, dist), math.degrees(magic_angle(p, i)))
 
+    def link(i, j, k=2):  # on the link from mini i to its neighbour j, at point k of its curve's 8 pieces
+        pts = curves[i] if j == (i + 1) % n else curves[j][::-1]
+        (x0, y0), (x1, y1) = pts[k], pts[k + 1]
+        return Anchor(pts[k], math.degrees(math.atan2(y1 - y0, x1 - x0)))
+
+    # Every arm in is a training route's start, and every arm out but arm 0's a
+    # training route's goal: the held-out routes start on the links between the
+    # mini roundabouts and leave by arm 0 (the rule of sim2d.scene_writer.route_leaks).
+
     routes = (
         RouteSpec("train-0", "train", arm_in(0), arm_out(1), 101, "arm 0 -> minis 0, 1 (outer ring) -> arm 1"),
         RouteSpec("train-1", "train", arm_in(1), arm_out(3), 102, "arm 1 -> across the minis -> arm 3"),
         RouteSpec("train-2", "train", arm_in(2), arm_out(1), 103, "arm 2 -> inner ring -> arm 1"),
         RouteSpec("train-3", "train", arm_in(3), arm_out(4), 104, "arm 3 -> minis 3, 4 -> arm 4"),
         RouteSpec("train-4", "train", arm_in(4), arm_out(2), 105, "arm 4 -> two links of the ring -> arm 2"),
-        RouteSpec("test-0", "test", arm_in(1, 120.0), arm_out(0, 80.0), 201, "arm 1 -> inner ring -> arm 0"),
-        RouteSpec("test-1", "test", arm_in(0, 120.0), arm_out(3, 80.0), 202, "arm 0 -> two links -> arm 3"),
-        RouteSpec("test-2", "test", arm_in(3, 120.0), arm_out(2, 80.0), 203, "arm 3 -> inner ring -> arm 2"),
-        RouteSpec("test-3", "test", arm_in(2, 120.0), arm_out(4, 80.0), 204, "arm 2 -> two links -> arm 4"),
-        RouteSpec("test-4", "test", arm_in(4, 120.0), arm_out(0, 80.0), 205, "arm 4 -> mini 0 -> arm 0"),
+        RouteSpec("test-0", "test", link(2, 1), arm_out(0, 80.0), 201, "link from mini 2 -> minis 1, 0 -> arm 0"),
+        RouteSpec("test-1", "test", link(3, 2), arm_out(0, 80.0), 202, "link from mini 3 -> minis 2, 1, 0 -> arm 0"),
+        RouteSpec("test-2", "test", link(0, 4), arm_out(0, 80.0), 203,
+                  "link from mini 0 -> round mini 4 and back -> mini 0 -> arm 0"),
+        RouteSpec("test-3", "test", link(2, 3), arm_out(0, 80.0), 204, "link from mini 2 -> minis 3, 4, 0 -> arm 0"),
+        RouteSpec("test-4", "test", link(3, 4), arm_out(0, 80.0), 205, "link from mini 3 -> minis 4, 0 -> arm 0"),
     )
     return osm, routes
 
@@ -431,17 +443,27 @@ def build_meskel(p: MeskelParams = MESKEL) -> tuple[OsmBuilder, tuple[RouteSpec,
     def arm_out(k, dist=130.0):
         return Anchor(meskel_point(p, k, dist), math.degrees(meskel_angle(p, k)))
 
+    def carriageway_in(k, dist=60.0):  # on arm k's incoming carriageway, past the split
+        return Anchor(meskel_point(p, k, dist, p.half_gap), math.degrees(meskel_angle(p, k)) + 180.0)
+
+    # Arms 0 to 4 in are training routes' starts and arms 1, 3 and 5 out their
+    # goals: the held-out routes start on arm 5 or past an arm's split, and leave
+    # by arms 0, 2 and 4 (the rule of sim2d.scene_writer.route_leaks).
+
     routes = (
         RouteSpec("train-0", "train", arm_in(0), arm_out(1), 101, "arm 0 -> slip 0-1 -> arm 1"),
         RouteSpec("train-1", "train", arm_in(1), arm_out(3), 102, "arm 1 -> loop, two arms on -> arm 3"),
         RouteSpec("train-2", "train", arm_in(2), arm_out(5), 103, "arm 2 -> loop, straight across -> arm 5"),
         RouteSpec("train-3", "train", arm_in(3), arm_out(1), 104, "arm 3 -> loop, most of the way round -> arm 1"),
         RouteSpec("train-4", "train", arm_in(4), arm_out(5), 105, "arm 4 -> slip 4-5 -> arm 5"),
-        RouteSpec("test-0", "test", arm_in(2, 180.0), arm_out(3, 140.0), 201, "arm 2 -> slip 2-3 -> arm 3"),
+        RouteSpec("test-0", "test", arm_in(5, 180.0), arm_out(0, 140.0), 201, "arm 5 -> loop, one arm on -> arm 0"),
         RouteSpec("test-1", "test", arm_in(5, 180.0), arm_out(2, 140.0), 202, "arm 5 -> loop, straight across -> arm 2"),
-        RouteSpec("test-2", "test", arm_in(0, 180.0), arm_out(4, 140.0), 203, "arm 0 -> loop -> arm 4"),
-        RouteSpec("test-3", "test", arm_in(1, 180.0), arm_out(2, 140.0), 204, "arm 1 -> loop, one arm on -> arm 2"),
-        RouteSpec("test-4", "test", arm_in(4, 180.0), arm_out(2, 140.0), 205, "arm 4 -> loop, most of the way round -> arm 2"),
+        RouteSpec("test-2", "test", carriageway_in(0), arm_out(4, 140.0), 203,
+                  "arm 0, past the split -> loop, four arms on -> arm 4"),
+        RouteSpec("test-3", "test", carriageway_in(1, 75.0), arm_out(2, 140.0), 204,
+                  "arm 1, past the split -> loop, one arm on -> arm 2"),
+        RouteSpec("test-4", "test", carriageway_in(4), arm_out(2, 140.0), 205,
+                  "arm 4, past the split -> loop, most of the way round -> arm 2"),
     )
     return osm, routes
 
@@ -533,6 +555,9 @@ def build_highway(p: HighwayParams = HIGHWAY) -> tuple[OsmBuilder, tuple[RouteSp
         return Anchor((x, y), heading)
 
     L, yl = p.length, p.local_offset
+    # The held-out routes start and end on roads no training route starts or ends
+    # on (the rule of sim2d.scene_writer.route_leaks): where a carriageway gains a
+    # lane for a ramp, netconvert makes that stretch a road of its own.
     routes = (
         RouteSpec("train-0", "train", east(30.0), east(450.0), 101, "eastbound past the exit's deceleration lane"),
         RouteSpec("train-1", "train", east(60.0), local(470.0, yl, 0.0), 102, "eastbound -> exit -> local road east"),
@@ -541,13 +566,14 @@ def build_highway(p: HighwayParams = HIGHWAY) -> tuple[OsmBuilder, tuple[RouteSp
         RouteSpec("train-3", "train", west(880.0), west(480.0), 104, "westbound past the exit's deceleration lane"),
         RouteSpec("train-4", "train", local(700.0, yl, 180.0), east(p.entry_x + 60.0), 105,
                   "local road west -> entry -> eastbound"),
-        RouteSpec("test-0", "test", west(L - 60.0), local(L - 470.0, -yl, 180.0), 201,
-                  "westbound -> exit -> local road west"),
+        RouteSpec("test-0", "test", west(L - 120.0), local(L - 470.0, -yl, 180.0), 201,
+                  "westbound from the exit's deceleration lane -> exit -> local road west"),
         RouteSpec("test-1", "test", local(L - 440.0, -yl, 180.0), west(L - p.entry_x - 80.0), 202,
                   "local road west -> entry -> along the westbound acceleration lane"),
-        RouteSpec("test-2", "test", east(260.0), east(720.0), 203, "eastbound through the entry's merge"),
-        RouteSpec("test-3", "test", west(L - 60.0), local(L - 330.0, -yl, 0.0), 204,
-                  "westbound -> exit -> local road east"),
+        RouteSpec("test-2", "test", east(p.entry_x + 20.0), east(L - 20.0), 203,
+                  "eastbound from the entry's merge to the end"),
+        RouteSpec("test-3", "test", west(L - 120.0), local(L - 330.0, -yl, 0.0), 204,
+                  "westbound from the exit's deceleration lane -> exit -> local road east"),
         RouteSpec("test-4", "test", west(600.0), west(120.0), 205, "westbound through the entry's merge"),
     )
     return osm, routes
@@ -602,7 +628,7 @@ def build_tjunction(p: SmallParams = SMALL) -> tuple[OsmBuilder, tuple[RouteSpec
         RouteSpec("train-0", "train", Anchor((-a + 10, 0.0), 0.0), Anchor((a - 20, 0.0), 0.0), 101, "west -> east, straight on"),
         RouteSpec("train-1", "train", Anchor((0.0, -a + 10), 90.0), Anchor((a - 20, 0.0), 0.0), 102, "south -> east, right turn"),
         RouteSpec("test-0", "test", Anchor((a - 10, 0.0), 180.0), Anchor((0.0, -a + 20), 270.0), 201, "east -> south, left turn"),
-        RouteSpec("test-1", "test", Anchor((0.0, -a + 10), 90.0), Anchor((-a + 20, 0.0), 180.0), 202, "south -> west, left turn"),
+        RouteSpec("test-1", "test", Anchor((a - 10, 0.0), 180.0), Anchor((-a + 20, 0.0), 180.0), 202, "east -> west, straight on"),
     )
     return osm, routes
 
@@ -631,8 +657,8 @@ def build_crossroads(p: SmallParams = SMALL) -> tuple[OsmBuilder, tuple[RouteSpe
         RouteSpec("train-1", "train", into(3), out(2), 102, "south -> west, left turn"),
         RouteSpec("train-2", "train", into(1), out(2), 103, "north -> west, right turn"),
         RouteSpec("test-0", "test", into(2), out(1), 201, "west -> north, left turn"),
-        RouteSpec("test-1", "test", into(3), out(1), 202, "south -> north, straight on"),
-        RouteSpec("test-2", "test", into(0), out(3), 203, "east -> south, left turn"),
+        RouteSpec("test-1", "test", into(2), out(0), 202, "west -> east, straight on"),
+        RouteSpec("test-2", "test", into(2), out(3), 203, "west -> south, right turn"),
     )
     return osm, routes
 

@@ -21,20 +21,26 @@ def register(subparsers) -> None:
     imp.add_argument("-o", "--output", type=Path, required=True, help="the .net.xml to write")
     imp.set_defaults(func=_import)
 
-    from sim2d.scene_writer import SceneSpec
+    from sim2d.scene_writer import MAX_TEST_OVERLAP, SceneSpec
 
     spec = SceneSpec()
     scene = sub.add_parser("scene", help="write a scene (spread routes, train/test split, crowd) on a network",
                            description="Choose spread-out ego routes from entry to exit lanes of a SUMO network, "
                                        "split them into training and held-out routes, and write a scene file "
                                        "with the crowd settings; the traffic side is the network's. The same "
-                                       "inputs give the same file.")
+                                       "inputs give the same file. Held-out routes are held out: none starts "
+                                       "on a road (a SUMO edge, all its lanes side by side) where a training "
+                                       "route starts, none ends on a road where one ends, and none runs more "
+                                       f"than {MAX_TEST_OVERLAP:.0%} of its length on the roads of any one "
+                                       "training route. Where the map has too few such drives, fewer routes "
+                                       "are written and the command says why on stderr.")
     scene.add_argument("network", type=Path, help="a .net.xml (from leader maps import)")
     scene.add_argument("-o", "--output", type=Path, required=True, help="the scene .toml to write")
     scene.add_argument("--routes", type=int, default=spec.num_routes,
                        help="routes to choose, fewer where the map has fewer (default %(default)s)")
     scene.add_argument("--test-share", type=float, default=spec.test_share,
-                       help="share of the routes held out for evaluation (default %(default)s)")
+                       help="share of the routes held out for evaluation, fewer where the map has too few "
+                            "drives apart from the training routes (default %(default)s)")
     scene.add_argument("--cars", type=int, default=spec.num_cars, help="cars in the crowd (default %(default)s)")
     scene.add_argument("--bikes", type=int, default=spec.num_bikes, help="bikes (default %(default)s)")
     scene.add_argument("--pedestrians", type=int, default=spec.num_pedestrians,
@@ -75,7 +81,9 @@ def _scene(args) -> int:
         spec = SceneSpec(num_routes=args.routes, test_share=args.test_share, num_cars=args.cars,
                          num_bikes=args.bikes, num_pedestrians=args.pedestrians, seed=args.seed,
                          min_length=args.min_length)
-        scene = load_scene(write_scene(args.network, args.output, spec))
+        scene = load_scene(write_scene(args.network, args.output, spec,
+                                       report=lambda note: print(f"leader maps scene: {args.network}: {note}",
+                                                                 file=sys.stderr)))
         lengths = [scene.route_path(r).length for r in scene.routes]
     except (MapError, ValueError) as exc:
         print(f"leader maps scene: {exc}", file=sys.stderr)

@@ -151,3 +151,17 @@ def test_the_page_says_what_a_cold_start_waits_for(monkeypatch, cold):
         assert app.status.content.startswith("Starting")
     finally:
         app.close()
+
+
+def test_maps_scene_help_states_the_held_out_rule(capsys):
+    from leader_cli.main import main
+    from sim2d.scene_writer import MAX_TEST_OVERLAP
+
+    with pytest.raises(SystemExit) as done:
+        main(["maps", "scene", "--help"])
+    assert done.value.code == 0
+    text = " ".join(capsys.readouterr().out.split())
+    assert "none starts on a road (a SUMO edge, all its lanes side by side) where a training route starts" in text
+    assert "none ends on a road where one ends" in text
+    assert f"more than {MAX_TEST_OVERLAP:.0%} of its length on the roads of any one training route" in text
+    assert "fewer routes are written and the command says why on stderr" in text
