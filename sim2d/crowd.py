@@ -152,6 +152,12 @@ STRESS_OVERRIDES = {"p_inattentive": 0.3, "p_cut_in": 0.3, "p_nonyielding": 0.3,
 cutting-in, non-yielding and crossing agents (the evaluation's ``--stress``)."""
 
 
+CONTESTED_OVERRIDES = {"p_inattentive": 0.3, "p_cut_in": 0.3, "p_nonyielding": 0.3, "p_cross": 0.3}
+"""The contested set's settings (the evaluation's ``--contested``): a crowd in which the hidden state
+is worth knowing and the danger can be avoided, chosen on the training routes (``docs/results.md``,
+"The contested set", gives the search and its table)."""
+
+
 def parse_overrides(text: str, option: str = "crowd") -> dict:
     """Crowd settings written ``NAME=VALUE,...`` (``stress``: :data:`STRESS_OVERRIDES`; empty: none).
 
@@ -169,6 +175,8 @@ def parse_overrides(text: str, option: str = "crowd") -> dict:
     text = text.strip()
     if text == "stress":
         return dict(STRESS_OVERRIDES)
+    if text == "contested":
+        return dict(CONTESTED_OVERRIDES)
     out = {}
     for item in filter(None, (part.strip() for part in text.split(","))):
         name, sep, value = item.partition("=")

@@ -77,6 +77,10 @@ class DriveConfig:
         (:attr:`leader.despot.config.PlannerConfig.searches`)."""
         return dataclasses.replace(self, planner=dataclasses.replace(self.planner, searches=int(searches)))
 
+    def with_scenarios(self, num: int) -> "DriveConfig":
+        """The same settings with ``num`` scenarios per search (K)."""
+        return dataclasses.replace(self, planner=dataclasses.replace(self.planner, num_scenarios=int(num)))
+
     def with_time(self, seconds: float) -> "DriveConfig":
         """The same settings with a wall-clock budget per decision [s]."""
         return dataclasses.replace(self, planner=dataclasses.replace(self.planner, time_per_move=float(seconds),

@@ -38,6 +38,8 @@ SEED_BASE = 10_000
 # The rare-event stress set: the held-out routes with the crowd's rare behaviours
 # made common (the scenes' defaults are 0.05, 0.05, 0.1 and 0.1).
 STRESS_CROWD = crowd_mod.STRESS_OVERRIDES
+# The contested set: the same routes with a crowd where knowing the hidden state is worth something.
+CONTESTED_CROWD = crowd_mod.CONTESTED_OVERRIDES
 RUNS_FILE = "runs.jsonl"
 CONFIG_FILE = "config.json"
 ERRORS_FILE = "errors.jsonl"
@@ -118,6 +120,9 @@ class ProtocolConfig:
             (:attr:`leader.driving.loop.DriveConfig.light_rollouts`).
         searches: independent searches per decision, each with the trial budget
             (:attr:`leader.despot.config.PlannerConfig.searches`).
+        scenarios: the planners' scenarios per search, K (None: the planner's own,
+            :data:`leader.driving.planner.LEADER_PLANNER`'s 5); on the same trial budget, more
+            scenarios sample the hidden state more finely.
     """
 
     planners: tuple[str, ...] = ("uniform", "ttc", "leader")
@@ -132,6 +137,7 @@ class ProtocolConfig:
     name: str = "main"
     light_rollouts: bool = False
     searches: int = 1
+    scenarios: int | None = None
 
     def __post_init__(self):
         if not self.planners:
@@ -153,6 +159,8 @@ class ProtocolConfig:
                                  f"--rl-checkpoint {p}=RUN/last.pt")
         if self.runs < 1 or self.steps < 1 or self.trials < 1 or self.searches < 1:
             raise ValueError("runs, steps, trials and searches must be at least 1")
+        if self.scenarios is not None and not 1 <= self.scenarios <= 500:
+            raise ValueError(f"scenarios must be between 1 and 500, not {self.scenarios}")
         if self.seed_base < 0:
             raise ValueError("seed_base must be non-negative")
         if self.crowd:
@@ -170,6 +178,8 @@ class ProtocolConfig:
             settings["light_rollouts"] = True
         if self.searches != 1:  # the same
             settings["searches"] = self.searches
+        if self.scenarios is not None:  # the same
+            settings["scenarios"] = self.scenarios
         return settings
 
     def checkpoint_of(self, planner: str) -> str | None:
@@ -197,6 +207,7 @@ class Job:
     set_name: str = "main"
     light_rollouts: bool = False
     searches: int = 1
+    scenarios: int | None = None
 
     @property
     def key(self) -> tuple[str, str, str, int]:
@@ -221,7 +232,8 @@ def make_jobs(config: ProtocolConfig, scenes: list[SceneRef]) -> list[Job]:
             jobs.append(Job(planner=planner, scene=scene, route=route, run=k, seed=config.seed_base + k,
                             steps=config.steps, trials=config.trials, crowd=config.crowd,
                             checkpoint=config.checkpoint_of(planner), set_name=config.name,
-                            light_rollouts=config.light_rollouts, searches=config.searches))
+                            light_rollouts=config.light_rollouts, searches=config.searches,
+                            scenarios=config.scenarios))
     return jobs
 
 
@@ -245,6 +257,8 @@ def job_episode(job: Job, steps: int):
     crowd = {**scene.crowd_for(route), **dict(job.crowd)} if job.crowd else None
     config = DriveConfig(max_steps=steps, light_rollouts=job.light_rollouts).with_trials(job.trials).with_searches(
         job.searches)
+    if job.scenarios is not None:
+        config = config.with_scenarios(job.scenarios)
     spec = planner(job.planner)
     if spec.policy:
         from leader.rl.policy import PolicyEpisode

@@ -3,6 +3,7 @@
     leader eval --planners uniform,ttc,leader --runs 400 --out results/NAME            # main table
     leader eval --planners uniform,ttc,leader --runs 150 --out results/NAME --stress   # OUT/stress/
     leader eval --planners uniform,ttc,leader --runs 150 --out results/NAME --summit   # OUT/summit/
+    leader eval --planners uniform,oracle_yield --runs 400 --out results/NAME --contested  # OUT/contested/
     leader eval --plot-curves runs/RUN --out results/NAME                              # OUT/curves.png
     leader eval --table-only --out results/NAME [--stress | --summit]                  # tables from the log
     leader eval --diagnose attention --runs 30 --steps 80 --out results/NAME           # OUT/diagnostics.json
@@ -59,15 +60,22 @@ def add_arguments(p) -> None:
     sets.add_argument("--stress", action="store_true",
                       help="the rare-event set: same routes, more inattentive / cutting-in / non-yielding / "
                            "crossing agents (see --stress-crowd); results in OUT/stress/")
+    sets.add_argument("--contested", action="store_true",
+                      help="the contested set: same routes, a crowd chosen on the training routes so that knowing "
+                           "the hidden intentions and behaviours is worth something (default "
+                           + ",".join(f"{k}={v}" for k, v in protocol.CONTESTED_CROWD.items())
+                           + "; see --stress-crowd); results in OUT/contested/")
     sets.add_argument("--summit", action="store_true",
                       help="the generalisation set on the real OSM extracts (LEADER_SUMMIT_DIR or "
                            "../shared/maps/summit); results in OUT/summit/")
     p.add_argument("--stress-crowd", default=None,
-                   help="crowd settings of --stress as NAME=VALUE,... (default: "
+                   help="crowd settings of --stress or --contested as NAME=VALUE,... (stress default: "
                         + ",".join(f"{k}={v}" for k, v in protocol.STRESS_CROWD.items()) + ")")
     p.add_argument("--summit-cache", default=None, help="where the imported real maps go "
                                                          "(default ~/.cache/leader-py/summit)")
     flags.add_field(p, config, "seed_base", "run k has seed SEED_BASE + k")
+    p.add_argument("--scenarios", type=int, default=None,
+                   help="scenarios per search, K, for every planner (default: the planner's own, 5)")
     flags.add_field(p, config, "checkpoint", "LEADER checkpoint (default: the shipped one)")
     p.add_argument("--rl-checkpoint", default=None, metavar="NAME=PATH,...",
                    help="the trained policy of each RL planner listed (esac, smbpo): a leader train-rl checkpoint, "
@@ -141,11 +149,12 @@ def _diagnose(args) -> int:
         if args.summit:
             raise ValueError("--diagnose reads the project maps' routes: the main set or, with --stress, the "
                              "stress set (not --summit)")
-        crowd = protocol.crowd_pairs(_parse_crowd(args.stress_crowd)) if args.stress else ()
+        set_name = "stress" if args.stress else "contested" if args.contested else "main"
+        crowd = protocol.crowd_pairs(_parse_crowd(args.stress_crowd, set_name)) if set_name != "main" else ()
         config = protocol.ProtocolConfig(planners=planners, runs=args.runs, steps=args.steps, trials=args.trials,
                                          seed_base=args.seed_base, checkpoint=args.checkpoint, split=args.split,
-                                         crowd=crowd, name="stress" if args.stress else "main",
-                                         light_rollouts=args.light_rollouts, searches=args.searches)
+                                         crowd=crowd, name=set_name, light_rollouts=args.light_rollouts,
+                                         searches=args.searches, scenarios=args.scenarios)
         jobs = protocol.make_jobs(config, protocol.project_scenes([m.strip() for m in args.maps.split(",")]))
         bar = None
         if not args.no_progress:
@@ -218,12 +227,12 @@ def rl_checkpoints_of(args) -> tuple[tuple[str, str], ...]:
     return tuple(sorted(pairs.items()))
 
 
-def _parse_crowd(text: str | None) -> dict:
+def _parse_crowd(text: str | None, set_name: str = "stress") -> dict:
     from leader.evaluation import protocol
     from sim2d.crowd import parse_overrides
 
     if text is None:
-        return dict(protocol.STRESS_CROWD)
+        return dict(protocol.CONTESTED_CROWD if set_name == "contested" else protocol.STRESS_CROWD)
     return parse_overrides(text, "--stress-crowd")
 
 
@@ -292,6 +301,10 @@ def run(args) -> int:
         if args.stress:
             name, folder, title = "stress", out / "stress", "Rare-event stress set (held-out routes)"
             crowd = _parse_crowd(args.stress_crowd)
+        elif args.contested:
+            routes = "held-out routes" if args.split == "test" else "training routes"
+            name, folder, title = "contested", out / "contested", f"Contested set ({routes})"
+            crowd = _parse_crowd(args.stress_crowd, "contested")
         elif args.summit:
             name, folder, title = "summit", out / "summit", "Generalisation: the real OpenStreetMap maps"
             crowd = {}
@@ -307,7 +320,8 @@ def run(args) -> int:
             planners=planners_of(args),
             runs=args.runs, steps=args.steps, trials=args.trials, crowd=protocol.crowd_pairs(crowd),
             seed_base=args.seed_base, checkpoint=args.checkpoint, rl_checkpoints=rl_checkpoints_of(args),
-            split=args.split, name=name, light_rollouts=args.light_rollouts, searches=args.searches)
+            split=args.split, name=name, light_rollouts=args.light_rollouts, searches=args.searches,
+            scenarios=args.scenarios)
         if args.summit:
             from leader.evaluation import summit
 

@@ -397,6 +397,40 @@ def test_command_parses_and_plots_curves(tmp_path):
     assert eval_cmd_mod._parse_crowd("p_cut_in=0.4, p_cross=0.2") == {"p_cut_in": 0.4, "p_cross": 0.2}
 
 
+def test_the_contested_set_runs_as_a_fixture_sized_protocol(tmp_path, monkeypatch):
+    """`leader eval --contested`: its own folder and title, its crowd in every run, K reaching the planner."""
+    from leader_cli.main import main
+
+    seen = []
+    real = protocol.job_episode
+
+    def spy(job, steps):
+        ep = real(job, steps)
+        seen.append((job.planner, dict(job.crowd), ep.sim.crowd, ep.planner.config.num_scenarios))
+        return ep
+
+    monkeypatch.setattr(protocol, "job_episode", spy)
+    out = tmp_path / "ev"
+    assert main(["eval", "--contested", "--split", "train", "--planners", "uniform,oracle_yield", "--runs", "2",
+                 "--steps", "3", "--trials", "3", "--scenarios", "7", "--maps", "tjunction", "--workers", "0",
+                 "--no-progress", "--out", str(out)]) == 0
+    rows = protocol.RunLog(out / "contested" / protocol.RUNS_FILE).read()
+    assert len(rows) == 4 and {r["set"] for r in rows} == {"contested"}
+    assert {r["planner"] for r in rows} == {"uniform", "oracle_yield"}
+    assert {r["route"] for r in rows} == {"train-0", "train-1"}
+    config = json.loads((out / "contested" / protocol.CONFIG_FILE).read_text())
+    assert config["scenarios"] == 7 and config["split"] == "train"
+    assert {planner for planner, *_ in seen} == {"uniform", "oracle_yield"}
+    for _, crowd, sim_crowd, k in seen:
+        assert crowd == protocol.CONTESTED_CROWD and k == 7
+        for name, value in protocol.CONTESTED_CROWD.items():
+            assert getattr(sim_crowd, name) == value
+    md = (out / "contested" / "table.md").read_text()
+    assert "Contested set (training routes)" in md and "At-fault collision rate" in md
+    with pytest.raises(ValueError, match="scenarios must be between 1 and 500"):
+        tiny_config(scenarios=0)
+
+
 def test_summit_missing_is_a_clear_skip(tmp_path, monkeypatch, capsys):
     from leader_cli.commands import eval as eval_cmd_mod
 
