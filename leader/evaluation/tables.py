@@ -85,7 +85,7 @@ def fmt(mean: float | None, err: float | None, scale: float = 1.0) -> str:
     if mean is None:
         return MISSING
     mean, err = mean * scale, (float("nan") if err is None else err * scale)
-    if not math.isfinite(err) or err == 0.0:
+    if not math.isfinite(err) or err <= 1e-9 * max(1.0, abs(mean)):  # no spread, or only rounding's
         return f"{mean:.3g}"
     decimals = max(0, 1 - int(math.floor(math.log10(abs(err)))))
     return f"{mean:.{decimals}f} ± {err:.{decimals}f}"
@@ -224,6 +224,7 @@ def markdown(rows: list[dict], title: str = "Results") -> str:
         out += headroom(stats) + [""]
     out += ["### Per map", "", _table(stats, maps, planners, with_map=True), ""]
     out += behaviour_pairs(rows, planners)
+    out += uniform_pairs(rows, planners)
     if "leader" in planners:
         others = [p for p in planners if p != "leader"]
         if others:
@@ -255,6 +256,54 @@ def behaviour_pairs(rows: list[dict], planners: list[str]) -> list[str]:
         out.append("| " + " | ".join([label(a), label(b), str(d["pairs"])]
                                      + [fmt(d[m], d[m + "_2sem"]) for m in PAIRED]) + " |")
     return out + [""]
+
+
+CEILINGS = ("oracle_yield", "oracle")
+"""The ceilings, the one that knows most first: the contested set's rule is read off the first present."""
+KEEP_SHARE = 0.5
+"""The contested set is worth keeping where its ceiling removes at least this share of DESPOT-Uniform's
+at-fault collisions, with the paired interval clear of zero."""
+
+
+def uniform_pairs(rows: list[dict], planners: list[str], low: str = "uniform") -> list[str]:
+    """Markdown lines: every other planner minus DESPOT-Uniform, run by run, and how much of Uniform's
+    at-fault collision rate the ceiling removes (:func:`ceiling_verdict`); none without Uniform."""
+    others = [p for p in planners if p != low and p != "leader"]
+    if low not in planners or not others:
+        return []
+    head = ["Planner", "Pairs"] + [t for m, t, _, _ in COLUMNS if m in PAIRED]
+    out = [f"### Each planner minus {label(low)}, run by run (same seed, route and run index)", "",
+           "| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for a in others:
+        d = paired(rows, a, low)
+        out.append("| " + " | ".join([label(a), str(d["pairs"])] + [fmt(d[m], d[m + "_2sem"]) for m in PAIRED])
+                   + " |")
+    verdict = ceiling_verdict(rows, low)
+    return out + [""] + ([verdict, ""] if verdict else [])
+
+
+def ceiling_verdict(rows: list[dict], low: str = "uniform") -> str | None:
+    """One sentence: the share of ``low``'s at-fault collision rate that the ceiling removes, its paired
+    interval, and whether that meets the contested set's rule (:data:`KEEP_SHARE`); None where the table
+    lacks the two planners or the at-fault figures."""
+    present = {r["planner"] for r in rows}
+    ceiling = next((c for c in CEILINGS if c in present), None)
+    if ceiling is None or low not in present:
+        return None
+    metric = "at_fault_per_1000_steps"
+    d = paired(rows, ceiling, low)
+    base = [r.get(metric) for r in rows if r["planner"] == low]
+    if d[metric] is None or any(v is None for v in base) or not base:
+        return None
+    c_low = float(np.mean(base))
+    if c_low <= 0:
+        return f"{label(low)} has no at-fault collisions here: {label(ceiling)} has nothing to remove."
+    share, lo, hi = -d[metric] / c_low, d[metric] - d[metric + "_2sem"], d[metric] + d[metric + "_2sem"]
+    met = share >= KEEP_SHARE and hi < 0
+    return (f"{label(ceiling)} minus {label(low)} at-fault: {fmt(d[metric], d[metric + '_2sem'])} per 1000 steps "
+            f"over {d['pairs']} pairs (interval {lo:.3g} to {hi:.3g}), {share:.0%} of {label(low)}'s {c_low:.3g}. "
+            f"Ceiling removes at least {KEEP_SHARE:.0%} with the paired interval below zero: "
+            + ("yes." if met else "no."))
 
 
 def csv_text(rows: list[dict]) -> str:

@@ -223,11 +223,35 @@ def test_tables_pair_each_planner_with_behaviours_with_its_base():
     assert "the one it extends" not in tables.markdown(rows[:3], "Hand")
 
 
+def test_the_ceiling_verdict_reads_the_paired_at_fault_rate():
+    def rows(ceiling_rates, uniform_rates):
+        out = [row("oracle_yield", run=k, at_fault_per_1000_steps=c, at_fault_collisions=int(c > 0))
+               for k, c in enumerate(ceiling_rates)]
+        return out + [row("uniform", run=k, at_fault_per_1000_steps=u, at_fault_collisions=int(u > 0))
+                      for k, u in enumerate(uniform_rates)]
+
+    # Uniform 10 per 1000 steps in every run, the ceiling 4 or 2: -6.5 +- 1.0 paired, 65 % removed.
+    good = rows([4.0, 2.0, 4.0, 4.0], [10.0] * 4)
+    verdict = tables.ceiling_verdict(good)
+    assert verdict.startswith("Oracle+") and "-6.5 ± 1.0" in verdict and "65% of" in verdict
+    assert verdict.endswith("yes.")
+    assert verdict in tables.markdown(good, "Contested")
+    assert "### Each planner minus DESPOT-Uniform" in tables.markdown(good, "Contested")
+    # Half removed on average, but the pairs spread over zero: not kept.
+    assert tables.ceiling_verdict(rows([0.0, 20.0, 0.0, 0.0], [10.0] * 4)).endswith("no.")
+    # Only a third removed, however tight: not kept.
+    assert tables.ceiling_verdict(rows([6.6, 6.7, 6.6, 6.7], [10.0] * 4)).endswith("no.")
+    # Without the at-fault count (old rows) or without Uniform, nothing is said.
+    assert tables.ceiling_verdict([row("oracle_yield"), row("uniform")]) is None
+    assert tables.ceiling_verdict(good[:4]) is None
+
+
 def test_format_and_interval_verdicts():
     assert tables.fmt(-2.4437, 0.1123) == "-2.44 ± 0.11"
     assert tables.fmt(102.12, 5.2) == "102.1 ± 5.2"
     assert tables.fmt(0.0071, 0.0012) == "0.0071 ± 0.0012"
     assert tables.fmt(0.25, 0.1, scale=1000) == "250 ± 100"
+    assert tables.fmt(1.4999999999999998, 4.4e-16) == "1.5"  # a spread that is only rounding is none
     lo = dict(reward=-3.0, reward_2sem=0.1)
     hi = dict(reward=-2.0, reward_2sem=0.1)
     assert tables.apart(hi, lo, "reward") == 1 and tables.apart(lo, hi, "reward") == -1
