@@ -10,7 +10,7 @@ BIN    := $(VENV)/bin
 # project's own range (pyproject.toml) is then already satisfied.
 TORCH  ?= torch==2.13.0
 
-.PHONY: demo test wheel-check bench clean
+.PHONY: demo test results wheel-check bench clean
 
 $(BIN)/activate:
 	$(PYTHON) -m venv $(VENV)
@@ -26,6 +26,10 @@ demo: $(VENV)/.installed
 
 test: $(VENV)/.installed
 	$(BIN)/python -m pytest -q
+
+# docs/results.md from the kept run logs, results/<set>/ (results/README.md)
+results: $(VENV)/.installed
+	$(BIN)/leader eval --results-page
 
 # The maps, the scenes and the shipped checkpoint must come from the installed
 # package, so the commands run in an empty folder with a venv that never saw the

@@ -11,7 +11,7 @@ natural distribution over the candidates (``natural_prior``; the observation
 carries it), which is where an agent's next intention is drawn from.
 
 The settings were fitted to the simulator on the training routes
-(``leader eval --diagnose belief-fit --split train``, ``docs/results.md``):
+(``leader eval --diagnose belief-fit --split train``, ``docs/findings.md``):
 the one-step errors of the true intention are heavy-tailed (cars: median
 0.03 m, 99th percentile 0.46 m), so a narrow position width (0.05 m) with a
 high floor (0.2) scores far better than the reference LEADER code's 5 deg /

@@ -6,6 +6,7 @@
     leader eval --planners uniform,oracle_yield --runs 400 --out results/NAME --contested  # OUT/contested/
     leader eval --plot-curves runs/RUN --out results/NAME                              # OUT/curves.png
     leader eval --table-only --out results/NAME [--stress | --summit]                  # tables from the log
+    leader eval --results-page [--results-dir results] [--page docs/results.md]        # the page from results/<set>/
     leader eval --diagnose attention --runs 30 --steps 80 --out results/NAME           # OUT/diagnostics.json
     leader eval --diagnose critic --runs 15 --every 6 --steps 80 --out results/NAME    # OUT/critic_check.json
     leader eval --diagnose replay --run-dir runs/RUN --out results/NAME                # OUT/replay_fit.json
@@ -39,7 +40,8 @@ def add_arguments(p) -> None:
     from leader_cli import flags
 
     config = protocol.ProtocolConfig
-    p.add_argument("--out", required=True, help="output folder (runs.jsonl, config.json, table.md, table.csv)")
+    p.add_argument("--out", default=None, help="output folder (runs.jsonl, config.json, table.md, table.csv); "
+                   "required except with --results-page")
     flags.add_field(p, config, "planners", f"comma-separated: {attention.planner_help(evaluation=True)} "
                     "(default {default}; --diagnose belief: uniform)", default=None)
     flags.add_field(p, config, "runs", "episodes per planner, spread evenly over the routes")
@@ -86,6 +88,12 @@ def add_arguments(p) -> None:
                         "(0 for checkpoints without one): evaluates OUT/leader-mix-MIX.pt, a copy of the "
                         "checkpoint with that mixture (the tables name it by its digest)")
     p.add_argument("--table-only", action="store_true", help="only rewrite the tables from OUT's runs.jsonl")
+    p.add_argument("--results-page", action="store_true",
+                   help="only write the results page (--page) from the kept logs, RESULTS_DIR/<set>/ "
+                        "(leader/evaluation/results_page.py)")
+    p.add_argument("--results-dir", default="results", help="with --results-page: the kept logs (default results)")
+    p.add_argument("--page", default="docs/results.md",
+                   help="with --results-page: the page it writes (default docs/results.md)")
     p.add_argument("--plot-curves", metavar="RUN_DIR", default=None,
                    help="plot the learning curves of a training run folder into OUT/curves.png instead; "
                         "several as NAME=RUN_DIR,NAME=RUN_DIR (e.g. leader=runs/leader,esac=runs/esac: "
@@ -287,6 +295,19 @@ def run(args) -> int:
     from leader.evaluation import protocol, tables
     from leader.learning.checkpoint import CheckpointError
 
+    if args.results_page:
+        from leader.evaluation import results_page
+
+        try:
+            page = results_page.write_page(args.results_dir, args.page)
+        except results_page.ResultsPageError as exc:
+            print(f"leader eval: {exc}", file=sys.stderr)
+            return 2
+        print(page)
+        return 0
+    if args.out is None:
+        print("leader eval: --out is required (the output folder), except with --results-page", file=sys.stderr)
+        return 2
     if args.plot_curves:
         return _plot(args)
     try:

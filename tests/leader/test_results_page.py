@@ -1,0 +1,262 @@
+"""The results page: written from the kept logs, the same bytes from the same logs, clear errors on bad input.
+
+The fixture (``fixtures/results_page/``) is made-up data in the run log's format: two sets, main and
+stress, a handful of rows each.
+"""
+
+from __future__ import annotations
+
+import json
+import shlex
+import shutil
+from pathlib import Path
+
+import pytest
+
+from leader import attention
+from leader.evaluation import results_page, tables
+
+ROOT = Path(__file__).resolve().parents[2]
+FIXTURE = Path(__file__).resolve().parent / "fixtures" / "results_page"
+
+
+def sections(page: str) -> dict[str, str]:
+    """The page's level-two sections by heading."""
+    out, head = {}, None
+    for line in page.splitlines():
+        if line.startswith("## "):
+            head = line[3:]
+            out[head] = ""
+        elif head is not None:
+            out[head] += line + "\n"
+    return out
+
+
+@pytest.fixture
+def results(tmp_path) -> Path:
+    """A writable copy of the fixture's results folder."""
+    return Path(shutil.copytree(FIXTURE, tmp_path / "results"))
+
+
+# ---------------------------------------------------------------------- (a) the page from the fixture
+def test_the_page_has_the_verdict_the_commands_a_table_per_set_and_the_sets_not_run():
+    page = results_page.build_page(FIXTURE)
+    lines = page.splitlines()
+    assert lines[0] == "# Results on today's code"
+    top = "\n".join(lines[:10])
+    # the fixture's main set: q = b with behaviours has the lowest at-fault rate of the drivers; the
+    # oracle's is lower still, but a ceiling is not a planner that could be named best
+    assert "**Best planner** (main set, `results/main/`): DESPOT-Belief + behaviours (q = b)" in top
+    assert "3.1 ± 6.2 per 1000 steps over 4 runs; its interval overlaps DESPOT-TTC's (6.2 ± 7.2) and one more" in top
+    assert "LEADER has not been evaluated on today's code" in top
+    assert "[findings.md](findings.md)" in top
+
+    got = sections(page)
+    assert list(got) == ["Fixture: held-out routes (made-up rows)", "Contested set (held-out routes)",
+                         "Fixture: stress set (made-up rows)", "Generalisation: the real OpenStreetMap maps",
+                         "RL baselines (held-out routes)"]
+    main, stress = got["Fixture: held-out routes (made-up rows)"], got["Fixture: stress set (made-up rows)"]
+    assert "```sh\nleader eval --planners uniform,ttc,belief_beh,oracle --runs 4 --steps 80 --out results/main\n```" in main
+    assert "commit `0000000`, 2026-01-01, on the held-out routes" in main
+    assert "```sh\nleader eval --stress --planners uniform,ttc,leader --runs 4 --steps 80 --out results\n```" in stress
+    assert "commit `1111111`, 2026-01-02" in stress
+    for text in (main, stress):
+        overall = [line for line in text.splitlines() if line.startswith("| Planner | Runs |")]
+        assert text.count("### All maps") == 1 and len(overall) == 1
+    assert "| DESPOT-Belief + behaviours (q = b) | 4 |" in main and "| LEADER | 4 |" in stress
+    for title, name in (("Contested set (held-out routes)", "contested"),
+                        ("Generalisation: the real OpenStreetMap maps", "summit"),
+                        ("RL baselines (held-out routes)", "rl")):
+        spec = next(s for s in results_page.SETS if s.name == name)
+        assert got[title].strip().startswith(f"Not run on today's code yet; `{spec.command}` makes its log")
+
+
+def test_the_set_sections_hold_the_tables_module_own_tables():
+    page = results_page.build_page(FIXTURE)
+    rows = results_page.read_log(FIXTURE / "stress" / "runs.jsonl")
+    body = tables.markdown(rows, "Fixture: stress set (made-up rows)").split("\n", 1)[1].strip()
+    assert body in page
+
+
+def test_the_same_logs_give_the_same_bytes(results, tmp_path):
+    page = tmp_path / "docs" / "results.md"
+    results_page.write_page(results, page)
+    first = page.read_bytes()
+    results_page.write_page(results, page)
+    assert page.read_bytes() == first == results_page.build_page(FIXTURE).encode()
+    assert not list(page.parent.glob("*.tmp"))
+
+
+def test_without_a_main_set_the_verdict_is_read_off_the_first_set_present(results):
+    shutil.rmtree(results / "main")
+    page = results_page.build_page(results)
+    top = "\n".join(page.splitlines()[:10])
+    assert "**Best planner** (stress set, `results/stress/`): DESPOT-TTC" in top
+    # LEADER has runs there: the paper's headline is checked, with its own sentence
+    assert ("**The paper's headline** (stress set, `results/stress/`): Headline claim met (lower collision rate"
+            in top)
+    assert "distance and smoothness not worse): no." in top
+    assert "Not run on today's code yet; `leader eval --planners uniform,ttc,belief_beh,leader,oracle" in page
+
+
+def test_a_best_planner_apart_from_every_other_is_said_so(results):
+    log = results / "main" / "runs.jsonl"
+    rows = [json.loads(line) for line in log.read_text().splitlines()]
+    for r in rows:  # DESPOT-TTC never at fault, every other planner at fault twice in every run
+        r["at_fault_collisions"] = 0 if r["planner"] == "ttc" else 2
+        r["at_fault_per_1000_steps"] = 1000.0 * r["at_fault_collisions"] / r["steps"]
+    log.write_text("".join(json.dumps(r) + "\n" for r in rows))
+    best = results_page.build_page(results).splitlines()[2]
+    assert best.startswith("**Best planner** (main set, `results/main/`): DESPOT-TTC, the lowest at-fault")
+    assert best.endswith("its interval lies below every other planner's (next: DESPOT-Uniform, 25).")
+
+
+def test_with_no_set_the_page_says_so(tmp_path):
+    page = results_page.build_page(tmp_path / "nothing-here")
+    assert "no set has been run on today's code" in page
+    assert page.count("Not run on today's code yet") == len(results_page.SETS)
+
+
+def test_the_commands_of_the_sets_not_run_are_commands_the_eval_parser_takes():
+    import argparse
+
+    from leader_cli.commands import eval as eval_cmd
+
+    parser = argparse.ArgumentParser()
+    eval_cmd.add_arguments(parser)
+    for spec in results_page.SETS:
+        words = shlex.split(spec.command)
+        assert words[:2] == ["leader", "eval"], spec.command
+        args = parser.parse_args(words[2:])
+        for p in eval_cmd.planners_of(args):
+            attention.planner(p)  # an unknown name fails here
+        folder = Path(args.out) / (spec.name if spec.protocol_set != "main" else "")
+        assert folder == Path("results") / spec.name, spec.command
+
+
+def test_the_command_line_writes_the_page_and_reports_bad_input(results, tmp_path, capsys):
+    from leader_cli.commands import eval as eval_cmd
+
+    page = tmp_path / "page.md"
+    assert eval_cmd.main(["--results-page", "--results-dir", str(results), "--page", str(page)]) == 0
+    assert page.read_text() == results_page.build_page(FIXTURE)
+    (results / "stress" / "about.toml").unlink()
+    assert eval_cmd.main(["--results-page", "--results-dir", str(results), "--page", str(page)]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("leader eval: ") and "stress/about.toml: missing" in err
+    assert page.read_text() == results_page.build_page(FIXTURE)  # the old page stays
+    assert eval_cmd.main(["--no-progress"]) == 2
+    assert "--out is required" in capsys.readouterr().err
+
+
+# ---------------------------------------------------------------------- (b) the committed page
+def test_the_committed_page_is_what_the_writer_makes_of_the_committed_logs():
+    committed = (ROOT / "docs" / "results.md").read_text(encoding="utf-8")
+    made = results_page.build_page(ROOT / "results")
+    assert committed == made, "docs/results.md is not what the kept logs give: run `make results`"
+
+
+# ---------------------------------------------------------------------- (c) bad input
+@pytest.mark.parametrize("field", results_page.FIELDS)
+def test_a_missing_about_field_is_named(results, field):
+    path = results / "main" / "about.toml"
+    kept = [line for line in path.read_text().splitlines() if not line.startswith(f"{field} =")]
+    path.write_text("\n".join(kept) + "\n")
+    with pytest.raises(results_page.ResultsPageError, match=rf"main/about.toml: missing field {field}$"):
+        results_page.build_page(results)
+
+
+@pytest.mark.parametrize("line, reason", [
+    ("colour = \"red\"", "unknown field colour"),
+    ("commit = \"not-a-commit\"", "commit must be 7 to 40 lower-case hex digits"),
+    ("split = \"validation\"", "split must be one of test, train"),
+    ("date = \"18 December\"", "date must be a day, YYYY-MM-DD"),
+    ("title = \"\"", "title must be a non-empty string"),
+    ("note = \"" + "x" * 700 + "\"", "note has 700 characters"),
+    ("title = [", "not a TOML file"),
+])
+def test_a_bad_about_field_is_named(results, line, reason):
+    path = results / "stress" / "about.toml"
+    name = line.split(" ")[0]
+    kept = [x for x in path.read_text().splitlines() if not x.startswith(f"{name} =")]
+    path.write_text("\n".join(kept + [line]) + "\n")
+    with pytest.raises(results_page.ResultsPageError, match="stress/about.toml: ") as err:
+        results_page.build_page(results)
+    assert reason in str(err.value)
+
+
+def test_the_about_split_must_be_the_logs(results):
+    path = results / "main" / "about.toml"
+    path.write_text(path.read_text().replace('split = "test"', 'split = "train"'))
+    with pytest.raises(results_page.ResultsPageError, match="main/about.toml: split 'train', but config.json says 'test'"):
+        results_page.build_page(results)
+
+
+def append(path: Path, text: str) -> None:
+    with open(path, "a") as f:
+        f.write(text + "\n")
+
+
+def a_row(path: Path, **changes) -> dict:
+    return {**json.loads(path.read_text().splitlines()[0]), **changes}
+
+
+def test_an_unreadable_log_line_is_named_with_its_line(results):
+    log = results / "main" / "runs.jsonl"
+    n = len(log.read_text().splitlines())
+    append(log, '{"set": "main", "planner": "ttc", "map"')
+    with pytest.raises(results_page.ResultsPageError, match=rf"main/runs.jsonl:{n + 1}: not a JSON line"):
+        results_page.build_page(results)
+
+
+def test_a_log_line_that_lacks_a_field_is_named(results):
+    log = results / "main" / "runs.jsonl"
+    row = a_row(log, run=99)
+    del row["reward"], row["route"]
+    append(log, json.dumps(row))
+    with pytest.raises(results_page.ResultsPageError, match=r"main/runs.jsonl:17: not a run record, it lacks route, reward"):
+        results_page.build_page(results)
+
+
+def test_a_log_line_with_a_wrong_value_is_named(results):
+    log = results / "main" / "runs.jsonl"
+    append(log, json.dumps(a_row(log, run=99, distance_m="far")))
+    with pytest.raises(results_page.ResultsPageError, match=r"main/runs.jsonl:17: distance_m must be a finite number"):
+        results_page.build_page(results)
+
+
+def test_a_run_logged_twice_is_an_error(results):
+    log = results / "main" / "runs.jsonl"
+    append(log, json.dumps(a_row(log)))
+    with pytest.raises(results_page.ResultsPageError, match=r"main/runs.jsonl:17: run .* is logged twice \(first on line 1\)"):
+        results_page.build_page(results)
+
+
+def test_a_log_whose_rows_mix_sets_is_an_error(results):
+    log = results / "stress" / "runs.jsonl"
+    append(log, json.dumps(a_row(log, set="main", run=99)))
+    with pytest.raises(results_page.ResultsPageError,
+                       match=r"stress/runs.jsonl: rows of more than one set \(main \(1 rows\), stress \(12 rows\)\)"):
+        results_page.build_page(results)
+
+
+def test_a_log_of_another_set_than_its_folder_is_an_error(results):
+    shutil.move(results / "stress", results / "contested")
+    with pytest.raises(results_page.ResultsPageError,
+                       match=r"contested/runs.jsonl: its rows are of the 'stress' set, but contested/ holds the 'contested' set"):
+        results_page.build_page(results)
+
+
+@pytest.mark.parametrize("name, reason", [("runs.jsonl", "missing; a set folder holds its run log"),
+                                          ("config.json", "missing; leader eval writes it beside runs.jsonl"),
+                                          ("about.toml", "missing; every set folder needs one")])
+def test_a_set_folder_that_lacks_a_file_is_an_error(results, name, reason):
+    (results / "main" / name).unlink()
+    with pytest.raises(results_page.ResultsPageError, match=f"main/{name}: {reason}"):
+        results_page.build_page(results)
+
+
+def test_an_empty_log_is_an_error(results):
+    (results / "main" / "runs.jsonl").write_text("\n")
+    with pytest.raises(results_page.ResultsPageError, match="main/runs.jsonl: holds no runs"):
+        results_page.build_page(results)
