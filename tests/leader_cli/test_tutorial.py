@@ -101,7 +101,10 @@ def test_every_command_of_the_tutorial_runs(tmp_path):
         assert done.returncode == 0, f"{shlex.join(command)}\n{done.stdout}\n{done.stderr}"
         assert "Traceback" not in done.stderr
     scene = tmp_path / "my.toml"
-    assert "test-4" in scene.read_text() and (tmp_path / "runs" / "my" / "last.pt").is_file()
+    # The crossing holds four routes out, not the five asked (the held-out rule), and the file says why.
+    text = scene.read_text()
+    assert "test-3" in text and "test-4" not in text and "4 held-out routes written, not the 5 asked" in text
+    assert (tmp_path / "runs" / "my" / "last.pt").is_file()
     rows = [json.loads(line) for line in (tmp_path / "results" / "my" / "runs.jsonl").read_text().splitlines()]
     planners = {r["planner"] for r in rows if "planner" in r}
     assert planners == {"uniform", "ttc", "leader"} and all(r["map"] == "my" for r in rows if "planner" in r)
