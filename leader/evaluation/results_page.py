@@ -24,7 +24,17 @@ holding:
       note = "One to three sentences for the reader."  # at most 600 characters
 
 (``table.md`` and ``table.csv``, which ``leader eval`` writes, may stay beside
-them; the page does not read them.) A set whose folder is absent gets one line
+them; the page does not read them.)
+
+The contested set's search over crowd settings, on the training routes, is
+kept beside it in ``results/contested-search/<candidate>/``, each candidate a
+folder of the same three files (rows of the ``contested`` set, split
+``train``). The page gives them one table after the contested set: each
+candidate's crowd settings (from its config.json), DESPOT-Uniform's and the
+ceiling's at-fault rates, their paired difference and whether it meets the
+set's rule (:func:`leader.evaluation.tables.ceiling_verdict`); and, for
+candidates with q = b with behaviours at more than one K (config.json's
+``scenarios``), how much of the gap is sampling. A set whose folder is absent gets one line
 saying that it has not been run on today's code yet, and the command that
 would make it.
 
@@ -51,6 +61,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from leader import attention, metrics
+from leader.driving.planner import LEADER_PLANNER
 from leader.evaluation import protocol, tables
 
 ABOUT_FILE = "about.toml"
@@ -279,6 +290,33 @@ def read_sets(results_dir: str | os.PathLike) -> list[KeptSet | SetSpec]:
             for spec in SETS]
 
 
+SEARCH = "contested-search"
+"""The folder under the results folder that holds the contested set's search, one candidate per sub-folder."""
+SEARCH_SPEC = SetSpec(SEARCH, "contested", "The contested set's search (training routes)",
+                      "leader eval --contested --split train --stress-crowd SETTINGS --planners uniform,oracle_yield "
+                      "--runs 100 --steps 80 --seed-base 50000 --out results/contested-search/NAME")
+
+
+def read_search(results_dir: str | os.PathLike) -> list[tuple[KeptSet, dict]]:
+    """The contested search's candidates, by folder name, each with its config.json (empty: none kept).
+
+    Raises:
+        ResultsPageError: a candidate folder that cannot be read, or one not on the training routes.
+    """
+    root = Path(results_dir) / SEARCH
+    if not root.exists():
+        return []
+    out = []
+    for folder in sorted(f for f in root.iterdir() if f.is_dir()):
+        spec = SetSpec(f"{SEARCH}/{folder.name}", SEARCH_SPEC.protocol_set, folder.name, SEARCH_SPEC.command)
+        kept = read_set(spec, folder)
+        if kept.about.split != "train":
+            raise ResultsPageError(f"{folder / ABOUT_FILE}: split {kept.about.split!r}; the contested set's "
+                                   "settings are chosen on the training routes (split = \"train\")")
+        out.append((kept, json.loads((folder / protocol.CONFIG_FILE).read_text(encoding="utf-8"))))
+    return out
+
+
 # ---------------------------------------------------------------------- the page
 def _drivers(stats: dict, planners: list[str]) -> list[str]:
     """The planners that could drive a car: the ceilings (evaluation only) aside."""
@@ -361,6 +399,77 @@ def set_section(kept: KeptSet) -> list[str]:
     return out + body + [""]
 
 
+def _crowd_text(config: dict) -> str:
+    crowd = config.get("crowd") or {}
+    return ", ".join(f"{k}={v}" for k, v in crowd.items()) or "the scenes' own"
+
+
+def search_section(candidates: list[tuple[KeptSet, dict]]) -> list[str]:
+    """The contested search's lines: one row per candidate with both DESPOT-Uniform and a ceiling, then
+    q = b with behaviours at each K where a crowd has it at more than one."""
+    metric = "at_fault_per_1000_steps"
+    out = [f"## {SEARCH_SPEC.title}", "",
+           "Each candidate crowd was driven on the training routes only, every planner on the same runs "
+           f"(seed, route and run index), and the logs are `results/{SEARCH}/<candidate>/runs.jsonl`. The set is "
+           f"worth keeping where the ceiling removes at least {tables.KEEP_SHARE:.0%} of DESPOT-Uniform's "
+           "at-fault collisions with the paired interval below zero. At-fault collisions per 1000 steps, "
+           "mean ± 2 SEM.", ""]
+    head = ["Candidate", "Crowd settings", "Pairs", "DESPOT-Uniform", "Ceiling", "Ceiling minus Uniform, paired",
+            "Share removed", "Kept by the rule", "Commit"]
+    rows = []
+    for kept, config in candidates:
+        data = list(kept.rows)
+        present = {r["planner"] for r in data}
+        ceiling = next((c for c in tables.CEILINGS if c in present), None)
+        if ceiling is None or "uniform" not in present:
+            continue
+        stats = tables.summaries(data)
+        s_u, s_c = stats[tables.ALL, "uniform"], stats[tables.ALL, ceiling]
+        d = tables.paired(data, ceiling, "uniform")
+        if d[metric] is None:
+            continue
+        share = -d[metric] / s_u[metric] if s_u[metric] else float("nan")
+        kept_by_rule = share >= tables.KEEP_SHARE and d[metric] + d[metric + "_2sem"] < 0
+        rows.append([kept.folder.name, _crowd_text(config), str(d["pairs"]),
+                     tables.fmt(s_u[metric], s_u[metric + "_2sem"]),
+                     f"{tables.fmt(s_c[metric], s_c[metric + '_2sem'])} ({tables.label(ceiling).split(' ')[0]})",
+                     tables.fmt(d[metric], d[metric + "_2sem"]),
+                     f"{share:.0%}" if math.isfinite(share) else "n/a", "yes" if kept_by_rule else "no",
+                     f"`{kept.about.commit}`"])
+    if rows:
+        out += ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+        out += ["| " + " | ".join(r) + " |" for r in rows] + [""]
+    # Sampling: q = b with behaviours at more than one K on the same crowd.
+    by_crowd: dict[str, list[tuple[int, KeptSet]]] = {}
+    for kept, config in candidates:
+        if any(r["planner"] == "belief_beh" for r in kept.rows):
+            k = config.get("scenarios") or LEADER_PLANNER.num_scenarios
+            by_crowd.setdefault(_crowd_text(config), []).append((int(k), kept))
+    for crowd, ks in by_crowd.items():
+        if len({k for k, _ in ks}) < 2:
+            continue
+        ks.sort(key=lambda x: x[0])
+        label = tables.label("belief_beh")
+        out += [f"{label} at K scenarios per search, on the same trial budget (crowd {crowd}):", "",
+                "| K | Candidate | Runs | At-fault collision rate | Collision rate, all | Cumulative reward |",
+                "|---|---|---|---|---|---|"]
+        for k, kept in ks:
+            st = tables.summaries([r for r in kept.rows if r["planner"] == "belief_beh"])[tables.ALL, "belief_beh"]
+            out.append(f"| {k} | {kept.folder.name} | {st['episodes']} | {tables.fmt(st[metric], st[metric + '_2sem'])} | "
+                       f"{tables.fmt(st['collisions_per_1000_steps'], st['collisions_per_1000_steps_2sem'])} | "
+                       f"{tables.fmt(st['reward'], st['reward_2sem'])} |")
+        (k_lo, lo), (k_hi, hi) = ks[0], ks[-1]
+        pair_rows = [{**r, "planner": name} for name, kept in (("lo", lo), ("hi", hi)) for r in kept.rows
+                     if r["planner"] == "belief_beh"]
+        d = tables.paired(pair_rows, "hi", "lo")
+        out += ["", f"K = {k_hi} minus K = {k_lo}, run by run over {d['pairs']} pairs: at-fault "
+                f"{tables.fmt(d[metric], d[metric + '_2sem'])}, all collisions "
+                f"{tables.fmt(d['collisions_per_1000_steps'], d['collisions_per_1000_steps_2sem'])}, reward "
+                f"{tables.fmt(d['reward'], d['reward_2sem'])}.", ""]
+    notes = [f"- {kept.folder.name}: {kept.about.note} (`{kept.about.command}`)" for kept, _ in candidates]
+    return out + ["How each candidate was run:", ""] + notes + [""]
+
+
 def absent_section(spec: SetSpec) -> list[str]:
     return [f"## {spec.title}", "",
             f"Not run on today's code yet; `{spec.command}` makes its log, then `results/{spec.name}/"
@@ -382,8 +491,11 @@ def build_page(results_dir: str | os.PathLike = RESULTS_DIR, findings: str = FIN
               "Written by `leader eval --results-page` (`make results`) from the run logs kept in "
               "`results/<set>/` ([results/README.md](../results/README.md) says how to add a set); each set "
               "below gives the command and the commit its figures come from.", ""]
+    search = read_search(results_dir)
     for s in sets:
         lines += set_section(s) if isinstance(s, KeptSet) else absent_section(s)
+        if s is not None and (s.spec.name if isinstance(s, KeptSet) else s.name) == "contested" and search:
+            lines += search_section(search)
     text = "\n".join(line.rstrip() for line in lines).rstrip("\n") + "\n"
     return re.sub(r"\n{3,}", "\n\n", text)
 

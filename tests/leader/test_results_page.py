@@ -260,3 +260,52 @@ def test_an_empty_log_is_an_error(results):
     (results / "main" / "runs.jsonl").write_text("\n")
     with pytest.raises(results_page.ResultsPageError, match="main/runs.jsonl: holds no runs"):
         results_page.build_page(results)
+
+
+# ---------------------------------------------------------------------- the contested set's search
+def write_candidate(root: Path, name: str, rates: dict[str, list[float]], crowd: dict, scenarios=None,
+                    split: str = "train") -> Path:
+    """A made-up candidate folder of the contested search: ``rates`` maps planner -> at-fault rate per run."""
+    folder = root / results_page.SEARCH / name
+    folder.mkdir(parents=True)
+    base = json.loads((FIXTURE / "main" / "runs.jsonl").read_text().splitlines()[0])
+    lines = []
+    for planner, per_run in rates.items():
+        for k, rate in enumerate(per_run):
+            lines.append(json.dumps({**base, "set": "contested", "planner": planner, "route": f"train-{k}", "run": k,
+                                     "at_fault_per_1000_steps": rate, "at_fault_collisions": int(rate > 0)}))
+    (folder / "runs.jsonl").write_text("\n".join(lines) + "\n")
+    config = {"set": "contested", "split": split, "crowd": crowd, **({"scenarios": scenarios} if scenarios else {})}
+    (folder / "config.json").write_text(json.dumps(config))
+    (folder / "about.toml").write_text(f'title = "{name}"\ncommand = "leader eval --contested --split train"\n'
+                                       f'commit = "abcdef0"\ndate = 2026-01-03\nsplit = "{split}"\n'
+                                       'note = "Made-up rows."\n')
+    return folder
+
+
+def test_the_contested_search_gets_one_row_per_candidate_and_the_sampling_share(tmp_path):
+    root = Path(shutil.copytree(FIXTURE, tmp_path / "results"))
+    write_candidate(root, "a-kept", {"uniform": [10.0] * 4, "oracle_yield": [4.0, 2.0, 4.0, 4.0]}, {"p_cross": 0.3})
+    write_candidate(root, "b-spread", {"uniform": [10.0] * 4, "oracle_yield": [0.0, 20.0, 0.0, 0.0]},
+                    {"p_cross": 0.5})
+    write_candidate(root, "k5", {"belief_beh": [6.0, 6.0, 4.0, 4.0]}, {"p_cross": 0.3})
+    write_candidate(root, "k50", {"belief_beh": [4.0, 4.0, 4.0, 2.0]}, {"p_cross": 0.3}, scenarios=50)
+    page = results_page.build_page(root)
+    got = sections(page)
+    heads = list(got)
+    assert heads.index(results_page.SEARCH_SPEC.title) == heads.index("Contested set (held-out routes)") + 1
+    search = got[results_page.SEARCH_SPEC.title]
+    assert "| a-kept | p_cross=0.3 | 4 | 10 | 3.5 ± 1.0 (Oracle+) | -6.5 ± 1.0 | 65% | yes |" in search
+    assert "| b-spread | p_cross=0.5 | 4 | 10 |" in search and "| 50% | no |" in search
+    # K from config.json, the planner's own where it says none; the pairs are the runs both drove.
+    assert "| 5 | k5 | 4 | 5.0 ± 1.2 |" in search and "| 50 | k50 | 4 | 3.5 ± 1.0 |" in search
+    assert "K = 50 minus K = 5, run by run over 4 pairs: at-fault -1.5 ± 1.0" in search
+    # Without the folder, no section.
+    assert results_page.SEARCH_SPEC.title not in results_page.build_page(FIXTURE)
+
+
+def test_a_search_candidate_on_the_held_out_routes_is_refused(tmp_path):
+    root = Path(shutil.copytree(FIXTURE, tmp_path / "results"))
+    write_candidate(root, "peeked", {"uniform": [1.0], "oracle_yield": [0.0]}, {}, split="test")
+    with pytest.raises(results_page.ResultsPageError, match="peeked.*chosen on the training routes"):
+        results_page.build_page(root)
