@@ -16,9 +16,12 @@ or step the world yourself.
     world.step(1.0)                                        # [m/s^2] for one control step
     world.ego_xy, world.ego_speed, world.observe()
 
-``run_episode(scene, planner, route, split, seed, steps, trials)`` gives the
-same figures as ``leader drive --map ... --route ... --split ... --planner ...
---seed ... --steps ... --trials ...``.
+``run_episode(scene, planner, route, split, seed, steps, trials, behaviours=...)``
+gives the same figures as ``leader drive --map ... --route ... --split ...
+--planner ... --seed ... --steps ... --trials ... --behaviours ...``: a planner
+is its attention over intentions (``uniform``, ``ttc``, ``belief``, ``leader``)
+and its proposal over behaviours (``none``, ``belief``, ...; by default the
+planner's own), and both default to ``leader drive``'s.
 """
 
 from __future__ import annotations
@@ -34,7 +37,8 @@ from leader.metrics import EpisodeMetrics
 from sim2d import world as world_mod
 from sim2d.scene import Route, Scene, resolve_scene
 
-__all__ = ["World", "drive_config", "episode", "load_scene", "planners", "route_of", "run_episode", "world"]
+__all__ = ["World", "behaviours", "drive_config", "episode", "load_scene", "planners", "route_of", "run_episode",
+           "world"]
 
 
 def load_scene(name_or_path: str | os.PathLike) -> Scene:
@@ -48,7 +52,13 @@ def load_scene(name_or_path: str | os.PathLike) -> Scene:
 
 def planners() -> tuple[str, ...]:
     """The planner names :func:`episode` takes (``uniform``, ``ttc``, ``belief``, ``leader``)."""
-    return attention_mod.planner_names()
+    return attention_mod.attention_names()
+
+
+def behaviours() -> tuple[str, ...]:
+    """The behaviour proposals :func:`episode` takes (``none``, ``belief``, ...); which planner takes which:
+    :func:`leader.attention.behaviours_help`."""
+    return attention_mod.behaviour_names()
 
 
 def route_of(scene: Scene, route: int | str = 0, split: str = "train") -> Route:
@@ -77,32 +87,41 @@ def drive_config(steps: int | None = None, trials: int | None = None,
     return config
 
 
-def episode(scene: Scene | str, planner: str = "uniform", route: int | str = 0, split: str = "train",
-            seed: int = 1, steps: int | None = None, trials: int | None = None,
-            time_per_move: float | None = None, checkpoint: str | None = None) -> Episode:
+def episode(scene: Scene | str, planner: str = attention_mod.DEFAULT_PLANNER, route: int | str = 0,
+            split: str = "train", seed: int = 1, steps: int | None = None, trials: int | None = None,
+            time_per_move: float | None = None, checkpoint: str | None = None,
+            behaviours: str | None = None) -> Episode:
     """An episode ready to step: ``.step()`` makes one decision, ``.done`` says when it ended.
 
     Args:
         scene: a scene, or a name or file for :func:`load_scene`.
-        planner: one of :func:`planners`.
+        planner: one of :func:`planners` (default: ``leader drive``'s, the best measured so far).
         route: see :func:`route_of`.
         seed: the episode seed (the world's and the planner's streams, and the attention's).
         steps: the episode's cap in decisions (3 per second).
         trials: IS-DESPOT trials per decision (a budget that does not depend on the machine).
         time_per_move: or a wall-clock budget per decision [s].
         checkpoint: the LEADER checkpoint for ``planner="leader"`` (default: the shipped one).
+        behaviours: one of :func:`behaviours`; None: the planner's own (``belief`` for ``belief`` and
+            ``leader``, ``none`` for the others: :data:`leader.attention.DEFAULT_BEHAVIOURS`).
+
+    Raises:
+        ValueError: an unknown planner or behaviours, or a pair that is no planner (the message lists the
+            valid ones).
     """
     scene = scene if isinstance(scene, Scene) else load_scene(scene)
     chosen = route_of(scene, route, split)
-    attention = attention_mod.make_attention(planner, seed=seed, checkpoint=checkpoint)
+    name = attention_mod.resolve(planner, behaviours)
+    attention = attention_mod.make_attention(name, seed=seed, checkpoint=checkpoint)
     return Episode(scene, chosen, attention, drive_config(steps, trials, time_per_move), seed=seed)
 
 
-def run_episode(scene: Scene | str, planner: str = "uniform", route: int | str = 0, split: str = "train",
-                seed: int = 1, steps: int | None = None, trials: int | None = None,
-                time_per_move: float | None = None, checkpoint: str | None = None) -> EpisodeMetrics:
+def run_episode(scene: Scene | str, planner: str = attention_mod.DEFAULT_PLANNER, route: int | str = 0,
+                split: str = "train", seed: int = 1, steps: int | None = None, trials: int | None = None,
+                time_per_move: float | None = None, checkpoint: str | None = None,
+                behaviours: str | None = None) -> EpisodeMetrics:
     """Drive one episode to its end (goal or ``steps``) and return its metrics; arguments as :func:`episode`."""
-    return episode(scene, planner, route, split, seed, steps, trials, time_per_move, checkpoint).run()
+    return episode(scene, planner, route, split, seed, steps, trials, time_per_move, checkpoint, behaviours).run()
 
 
 class World(WorldLoop):

@@ -28,6 +28,13 @@ that the command line, the evaluation, the tables and the browser view offer
 (their names, labels and constructors); :func:`make_attention` makes one.
 The registry also names the RL baselines (ESAC, SMBPO): policies that drive
 instead of attending, which only the evaluation runs (``policy`` entries).
+
+People choose a planner as two names: the attention over intentions
+(``--planner uniform|ttc|belief|leader``, and ``oracle`` in the evaluation)
+and the proposal over behaviours (``--behaviours none|belief|...``, by default
+the planner's own, :data:`DEFAULT_BEHAVIOURS`). :func:`resolve` turns the
+pair into the registry's name (``belief`` and ``belief`` give
+``belief_beh``), which is the key of run logs and tables.
 """
 
 from __future__ import annotations
@@ -201,6 +208,11 @@ class TTCAttention:
 BEHAVIOUR_PROPOSALS = ("uniform", "belief", "ttc", "critical")
 """How :class:`BehaviourAttention` draws the behaviours (see the module)."""
 
+NO_BEHAVIOURS = "none"
+BEHAVIOUR_NAMES = (NO_BEHAVIOURS, "belief", "uniform", "ttc", "critical", "truth")
+"""What ``--behaviours`` may name, in the order help texts list them: none, a proposal of
+:data:`BEHAVIOUR_PROPOSALS`, or ``truth`` (Oracle+, evaluation only)."""
+
 
 class BehaviourAttention:
     """An attention over intentions, plus a proposal over each agent's behaviour towards the ego.
@@ -309,6 +321,11 @@ class PlannerSpec:
             environment's observation. :func:`make_attention` never builds one, the names and
             help of the commands other than ``leader eval`` leave it out, and the view does not
             offer it; the evaluation drives it on the same worlds (``leader.evaluation.protocol``).
+        attention: the short name of its attention over intentions, what ``--planner`` takes
+            (``ttc`` for ``ttc_beh``); empty: the planner's own name.
+        behaviours: its proposal over behaviours, what ``--behaviours`` takes: ``none`` (no
+            behaviour hypotheses: the planner's agents all yield), a proposal of
+            :data:`BEHAVIOUR_PROPOSALS`, or ``truth`` (the ceiling told who yields).
     """
 
     name: str
@@ -320,8 +337,15 @@ class PlannerSpec:
     base: str | None = None
     learned: bool = False
     policy: bool = False
+    attention: str = ""
+    behaviours: str = "none"
 
     def __post_init__(self):
+        if not self.attention:
+            object.__setattr__(self, "attention", self.name)
+        if self.behaviours not in BEHAVIOUR_NAMES:
+            raise ValueError(f"planner {self.name!r}: behaviours must be one of {', '.join(BEHAVIOUR_NAMES)}, "
+                             f"not {self.behaviours!r}")
         for field, point in (("entry_point", self.entry_point), ("episode", self.episode)):
             if point is None:
                 continue
@@ -351,22 +375,27 @@ def _resolve(point: str):
 PLANNERS: tuple[PlannerSpec, ...] = (
     PlannerSpec("uniform", "DESPOT-Uniform", "leader.attention:_uniform"),
     PlannerSpec("ttc", "DESPOT-TTC", "leader.attention:_ttc"),
-    PlannerSpec("belief", "DESPOT-Belief (q = b)", "leader.attention:_belief", in_view=False),
+    PlannerSpec("belief", "DESPOT-Belief (q = b)", "leader.attention:_belief"),
     PlannerSpec("leader", "LEADER", "leader.learning.shipped:load_learned_attention", learned=True),
+    # The behaviour proposals that measured no better than their bases (docs/findings.md, "Behaviour
+    # hypotheses") stay for the evaluation and leader drive, out of the view.
     PlannerSpec("uniform_beh", "DESPOT-Uniform + behaviours", "leader.attention:_uniform_beh", in_view=False,
-                base="uniform"),
+                base="uniform", attention="uniform", behaviours="uniform"),
     PlannerSpec("ttc_beh", "DESPOT-TTC + behaviours", "leader.attention:_ttc_beh", in_view=False,
-                base="ttc"),
-    PlannerSpec("belief_beh", "DESPOT-Belief + behaviours (q = b)", "leader.attention:_belief_beh", base="belief"),
+                base="ttc", attention="ttc", behaviours="ttc"),
+    PlannerSpec("belief_beh", "DESPOT-Belief + behaviours (q = b)", "leader.attention:_belief_beh", base="belief",
+                attention="belief", behaviours="belief"),
     PlannerSpec("critical_beh", "DESPOT-Belief + behaviours, the most critical agent oversampled",
-                "leader.attention:_critical_beh", in_view=False, base="belief_beh"),
+                "leader.attention:_critical_beh", in_view=False, base="belief_beh", attention="belief",
+                behaviours="critical"),
     PlannerSpec("leader_beh", "LEADER + behaviours (q = b over them)",
-                "leader.learning.shipped:load_learned_attention_with_behaviours", learned=True, base="leader"),
+                "leader.learning.shipped:load_learned_attention_with_behaviours", learned=True, base="leader",
+                attention="leader", behaviours="belief"),
     PlannerSpec("oracle", "Oracle (true intentions: a ceiling)", "leader.evaluation.oracle:OracleAttention",
                 evaluation_only=True, in_view=False, episode="leader.evaluation.oracle:OracleEpisode"),
     PlannerSpec("oracle_yield", "Oracle+ (true intentions and yielding: a ceiling)",
                 "leader.evaluation.oracle:YieldingOracleAttention", evaluation_only=True, in_view=False,
-                episode="leader.evaluation.oracle:YieldingOracleEpisode"),
+                episode="leader.evaluation.oracle:YieldingOracleEpisode", attention="oracle", behaviours="truth"),
     PlannerSpec("esac", "ESAC (RL)", "leader.rl.policy:load_esac", in_view=False, policy=True),
     PlannerSpec("smbpo", "SMBPO (RL)", "leader.rl.policy:load_smbpo", in_view=False, policy=True),
 )
@@ -378,7 +407,8 @@ def _offered(spec: PlannerSpec, evaluation: bool) -> bool:
 
 
 def planner_names(evaluation: bool = False) -> tuple[str, ...]:
-    """The names of :data:`PLANNERS`, in order; the evaluation-only ones and the policies only with ``evaluation``."""
+    """The names of :data:`PLANNERS` (the run-log keys, ``belief_beh``), in order; the evaluation-only ones and
+    the policies only with ``evaluation``. People name a planner by its two choices instead: :func:`resolve`."""
     return tuple(p.name for p in PLANNERS if _offered(p, evaluation))
 
 
@@ -399,11 +429,165 @@ def planner_help(evaluation: bool = False) -> str:
     return ", ".join(f"{p.name} ({p.label})" for p in PLANNERS if _offered(p, evaluation))
 
 
+# ---------------------------------------------------------------------- one name per planner
+DEFAULT_PLANNER = "belief"
+"""The planner that ``leader drive``, ``leader viz`` and :mod:`leader.api` drive when none is named,
+with its own behaviours (:data:`DEFAULT_BEHAVIOURS`): q = b over intentions and behaviours
+(``belief_beh``), the best planner of every table measured so far (docs/findings.md). A learned
+planner becomes the default only once its checkpoint was trained on today's simulator and measures at
+least as well; the shipped LEADER checkpoint was trained on an earlier one."""
+
+DEFAULT_BEHAVIOURS = {"uniform": NO_BEHAVIOURS, "ttc": NO_BEHAVIOURS, "belief": "belief", "leader": "belief"}
+"""Each planner's behaviour proposal where none is asked for; a planner not listed (``oracle``) has none.
+
+It follows the measurements (docs/findings.md, "Behaviour hypotheses" and the protocol's re-runs):
+q = b with behaviours (``belief_beh``) beat q = b (``belief``) on every table, while the proposals
+added to DESPOT-Uniform and DESPOT-TTC (``uniform_beh``, ``ttc_beh``) and the critical agent's
+(``critical_beh``) measured no better than their bases. LEADER's generator has no output for the
+behaviours; with ``belief`` it leaves them to the behaviour belief, as q = b does (``leader_beh``)."""
+
+BEHAVIOUR_HELP = {
+    NO_BEHAVIOURS: "no behaviour hypotheses: every agent yields to the ego",
+    "belief": "the behaviour belief, q = b over behaviours",
+    "uniform": "each behaviour 1/3",
+    "ttc": "uniform for the agents within DESPOT-TTC's horizon",
+    "critical": "uniform for the agent of the shortest time to collision",
+    "truth": "told who attends to the ego and yields: Oracle+",
+}
+"""What each name of :data:`BEHAVIOUR_NAMES` proposes, for help texts."""
+
+
+def default_behaviours(planner_name: str) -> str:
+    """The behaviours of ``planner_name`` (a short name, ``belief``) where none are asked for."""
+    return DEFAULT_BEHAVIOURS.get(planner_name, NO_BEHAVIOURS)
+
+
+def _pairs(evaluation: bool, view: bool) -> list[PlannerSpec]:
+    """The attentions a context offers: the view's, a command's, or (``evaluation``) all of them."""
+    return [p for p in PLANNERS if not p.policy and _offered(p, evaluation) and (p.in_view or not view)]
+
+
+def attention_names(evaluation: bool = False, view: bool = False) -> tuple[str, ...]:
+    """What ``--planner`` takes: the attentions over intentions (``uniform``, ``ttc``, ``belief``, ``leader``;
+    ``oracle`` with ``evaluation``), in the registry's order."""
+    return tuple(dict.fromkeys(p.attention for p in _pairs(evaluation, view)))
+
+
+def behaviour_names(evaluation: bool = False, view: bool = False) -> tuple[str, ...]:
+    """What ``--behaviours`` takes: the names of :data:`BEHAVIOUR_NAMES` that some planner of the context uses
+    (``view``: the browser view's; ``evaluation``: ``leader eval``'s, the ceiling's ``truth`` too)."""
+    used = {p.behaviours for p in _pairs(evaluation, view)}
+    return tuple(b for b in BEHAVIOUR_NAMES if b in used)
+
+
+def behaviours_of(planner_name: str, evaluation: bool = False, view: bool = False) -> tuple[str, ...]:
+    """The behaviours that ``planner_name`` (a short name) comes with in the context, in help order."""
+    used = {p.behaviours for p in _pairs(evaluation, view) if p.attention == planner_name}
+    return tuple(b for b in BEHAVIOUR_NAMES if b in used)
+
+
+def resolve(planner_name: str, behaviours: str | None = None, *, evaluation: bool = False,
+            view: bool = False) -> str:
+    """The registry name (the run-log key) of a planner given as its two choices.
+
+    Args:
+        planner_name: the attention over intentions, one of :func:`attention_names` (``belief``).
+        behaviours: the proposal over behaviours, one of :func:`behaviour_names` (``none``, ``belief``, ...);
+            None: the planner's own (:func:`default_behaviours`).
+        evaluation: the caller is ``leader eval``, which alone runs the ceilings (``oracle``, and its
+            behaviours ``truth``).
+        view: only the pairs that the browser view offers (:attr:`PlannerSpec.in_view`).
+
+    Returns:
+        The name in :data:`PLANNERS`: ``belief_beh`` for (``belief``, ``belief``), ``ttc`` for
+        (``ttc``, ``none``), ``oracle_yield`` for (``oracle``, ``truth``).
+
+    Raises:
+        ValueError: an unknown planner or behaviours name, or a pair that is no planner here; the message
+            names the valid ones.
+    """
+    names = attention_names(evaluation, view)
+    if planner_name not in names:
+        raise ValueError(_unknown_planner(planner_name, names, evaluation))
+    if behaviours is None:
+        behaviours = default_behaviours(planner_name)
+    valid = behaviour_names(evaluation)
+    if behaviours not in valid:
+        raise ValueError(f"unknown behaviours {behaviours!r}: choose from {', '.join(valid)}")
+    for p in _pairs(evaluation, view):
+        if (p.attention, p.behaviours) == (planner_name, behaviours):
+            return p.name
+    options = _either(behaviours_of(planner_name, evaluation, view))
+    outside = [p for p in _pairs(evaluation, False) if (p.attention, p.behaviours) == (planner_name, behaviours)]
+    if view and outside:
+        raise ValueError(f"planner {planner_name!r} with behaviours {behaviours!r} ({outside[0].label}) is not "
+                         f"offered in the view (leader drive and leader eval run it); in the view {planner_name} "
+                         f"takes behaviours {options}")
+    raise ValueError(f"planner {planner_name!r} has no behaviours {behaviours!r}: with {planner_name} choose "
+                     f"behaviours {options}")
+
+
+def _either(items, word: str = "or") -> str:
+    """``a``, ``a or b``, ``a, b or c`` (or with another ``word``)."""
+    items = list(items)
+    return items[0] if len(items) == 1 else f"{', '.join(items[:-1])} {word} {items[-1]}"
+
+
+def _unknown_planner(name: str, names: tuple[str, ...], evaluation: bool) -> str:
+    known = {p.name: p for p in PLANNERS}
+    spec = known.get(name)
+    if spec is not None and spec.policy:
+        return (f"planner {name!r} ({spec.label}) is a driving policy, not an attention: only leader eval runs it "
+                f"(--planners ...,{name})")
+    if spec is not None and spec.evaluation_only and not evaluation:
+        return f"planner {name!r} ({spec.label}) is for evaluation only: run it with leader eval"
+    if spec is not None and spec.attention != name:
+        return (f"{name!r} is the run-log name of planner {spec.attention!r} with behaviours "
+                f"{spec.behaviours!r}: give those two (planner {spec.attention}, behaviours {spec.behaviours})")
+    return f"unknown planner {name!r}: choose from {', '.join(names)}"
+
+
+def attention_help(evaluation: bool = False, view: bool = False) -> str:
+    """``name (label), ...`` of :func:`attention_names`, for help texts."""
+    return ", ".join(f"{n} ({planner(n).label})" for n in attention_names(evaluation, view))
+
+
+def behaviours_help(evaluation: bool = False, view: bool = False, defaults: bool = True) -> str:
+    """What each behaviours name proposes, which planner takes which, and (``defaults``) each planner's own,
+    for help texts (``view``: the pairs the browser view offers)."""
+    planners = attention_names(evaluation, view)
+    what = ", ".join(f"{b} ({BEHAVIOUR_HELP[b]})" for b in behaviour_names(evaluation, view))
+    pairs = "; ".join(f"{p} takes {_either(behaviours_of(p, evaluation, view))}" for p in planners)
+    by_default: dict[str, list[str]] = {}
+    for p in planners:
+        by_default.setdefault(default_behaviours(p), []).append(p)
+    own = ", ".join(f"{b} for {_either(ps, 'and')}" for b, ps in by_default.items())
+    where = "in the view " if view else ""
+    text = f"{what}; {where}{pairs}"
+    return f"{text} (default: the planner's own, following the measurements: {own})" if defaults else text
+
+
+def _check_pairs() -> None:
+    seen = {}
+    for p in PLANNERS:
+        if not p.policy and (p.attention, p.behaviours) in seen:
+            raise ValueError(f"planners {seen[p.attention, p.behaviours]!r} and {p.name!r} are both "
+                             f"{p.attention!r} with behaviours {p.behaviours!r}")
+        seen[p.attention, p.behaviours] = p.name
+    for name, behaviours in DEFAULT_BEHAVIOURS.items():
+        if (name, behaviours) not in seen:
+            raise ValueError(f"the default behaviours of {name!r}, {behaviours!r}, are no planner")
+
+
+_check_pairs()
+
+
 def make_attention(name: str, seed: int = 0, checkpoint=None, evaluation: bool = False) -> Attention:
     """The attention of the planner called ``name`` (see :data:`PLANNERS`).
 
     Args:
-        name: a planner name (``uniform``, ``ttc``, ``belief``, ``leader``; ``oracle`` with ``evaluation``).
+        name: a name of :data:`PLANNERS` (``ttc``, ``belief_beh``; ``oracle`` with ``evaluation``), as
+            :func:`resolve` gives it for a planner and its behaviours.
         seed: seed of the attention's own randomness (the learned generator's noise).
         checkpoint: learned weights, a file or a run folder (None: the shipped ones).
         evaluation: the caller is the evaluation (:mod:`leader.evaluation`), which alone may build an

@@ -33,11 +33,12 @@ import numpy as np
 import viser
 import viser.uplot
 
+from leader import attention as attention_mod
 from sim2d.scene import project_scene_names, resolve_scene
 from viz import palette, panel
 from viz.frame import Frame, load_replay
 from viz.scene import SceneView
-from viz.session import PLANNERS, LiveSession, ReplaySession, SessionConfig
+from viz.session import LABELS, PLANNERS, LiveSession, ReplaySession, SessionConfig
 
 AUTO = "auto (nearest)"
 NEAREST_CHOICES = 8
@@ -215,6 +216,9 @@ class VizApp:
             app.show_notice(f"replay of {path}: {replay.meta.get('planner')} on {replay.meta['map']} / "
                             f"{replay.meta.get('route')}, seed {replay.meta.get('seed')}, "
                             f"{len(replay.frames)} decisions")
+            if replay.meta.get("checkpoint"):
+                app.checkpoint_info.content = f"_{replay.meta['checkpoint']}_"
+                app.checkpoint_info.visible = True
         except BaseException:
             server.stop()
             raise
@@ -240,6 +244,8 @@ class VizApp:
         self.notice = gui.add_markdown("", visible=False)
         cold = None if self.is_replay else getattr(self.session, "first_run", None)
         self.status = gui.add_markdown(f"Starting: {cold} ..." if cold else "Starting ...")
+        # Which checkpoint a learned planner runs, and the simulator it was trained on; hidden for the others.
+        self.checkpoint_info = gui.add_markdown("", visible=False)
         # The controls' handles; None where the page has no such control.
         self.time_slider = self.run_buttons = self.speed = None
         self.map_menu = self.route_menu = self.planner_menu = self.seed = self.record = None
@@ -260,7 +266,7 @@ class VizApp:
                 maps = map_choices(c.map, self.maps)
                 self.map_menu = gui.add_dropdown("map", maps, initial_value=c.map)
                 self.route_menu = gui.add_dropdown("route", self._route_names(c.map), initial_value=c.route)
-                self.planner_menu = gui.add_dropdown("planner", tuple(PLANNERS), initial_value=c.planner)
+                self.planner_menu = gui.add_dropdown("planner", tuple(PLANNERS), initial_value=LABELS[c.planner_name])
                 self.seed = gui.add_number("seed", c.seed, min=0, step=1)
                 self.run_buttons = gui.add_button_group("run", ("Play", "Pause", "Step", "Reset"))
                 self.speed = gui.add_slider("speed", min=0.25, max=4.0, step=0.25, initial_value=1.0,
@@ -325,6 +331,8 @@ class VizApp:
                 pass
         self._last_ego = np.array(start)
         self._shown_episode = episode
+        self.checkpoint_info.content = f"_{session.checkpoint_text}_" if session.checkpoint_text else ""
+        self.checkpoint_info.visible = bool(session.checkpoint_text)
         self.highlight_choice = self.highlight_id = None
 
     def _draw(self, frame: Frame) -> None:
@@ -420,8 +428,9 @@ class VizApp:
         seed = self.seed.value
         if seed is None or not float(seed).is_integer() or seed < 0:
             raise ValueError(f"the seed must be a whole number >= 0, not {seed!r}")
-        self.session.reset(map=self.map_menu.value, route=self.route_menu.value, planner=self.planner_menu.value,
-                           seed=int(seed))
+        chosen = attention_mod.planner(PLANNERS[self.planner_menu.value])
+        self.session.reset(map=self.map_menu.value, route=self.route_menu.value, planner=chosen.attention,
+                           behaviours=chosen.behaviours, seed=int(seed))
 
     @_guarded
     @_control

@@ -27,12 +27,16 @@ from leader.driving.planner import LEADER_PLANNER
 from viz import frame as frame_mod
 from viz.frame import Frame
 
-DEFAULT_PLANNER = attention_mod.planner("leader").label
-FALLBACK_PLANNER = attention_mod.planner("ttc").label
-# The view's planners by label (the choices in the page and of ``leader viz``) and the attention
-# each uses: those of the registry offered in the view, the default first.
+FALLBACK_PLANNER = "ttc"
+"""The registry name of what the view runs where a learned planner's checkpoint does not load."""
+DEFAULT_NAME = attention_mod.resolve(attention_mod.DEFAULT_PLANNER, view=True)
+"""The registry name of the planner the view opens on (``belief_beh``: :data:`leader.attention.DEFAULT_PLANNER`)."""
+# The view's planners by label (the choices of the page's menu) and the registry name of each: those of
+# the registry offered in the view, the default first.
 PLANNERS = {p.label: p.name for p in sorted((p for p in attention_mod.PLANNERS if p.in_view),
-                                            key=lambda p: p.label != DEFAULT_PLANNER)}
+                                            key=lambda p: p.name != DEFAULT_NAME)}
+LABELS = {name: label for label, name in PLANNERS.items()}
+"""The menu's label of each registry name the view offers."""
 CONTROL_DT = 1.0 / 3.0
 
 
@@ -43,7 +47,10 @@ class SessionConfig:
     Attributes:
         map: project scene name or scene file.
         route: route name in the scene (e.g. ``train-0``).
-        planner: a key of :data:`PLANNERS`.
+        planner: the attention over intentions, a short name (``belief``; ``leader viz --planner``).
+        behaviours: the proposal over behaviours (``none``, ``belief``; ``leader viz --behaviours``); None:
+            the planner's own (:func:`leader.attention.default_behaviours`). The pair must be one the view
+            offers (:data:`PLANNERS`).
         seed: episode seed.
         time_per_move: planning budget per decision [s] (None: use ``trials``).
         trials: fixed trial budget per decision (used when ``time_per_move`` is None).
@@ -55,7 +62,10 @@ class SessionConfig:
 
     map: str = "magic"
     route: str = "train-0"
-    planner: str = DEFAULT_PLANNER
+    # The best planner measured so far; a learned one becomes the default only once its checkpoint was
+    # trained on today's simulator and measures at least as well (leader.attention.DEFAULT_PLANNER).
+    planner: str = attention_mod.DEFAULT_PLANNER
+    behaviours: str | None = None
     seed: int = 1
     time_per_move: float | None = LEADER_PLANNER.time_per_move
     trials: int | None = None
@@ -64,8 +74,7 @@ class SessionConfig:
     searches: int = LEADER_PLANNER.searches
 
     def __post_init__(self):
-        if self.planner not in PLANNERS:
-            raise ValueError(f"unknown planner {self.planner!r}: choose {', '.join(PLANNERS)}")
+        attention_mod.resolve(self.planner, self.behaviours, view=True)  # a pair the view does not offer raises
         if self.time_per_move is None and self.trials is None:
             raise ValueError("give a time or a trial budget per decision")
         if self.time_per_move is not None and not self.time_per_move > 0:
@@ -77,21 +86,60 @@ class SessionConfig:
         if self.searches < 1:
             raise ValueError("searches must be at least 1")
 
+    @property
+    def planner_name(self) -> str:
+        """The registry name of :attr:`planner` with :attr:`behaviours` (``belief_beh``), a key of :data:`LABELS`."""
+        return attention_mod.resolve(self.planner, self.behaviours, view=True)
 
-def build_attention(planner: str, seed: int, checkpoint=None):
-    """The attention of a GUI planner name, falling back to DESPOT-TTC where LEADER cannot load.
+
+def build_attention(name: str, seed: int, checkpoint=None):
+    """The attention of the registry's planner ``name``, falling back to DESPOT-TTC where a learned planner's
+    checkpoint cannot load.
 
     Returns:
-        (attention, the planner actually used, a notice: empty, or why it fell back).
+        (attention, the label of the planner actually used, a notice: empty, or why it fell back).
     """
+    spec = attention_mod.planner(name)
     try:
-        return attention_mod.make_attention(PLANNERS[planner], seed=seed, checkpoint=checkpoint), planner, ""
-    except Exception as exc:  # noqa: BLE001 - any failure of the learned attention means: fall back
-        if planner != DEFAULT_PLANNER:
+        return attention_mod.make_attention(name, seed=seed, checkpoint=checkpoint), spec.label, ""
+    except Exception as exc:  # noqa: BLE001 - any failure of a learned attention means: fall back
+        if not spec.learned:
             raise
         why = f"{type(exc).__name__}: {exc}"
-        notice = f"{DEFAULT_PLANNER} is not available ({why}); showing {FALLBACK_PLANNER} instead."
-        return attention_mod.make_attention(PLANNERS[FALLBACK_PLANNER], seed=seed), FALLBACK_PLANNER, notice
+        fallback = attention_mod.planner(FALLBACK_PLANNER).label
+        notice = f"{spec.label} is not available ({why}); showing {fallback} instead."
+        return attention_mod.make_attention(FALLBACK_PLANNER, seed=seed), fallback, notice
+
+
+TRAINED_COMMIT = "commit"
+"""The key of a checkpoint's metadata that records the simulator commit it was trained on."""
+
+
+def checkpoint_note(checkpoint=None) -> str:
+    """What the view says of a learned planner's checkpoint: its file name, the first 12 hex digits of its
+    SHA-256, and the simulator commit it was trained on where its metadata records one (:data:`TRAINED_COMMIT`).
+
+    Args:
+        checkpoint: a checkpoint file or a run folder (its ``last.pt``); None: the shipped one.
+
+    Raises:
+        leader.learning.checkpoint.CheckpointError: the file does not load.
+    """
+    import hashlib
+    from pathlib import Path
+
+    from leader.learning.checkpoint import load_checkpoint
+    from leader.learning.shipped import SHIPPED
+
+    path = SHIPPED if checkpoint is None else Path(checkpoint)
+    if path.is_dir():
+        path = path / "last.pt"
+    _, meta = load_checkpoint(path)
+    digest = hashlib.sha256(path.read_bytes()).hexdigest()[:12]
+    commit = meta.get(TRAINED_COMMIT)
+    trained = (f"trained on simulator commit {commit}" if commit
+               else "trained on an earlier simulator; commit not recorded")
+    return f"checkpoint {path.name} (sha256 {digest}), {trained}"
 
 
 def make_episode(config: SessionConfig):
@@ -108,7 +156,7 @@ def make_episode(config: SessionConfig):
     drive = dataclasses.replace(DriveConfig(), max_steps=config.max_steps).with_searches(config.searches)
     drive = drive.with_time(config.time_per_move) if config.time_per_move is not None else drive.with_trials(
         config.trials)
-    attention, used, notice = build_attention(config.planner, config.seed, config.checkpoint)
+    attention, used, notice = build_attention(config.planner_name, config.seed, config.checkpoint)
     return Episode(scene, route, attention, drive, seed=config.seed), used, notice
 
 
@@ -156,7 +204,9 @@ class LiveSession(_SessionThread):
         self.speed = 1.0
         self.playing = False
         self.episode = None
-        self.planner_used = config.planner
+        self.planner_used = LABELS[config.planner_name]
+        self.checkpoint_text = ""
+        """What the view says of the learned planner's checkpoint (:func:`checkpoint_note`); empty for others."""
         self.notice = ""
         self.frames: list[Frame] = []
         self.index = -1
@@ -233,8 +283,11 @@ class LiveSession(_SessionThread):
 
     def meta(self) -> dict:
         c = self.config
-        return dict(map=c.map, route=c.route, planner=self.planner_used, planner_asked=c.planner, seed=c.seed,
+        meta = dict(map=c.map, route=c.route, planner=self.planner_used, planner_asked=c.planner_name, seed=c.seed,
                     time_per_move=c.time_per_move, trials=c.trials, max_steps=c.max_steps)
+        if self.checkpoint_text:
+            meta["checkpoint"] = self.checkpoint_text
+        return meta
 
     def save(self, path: str | None = None):
         """Write the current episode's decisions to a replay file; returns the path."""
@@ -270,6 +323,8 @@ class LiveSession(_SessionThread):
         try:
             episode, used, notice = make_episode(config)
             start = frame_mod.start_frame(episode)
+            spec = attention_mod.planner(config.planner_name)
+            about = checkpoint_note(config.checkpoint) if spec.learned and used == spec.label else ""
         except Exception as exc:  # noqa: BLE001 - a bad map or route keeps the old episode running
             traceback.print_exc()
             self._say(f"cannot start {config.map} / {config.route}: {type(exc).__name__}: {exc}")
@@ -280,10 +335,13 @@ class LiveSession(_SessionThread):
                 self.on_notice("")
         with self.lock:
             self.config, self.episode, self.planner_used, self.notice = config, episode, used, notice
+            self.checkpoint_text = about
             self.frames, self.index, self._steps_requested, self._saved = [start], 0, 0, False
             self.lock.notify_all()
         if notice:
             self._say(notice)
+        if about:
+            print(f"leader viz: {used} runs {about}", flush=True)
         self._emit(start)
 
     def _autosave(self) -> None:

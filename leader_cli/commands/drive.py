@@ -20,8 +20,12 @@ def register(subparsers) -> None:
     p.add_argument("--map", default="magic", help="project scene name (maps/NAME.toml) or a scene file path")
     p.add_argument("--route", default="0", help="route index or name (index counts within --split)")
     p.add_argument("--split", choices=("train", "test"), default="train", help="which routes --route counts in")
-    p.add_argument("--planner", default="uniform", choices=attention.planner_names(),
-                   help=f"attention: {attention.planner_help()}")
+    # The default is the best planner measured so far (attention.DEFAULT_PLANNER says why).
+    p.add_argument("--planner", default=attention.DEFAULT_PLANNER, choices=attention.attention_names(),
+                   help=f"the attention over intentions: {attention.attention_help()} (default "
+                        f"{attention.DEFAULT_PLANNER})")
+    p.add_argument("--behaviours", default=None, choices=attention.behaviour_names(),
+                   help=f"the proposal over each agent's behaviour towards the ego: {attention.behaviours_help()}")
     p.add_argument("--seed", type=int, default=1, help="episode seed")
     budget = p.add_mutually_exclusive_group()
     # No defaults: what is not given stays as DriveConfig has it.
@@ -47,7 +51,7 @@ def run(args) -> int:
     from tqdm import tqdm
 
     from leader import api
-    from leader.attention import make_attention, planner
+    from leader import attention as attention_mod
     from leader.driving.loop import Episode
     from leader.driving.planner import first_run_note
     from sim2d.scene import resolve_scene
@@ -59,29 +63,33 @@ def run(args) -> int:
         print(f"leader drive: {exc}", file=sys.stderr)
         return 2
     try:
+        name = attention_mod.resolve(args.planner, args.behaviours)
         base = api.drive_config(args.steps, args.trials, args.time, args.searches)
     except ValueError as exc:
         print(f"leader drive: {exc}", file=sys.stderr)
         return 2
     config = dataclasses.replace(base,
                                  light_rollouts=args.light_rollouts)
+    spec = attention_mod.planner(name)
     if args.mix is None:
-        attention = make_attention(args.planner, seed=args.seed, checkpoint=args.checkpoint)
-    elif args.planner != "leader":
+        attention = attention_mod.make_attention(name, seed=args.seed, checkpoint=args.checkpoint)
+    elif not spec.learned:
         print("leader drive: --mix applies to --planner leader only", file=sys.stderr)
         return 2
     else:
         try:
-            attention = planner(args.planner).constructor()(seed=args.seed, checkpoint=args.checkpoint,
-                                                            mix=args.mix)
+            learned = attention_mod.planner(spec.attention).constructor()(seed=args.seed, checkpoint=args.checkpoint,
+                                                                          mix=args.mix)
         except ValueError as exc:
             print(f"leader drive: {exc}", file=sys.stderr)
             return 2
+        attention = (learned if spec.behaviours == attention_mod.NO_BEHAVIOURS
+                     else attention_mod.BehaviourAttention(learned, spec.behaviours, name))
     note = first_run_note()
     if note:
         print(f"leader drive: {note} ...", file=sys.stderr, flush=True)
     episode = Episode(scene, route, attention, config, seed=args.seed)
-    bar = tqdm(total=config.max_steps, disable=args.no_progress, desc=f"{scene.name}/{route.name} {args.planner}",
+    bar = tqdm(total=config.max_steps, disable=args.no_progress, desc=f"{scene.name}/{route.name} {spec.label}",
                file=sys.stderr)
 
     def tick(rec):
@@ -91,7 +99,8 @@ def run(args) -> int:
 
     metrics = episode.run(tick)
     bar.close()
-    out = dict(map=scene.name, route=route.name, planner=args.planner, seed=args.seed, **metrics.to_dict())
+    # planner: the registry's name, the key that leader eval's run logs use (belief_beh for belief + belief).
+    out = dict(map=scene.name, route=route.name, planner=name, seed=args.seed, **metrics.to_dict())
     for k, v in metrics.to_dict().items():
         print(f"{k:>26}: {v:.4g}" if isinstance(v, float) else f"{k:>26}: {v}")
     print(json.dumps(out))

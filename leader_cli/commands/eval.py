@@ -44,6 +44,13 @@ def add_arguments(p) -> None:
                    "required except with --results-page")
     flags.add_field(p, config, "planners", f"comma-separated: {attention.planner_help(evaluation=True)} "
                     "(default {default}; --diagnose belief: uniform)", default=None)
+    p.add_argument("--behaviours", default=None, choices=attention.behaviour_names(evaluation=True),
+                   help="the proposal over behaviours for each short planner name of --planners ("
+                        f"{', '.join(attention.attention_names(evaluation=True))}), which then names that pair: "
+                        "--planners belief --behaviours belief runs belief_beh. Names that carry their behaviours "
+                        "(belief_beh, oracle_yield) and the RL policies stay as given; without --behaviours every "
+                        "name is the run log's own (belief is q = b without behaviours). "
+                        f"{attention.behaviours_help(evaluation=True, defaults=False)}")
     flags.add_field(p, config, "runs", "episodes per planner, spread evenly over the routes")
     flags.add_field(p, config, "steps", "decisions per episode at most (3 per second)")
     flags.add_field(p, config, "trials", "IS-DESPOT trials per decision, the same for every planner")
@@ -117,14 +124,28 @@ def add_arguments(p) -> None:
 
 def planners_of(args) -> tuple[str, ...]:
     """The planners ``--planners`` names; not given: ``ProtocolConfig``'s, or DESPOT-Uniform alone for
-    ``--diagnose belief`` (the belief is the same under every attention) and LEADER for ``--diagnose critic``."""
+    ``--diagnose belief`` (the belief is the same under every attention) and LEADER for ``--diagnose critic``.
+
+    With ``--behaviours``, each short planner name (``belief``) becomes the registry's name of that planner
+    with those behaviours (``belief_beh``); the other names stay as given.
+
+    Raises:
+        ValueError: a short name has no such behaviours (:func:`leader.attention.resolve`).
+    """
+    from leader import attention
     from leader.evaluation import protocol
 
     if args.diagnose == "critic":
         return ("leader",)
     if args.planners is None:
-        return ("uniform",) if args.diagnose in ("belief", "belief-fit") else protocol.ProtocolConfig.planners
-    return tuple(p.strip() for p in args.planners.split(",") if p.strip())
+        names = ("uniform",) if args.diagnose in ("belief", "belief-fit") else protocol.ProtocolConfig.planners
+    else:
+        names = tuple(p.strip() for p in args.planners.split(",") if p.strip())
+    behaviours = getattr(args, "behaviours", None)
+    if behaviours is None:
+        return names
+    short = attention.attention_names(evaluation=True)
+    return tuple(attention.resolve(n, behaviours, evaluation=True) if n in short else n for n in names)
 
 
 DIAGNOSES = ("attention", "critic", "replay", "belief", "belief-fit", "collisions")

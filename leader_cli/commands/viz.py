@@ -18,6 +18,7 @@ class _MapsAction(argparse.Action):
 
 
 def register(subparsers) -> None:
+    from leader import attention
     from leader_cli import flags
     from viz import session
 
@@ -31,8 +32,16 @@ def register(subparsers) -> None:
                                       "{default}); given more than once, the first is driven and all are listed in "
                                       "the page's map control", action=_MapsAction)
     flags.add_field(p, config, "route", "route name in the scene (default {default})")
-    flags.add_field(p, config, "planner", f"attention; {{default}} falls back to {session.FALLBACK_PLANNER} "
-                                          "while no trained checkpoint loads", choices=tuple(session.PLANNERS))
+    fallback = attention.planner(session.FALLBACK_PLANNER).label
+    # Its default, the best planner measured so far, is SessionConfig's (leader.attention.DEFAULT_PLANNER says why).
+    flags.add_field(p, config, "planner", f"the attention over intentions: {attention.attention_help(view=True)} "
+                                          f"(default {{default}}); a learned planner falls back to {fallback} "
+                                          "while its checkpoint does not load", choices=attention.attention_names())
+    elsewhere = [b for b in attention.behaviour_names() if b not in attention.behaviour_names(view=True)]
+    flags.add_field(p, config, "behaviours", "the proposal over each agent's behaviour towards the ego: "
+                                             f"{attention.behaviours_help(view=True)}; {', '.join(elsewhere)}: "
+                                             "not in the view (leader drive and leader eval run them)",
+                    choices=attention.behaviour_names())
     flags.add_field(p, config, "seed", "episode seed (default {default})")
     budget = p.add_mutually_exclusive_group()
     # No default: a budget given neither way is the session's default time.
@@ -80,9 +89,9 @@ def run(args) -> int:
             route = scene.route(int(args.route) if args.route.isdigit() else args.route)
             time_per_move = args.time if args.time is not None else (
                 None if args.trials else SessionConfig.time_per_move)
-            config = SessionConfig(map=args.map, route=route.name, planner=args.planner, seed=args.seed,
-                                   time_per_move=time_per_move, trials=args.trials, max_steps=args.steps,
-                                   checkpoint=args.checkpoint, searches=args.searches)
+            config = SessionConfig(map=args.map, route=route.name, planner=args.planner, behaviours=args.behaviours,
+                                   seed=args.seed, time_per_move=time_per_move, trials=args.trials,
+                                   max_steps=args.steps, checkpoint=args.checkpoint, searches=args.searches)
             app = VizApp.live(config, host=args.host, port=args.port, record_path=args.record,
                               autoplay=not args.paused, view_only=args.view_only, maps=maps)
     except (MapError, OSError, ValueError, KeyError) as exc:

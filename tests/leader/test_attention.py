@@ -71,3 +71,80 @@ def test_registry_names_labels_and_constructors():
         attention.make_attention("astrologer")
     with pytest.raises(ValueError, match="entry_point must be 'module:attribute'"):
         attention.PlannerSpec("x", "X", "leader.attention")
+
+
+# Every planner as its two choices (attention over intentions, behaviours), and its registry name.
+PAIRS = {("uniform", "none"): "uniform", ("uniform", "uniform"): "uniform_beh", ("ttc", "none"): "ttc",
+         ("ttc", "ttc"): "ttc_beh", ("belief", "none"): "belief", ("belief", "belief"): "belief_beh",
+         ("belief", "critical"): "critical_beh", ("leader", "none"): "leader", ("leader", "belief"): "leader_beh"}
+CEILINGS = {("oracle", "none"): "oracle", ("oracle", "truth"): "oracle_yield"}
+IN_VIEW = {"uniform", "ttc", "belief", "leader", "belief_beh", "leader_beh"}
+
+
+def test_resolve_names_every_planner_by_its_two_choices():
+    from leader import attention
+
+    assert attention.attention_names() == ("uniform", "ttc", "belief", "leader")
+    assert attention.attention_names(evaluation=True) == ("uniform", "ttc", "belief", "leader", "oracle")
+    assert attention.behaviour_names() == ("none", "belief", "uniform", "ttc", "critical")
+    assert attention.behaviour_names(evaluation=True)[-1] == "truth"
+    for evaluation, pairs in ((False, PAIRS), (True, {**PAIRS, **CEILINGS})):
+        for planner in attention.attention_names(evaluation):
+            for behaviours in attention.behaviour_names(evaluation):
+                if (planner, behaviours) in pairs:
+                    assert attention.resolve(planner, behaviours, evaluation=evaluation) == pairs[planner, behaviours]
+                else:
+                    with pytest.raises(ValueError, match=f"planner '{planner}' has no behaviours '{behaviours}'"):
+                        attention.resolve(planner, behaviours, evaluation=evaluation)
+    # Every attention of the registry is one pair; the RL policies are none.
+    assert sorted({**PAIRS, **CEILINGS}.values()) == sorted(p.name for p in attention.PLANNERS if not p.policy)
+    assert {attention.planner(name).attention for name in PAIRS.values()} == set(attention.attention_names())
+
+
+def test_the_default_behaviours_follow_the_measurements():
+    from leader import attention
+
+    assert {p: attention.resolve(p) for p in attention.attention_names()} == {
+        "uniform": "uniform", "ttc": "ttc", "belief": "belief_beh", "leader": "leader_beh"}
+    assert attention.DEFAULT_PLANNER == "belief" and attention.resolve(attention.DEFAULT_PLANNER) == "belief_beh"
+    assert attention.resolve("oracle", evaluation=True) == "oracle"
+
+
+def test_the_view_offers_the_measured_pairs_only():
+    from leader import attention
+
+    offered = {attention.resolve(p, b, view=True) for (p, b) in PAIRS if PAIRS[p, b] in IN_VIEW}
+    assert offered == IN_VIEW == {p.name for p in attention.PLANNERS if p.in_view}
+    assert attention.behaviour_names(view=True) == ("none", "belief")
+    with pytest.raises(ValueError, match=r"planner 'uniform' with behaviours 'uniform' \(DESPOT-Uniform \+ "
+                                         r"behaviours\) is not offered in the view .* in the view uniform takes "
+                                         "behaviours none$"):
+        attention.resolve("uniform", "uniform", view=True)
+    with pytest.raises(ValueError, match="'belief' with behaviours 'critical'.* is not offered in the view"):
+        attention.resolve("belief", "critical", view=True)
+
+
+def test_resolve_says_what_is_wrong_and_what_is_valid():
+    from leader import attention
+
+    cases = {
+        ("uniform", "belief"): "planner 'uniform' has no behaviours 'belief': with uniform choose behaviours none or "
+                               "uniform",
+        ("belief", "ttc"): "planner 'belief' has no behaviours 'ttc': with belief choose behaviours none, belief or "
+                           "critical",
+        ("astrologer", None): "unknown planner 'astrologer': choose from uniform, ttc, belief, leader",
+        ("belief", "psychic"): "unknown behaviours 'psychic': choose from none, belief, uniform, ttc, critical",
+        ("belief", "truth"): "unknown behaviours 'truth': choose from none, belief, uniform, ttc, critical",
+        ("oracle", "truth"): "planner 'oracle' (Oracle (true intentions: a ceiling)) is for evaluation only: run it "
+                             "with leader eval",
+        ("esac", None): "planner 'esac' (ESAC (RL)) is a driving policy, not an attention: only leader eval runs it",
+        ("belief_beh", None): "'belief_beh' is the run-log name of planner 'belief' with behaviours 'belief': give "
+                              "those two",
+    }
+    for (planner, behaviours), message in cases.items():
+        with pytest.raises(ValueError) as raised:
+            attention.resolve(planner, behaviours)
+        assert str(raised.value).startswith(message), str(raised.value)
+    # The RL policies are not offered outside the evaluation, even there not as an attention.
+    for name in ("esac", "smbpo"):
+        assert name not in attention.attention_names(evaluation=True) and name in attention.planner_names(True)

@@ -19,6 +19,9 @@ pytestmark = pytest.mark.skipif(not SHIPPED.is_file(), reason="no shipped checkp
 def test_drive_with_a_mix(capsys):
     args = ["drive", "--map", "straight", "--planner", "leader", "--steps", "3", "--trials", "5", "--no-progress"]
     assert main(args + ["--mix", "0.4"]) == 0
+    # LEADER's own behaviours are the belief's (leader.attention.DEFAULT_BEHAVIOURS).
+    assert json.loads(capsys.readouterr().out.splitlines()[-1])["planner"] == "leader_beh"
+    assert main(args + ["--behaviours", "none", "--mix", "0.4"]) == 0
     assert json.loads(capsys.readouterr().out.splitlines()[-1])["planner"] == "leader"
     assert main(args + ["--mix", "1.5"]) == 2
     assert "mix must lie in [0, 1]" in capsys.readouterr().err

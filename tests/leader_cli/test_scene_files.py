@@ -93,7 +93,7 @@ def test_viz_lists_every_given_scene_beside_the_project_ones(tmp_path):
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
         port = s.getsockname()[1]
-    config = SessionConfig(map=str(a), route="train-0", planner="DESPOT-TTC", time_per_move=None, trials=5,
+    config = SessionConfig(map=str(a), route="train-0", planner="ttc", time_per_move=None, trials=5,
                            max_steps=4)
     app = app_mod.VizApp.live(config, port=port, autoplay=False, maps=(str(a), str(b)))
     try:

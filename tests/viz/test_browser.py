@@ -136,7 +136,7 @@ def browser():
 
 @pytest.fixture
 def live_app():
-    config = SessionConfig(map="magic", route="train-0", planner="DESPOT-TTC", seed=1, time_per_move=None,
+    config = SessionConfig(map="magic", route="train-0", planner="ttc", seed=1, time_per_move=None,
                            trials=10, max_steps=100)
     app = VizApp.live(config, port=free_port())
     app.session.set_speed(4.0)
@@ -226,7 +226,7 @@ def test_page_draws_the_scene_and_the_attention_colours(browser, live_app, tmp_p
 
 
 def test_view_only_page_has_no_controls(browser):
-    config = SessionConfig(map="straight", route="train-0", planner="DESPOT-TTC", seed=1, time_per_move=None,
+    config = SessionConfig(map="straight", route="train-0", planner="ttc", seed=1, time_per_move=None,
                            trials=5, max_steps=100)
     app = VizApp.live(config, port=free_port(), view_only=True)
     page = browser.new_page(viewport=VIEWPORT)
@@ -247,7 +247,7 @@ def test_view_only_page_has_no_controls(browser):
 def test_page_shows_the_behaviour_belief_and_proposal(browser):
     """A planner with behaviour hypotheses: the highlighted agent's panel lists its behaviours
     towards the ego, belief beside proposal."""
-    config = SessionConfig(map="magic", route="train-0", planner="DESPOT-Belief + behaviours (q = b)", seed=1,
+    config = SessionConfig(map="magic", route="train-0", planner="belief", behaviours="belief", seed=1,
                            time_per_move=None, trials=5, max_steps=100)
     app = VizApp.live(config, port=free_port())
     page = browser.new_page(viewport=VIEWPORT)

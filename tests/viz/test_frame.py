@@ -15,7 +15,7 @@ from viz.session import SessionConfig, make_episode
 
 @pytest.fixture(scope="module")
 def episode_frames():
-    episode, used, _ = make_episode(SessionConfig(map="straight", planner="DESPOT-TTC", time_per_move=None,
+    episode, used, _ = make_episode(SessionConfig(map="straight", planner="ttc", time_per_move=None,
                                                   trials=5, max_steps=50))
     assert used == "DESPOT-TTC"
     start = frame_mod.start_frame(episode)
@@ -95,8 +95,8 @@ def test_figures_accumulate(episode_frames):
 @pytest.fixture(scope="module")
 def behaviour_frames():
     label = "DESPOT-Belief + behaviours (q = b)"
-    episode, used, _ = make_episode(SessionConfig(map="straight", planner=label, time_per_move=None, trials=5,
-                                                  max_steps=50))
+    episode, used, _ = make_episode(SessionConfig(map="straight", planner="belief", behaviours="belief",
+                                                  time_per_move=None, trials=5, max_steps=50))
     assert used == label
     return episode, [frame_mod.start_frame(episode)] + [frame_mod.step_frame(episode) for _ in range(3)]
 

@@ -26,7 +26,7 @@ def free_port() -> int:
 
 @pytest.fixture(scope="module")
 def roundabout():
-    episode, _, _ = session_mod.make_episode(SessionConfig(map="roundabout", route="train-0", planner="DESPOT-TTC",
+    episode, _, _ = session_mod.make_episode(SessionConfig(map="roundabout", route="train-0", planner="ttc",
                                                            **FAST))
     frames = [frame_mod.start_frame(episode)] + [frame_mod.step_frame(episode) for _ in range(3)]
     return episode, frames
@@ -176,8 +176,8 @@ def test_live_app_plays_pauses_steps_resets_and_survives_bad_values(monkeypatch,
         return {"uniform": attention.UniformAttention, "ttc": attention.TTCAttention}[name]()
 
     monkeypatch.setattr("leader.attention.make_attention", no_leader)
-    app = app_mod.VizApp.live(SessionConfig(map="straight", route="train-0", planner="LEADER", **FAST),
-                              port=free_port(), record_path=str(tmp_path / "rec.npz"))
+    config = SessionConfig(map="straight", route="train-0", planner="leader", behaviours="none", **FAST)
+    app = app_mod.VizApp.live(config, port=free_port(), record_path=str(tmp_path / "rec.npz"))
     try:
         s = app.session
         app.start()
@@ -261,10 +261,77 @@ def test_viz_command_parses_its_options():
     parser = argparse.ArgumentParser()
     viz.register(parser.add_subparsers(dest="command"))
     args = parser.parse_args(["viz"])
-    assert (args.host, args.port, args.map, args.planner, args.replay) == ("127.0.0.1", 8080, "magic", "LEADER", None)
+    assert (args.host, args.port, args.map, args.planner, args.behaviours, args.replay) == (
+        "127.0.0.1", 8080, "magic", "belief", None, None)
     args = parser.parse_args(["viz", "--port", "9000", "--replay", "x.npz", "--host", "0.0.0.0"])
     assert (args.port, args.replay, args.host) == (9000, "x.npz", "0.0.0.0")
     assert viz.run(parser.parse_args(["viz", "--map", "no-such-map"])) == 2
+
+
+def test_the_view_opens_on_q_equals_b_with_behaviours():
+    from leader import attention
+
+    config = SessionConfig()
+    assert (config.planner, config.behaviours, config.planner_name) == ("belief", None, "belief_beh")
+    # The menu lists labels, the default first; no ceiling, no RL policy, no proposal measured useless.
+    assert next(iter(session_mod.PLANNERS)) == attention.planner("belief_beh").label
+    assert set(session_mod.PLANNERS.values()) == {"uniform", "ttc", "belief", "leader", "belief_beh", "leader_beh"}
+    assert SessionConfig(planner="leader").planner_name == "leader_beh"
+    assert SessionConfig(planner="ttc").planner_name == "ttc"
+    with pytest.raises(ValueError, match="not offered in the view"):
+        SessionConfig(planner="ttc", behaviours="ttc")
+    with pytest.raises(ValueError, match="unknown planner 'esac'|driving policy"):
+        SessionConfig(planner="esac")
+
+
+def test_only_a_learned_planner_falls_back(monkeypatch):
+    def broken(name, seed=0, checkpoint=None):
+        if name != "ttc":
+            raise ImportError(f"no {name} today")
+        from leader import attention
+
+        return attention.TTCAttention()
+
+    monkeypatch.setattr("leader.attention.make_attention", broken)
+    _, used, notice = session_mod.build_attention("leader_beh", seed=1)
+    assert used == "DESPOT-TTC" and notice.startswith("LEADER + behaviours (q = b over them) is not available")
+    with pytest.raises(ImportError, match="no belief_beh today"):
+        session_mod.build_attention("belief_beh", seed=1)
+
+
+def test_the_view_names_a_learned_planners_checkpoint_and_its_simulator(tmp_path):
+    import hashlib
+
+    from leader import attention
+    from leader.learning.checkpoint import load_checkpoint, save_checkpoint
+    from leader.learning.shipped import SHIPPED
+
+    if not SHIPPED.is_file():
+        pytest.skip("no shipped checkpoint in this checkout")
+
+    digest = hashlib.sha256(SHIPPED.read_bytes()).hexdigest()[:12]
+    assert session_mod.checkpoint_note() == (f"checkpoint leader.pt (sha256 {digest}), trained on an earlier "
+                                             "simulator; commit not recorded")
+    tensors, meta = load_checkpoint(SHIPPED)
+    run = tmp_path / "run"
+    save_checkpoint(run / "last.pt", tensors, {**meta, session_mod.TRAINED_COMMIT: "0123abc"})
+    note = session_mod.checkpoint_note(str(run))
+    assert note.startswith("checkpoint last.pt (sha256 ") and note.endswith("trained on simulator commit 0123abc")
+
+    # The page shows it while LEADER runs (and a recording keeps it); DESPOT-TTC has none.
+    app = app_mod.VizApp.live(SessionConfig(map="straight", route="train-0", planner="leader", **FAST),
+                              port=free_port(), autoplay=False)
+    try:
+        app.start()
+        assert wait_until(lambda: app.checkpoint_info.visible)
+        assert digest in app.checkpoint_info.content
+        assert app.planner_menu.value == attention.planner("leader_beh").label
+        assert app.session.meta()["checkpoint"] == session_mod.checkpoint_note()
+        app.planner_menu.value = "DESPOT-TTC"
+        assert wait_until(lambda: not app.checkpoint_info.visible)
+        assert app.session.planner_used == "DESPOT-TTC" and "checkpoint" not in app.session.meta()
+    finally:
+        app.close()
 
 
 def input_labels(app) -> set[str]:
@@ -306,7 +373,7 @@ def test_viz_command_warns_off_loopback(capsys):
 
 def test_view_only_live_app_has_no_controls_and_refuses_control_actions(tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)  # where a refused save would have written
-    config = SessionConfig(map="straight", route="train-0", planner="DESPOT-TTC", **FAST)
+    config = SessionConfig(map="straight", route="train-0", planner="ttc", **FAST)
     full = app_mod.VizApp.live(config, port=free_port(), autoplay=False)
     try:
         assert {"map", "route", "planner", "seed", "run", "speed", "Save recording"} <= input_labels(full)
