@@ -46,7 +46,7 @@ def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--map", default="magic")
     p.add_argument("--route", default="train-0")
-    p.add_argument("--planner", default="DESPOT-TTC")
+    p.add_argument("--planner", default="ttc", help="a short planner name, as leader viz takes (default %(default)s)")
     p.add_argument("--time", type=float, default=0.3, help="planning time per decision [s]")
     p.add_argument("--decisions", type=int, default=30)
     p.add_argument("--browser", action="store_true", help="attach headless Chromium and measure its frame rate")
