@@ -152,10 +152,16 @@ STRESS_OVERRIDES = {"p_inattentive": 0.3, "p_cut_in": 0.3, "p_nonyielding": 0.3,
 cutting-in, non-yielding and crossing agents (the evaluation's ``--stress``)."""
 
 
-CONTESTED_OVERRIDES = {"p_inattentive": 0.3, "p_cut_in": 0.3, "p_nonyielding": 0.3, "p_cross": 0.3}
+CONTESTED_OVERRIDES = {"p_inattentive": 0.5, "p_cut_in": 0.4, "p_nonyielding": 0.5, "p_cross": 0.5, "p_turn": 0.4}
 """The contested set's settings (the evaluation's ``--contested``): a crowd in which the hidden state
-is worth knowing and the danger can be avoided, chosen on the training routes (``docs/results.md``,
-"The contested set", gives the search and its table)."""
+is worth knowing and the danger can be avoided. Half the agents are blind to the ego and, drawn apart
+from that, half would take only a small share of the avoidance towards it; both count at the conflicts
+(cut-ins, crossings, turns at junctions: car-following is the same for all), and there are more turns
+and crossings than in the stress set, so that intentions near junctions are ambiguous.
+Chosen on the training routes, against the stress values: with 100 paired runs each, the ceiling
+(Oracle+) removed 89 % of DESPOT-Uniform's at-fault collisions here (4.5 to 0.5 per 1000 steps, paired
+-4.0 +- 1.7) and 81 % with the stress values (2.0 to 0.38, -1.6 +- 1.0); ``docs/results.md``, "The
+contested set's search", gives the table and commands."""
 
 
 def parse_overrides(text: str, option: str = "crowd") -> dict:
