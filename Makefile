@@ -1,6 +1,8 @@
 # Two commands set up a fresh machine:
 #   make demo   install and run the main job
 #   make test   install and run the test suite
+# and one runs the quick part of the suite while you work:
+#   make test-fast   the tests not marked slow
 # and one checks the package as users install it:
 #   make wheel-check   build the wheel, install it in a fresh venv, drive from outside the checkout
 PYTHON ?= python3
@@ -10,7 +12,13 @@ BIN    := $(VENV)/bin
 # project's own range (pyproject.toml) is then already satisfied.
 TORCH  ?= torch==2.13.0
 
-.PHONY: demo test results wheel-check bench clean
+# The tests run on one worker process per CPU (pytest-xdist), each compiling or loading the numba
+# kernels once; at most 8 workers, as one can hold up to 2 GB. --dist loadgroup keeps the tests
+# marked xdist_group("NAME") on one worker. The report ends with the 15 slowest tests.
+TEST_WORKERS ?= logical
+PYTEST := $(BIN)/python -m pytest -q -n $(TEST_WORKERS) --maxprocesses 8 --dist loadgroup --durations 15
+
+.PHONY: demo test test-fast results wheel-check bench clean
 
 $(BIN)/activate:
 	$(PYTHON) -m venv $(VENV)
@@ -25,7 +33,10 @@ demo: $(VENV)/.installed
 	$(BIN)/leader viz
 
 test: $(VENV)/.installed
-	$(BIN)/python -m pytest -q
+	$(PYTEST)
+
+test-fast: $(VENV)/.installed
+	$(PYTEST) -m "not slow"
 
 # docs/results.md from the kept run logs, results/<set>/ (results/README.md)
 results: $(VENV)/.installed

@@ -8,6 +8,14 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parent.parent
+# A parallel worker (make test) gets one BLAS / OpenMP thread, unless the user set more, as the project's
+# own worker processes do (leader.workers.single_threaded_children): with one worker per core, torch's
+# and BLAS's thread pools in each of them would oversubscribe the cores, and their spinning threads slow
+# every worker down. Set before the test modules import torch or numpy; their subprocesses inherit it.
+if os.environ.get("PYTEST_XDIST_WORKER"):
+    for _var in ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS"):
+        os.environ.setdefault(_var, "1")
+
 # The real extracts live beside the checkout (../shared/maps/summit); LEADER_SUMMIT_DIR points elsewhere.
 SUMMIT_DIR = Path(os.environ.get("LEADER_SUMMIT_DIR", ROOT.parent / "shared" / "maps" / "summit"))
 # (name, traffic is left-hand) of the paper's three places.
@@ -19,6 +27,13 @@ SUMMIT_MAPS = (("magic", True), ("meskel_square", False), ("highway", True))
 # (CI) it fails instead.
 BROWSER_TEST = "tests/viz/test_browser.py"
 REQUIRE_BROWSER = os.environ.get("LEADER_REQUIRE_BROWSER") == "1"
+
+
+def pytest_collection_modifyitems(config, items):
+    # Under parallel workers (make test) the slow tests are handed out first, so that the run does not end
+    # on one long test while the other workers wait. A plain pytest run keeps the files' order.
+    if os.environ.get("PYTEST_XDIST_WORKER"):
+        items.sort(key=lambda item: item.get_closest_marker("slow") is None)
 
 
 def pytest_unconfigure(config):

@@ -87,6 +87,7 @@ def gated_run(tmp_path, passes: bool, monkeypatch, warm_start_gated: bool = Fals
     return calls, log, moved
 
 
+@pytest.mark.slow
 def test_the_gate_holds_the_generator_until_the_check_passes(tmp_path, monkeypatch):
     calls, log, moved = gated_run(tmp_path, False, monkeypatch)
     assert calls and all(c % TINY_COUNTERFACTUAL["check_every"] == 0 for c in calls)
@@ -99,6 +100,7 @@ def test_the_gate_holds_the_generator_until_the_check_passes(tmp_path, monkeypat
     assert log[-1]["critic_check"]["passes"]
 
 
+@pytest.mark.slow
 def test_a_gated_generator_goes_on_with_its_warm_start_where_asked(tmp_path, monkeypatch):
     # Past warm-up with the gate shut: the generator moves, by the warm start's steps alone.
     calls, log, moved = gated_run(tmp_path, False, monkeypatch, warm_start_gated=True)
@@ -110,6 +112,7 @@ def test_a_gated_generator_goes_on_with_its_warm_start_where_asked(tmp_path, mon
     assert any(r["generator_loss"] is not None for r in log) and not log[-1]["generator_gated"]
 
 
+@pytest.mark.slow
 def test_a_counterfactual_run_checks_its_critic_and_repeats_per_seed(tmp_path):
     from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
 

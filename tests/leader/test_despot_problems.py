@@ -16,6 +16,10 @@ from leader.despot.episode import episode_generators, run_episode
 from leader.despot.problems import rocksample, tag
 from leader.despot.search import Planner
 
+# One worker runs the tests on the classic problems, so their searches compile once in a run
+# whose numba cache is cold, not on every worker at the same time.
+pytestmark = pytest.mark.xdist_group("despot_problems")
+
 GAMMA = 0.95
 
 

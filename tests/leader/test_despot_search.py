@@ -12,6 +12,10 @@ from leader.despot.config import PlannerConfig
 from leader.despot.problems import rocksample, tiger
 from leader.despot.search import Planner, compile_model
 
+# One worker runs the tests on the classic problems, so their searches compile once in a run
+# whose numba cache is cold, not on every worker at the same time.
+pytestmark = pytest.mark.xdist_group("despot_problems")
+
 GAMMA = 0.95
 ACCURACY = 0.85
 DEPTH = 3

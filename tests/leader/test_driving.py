@@ -279,6 +279,7 @@ def test_belief_converges_once_an_agent_commits_to_a_branch():
     assert hits >= 0.8 * total, (hits, total)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", ["uniform", "ttc", "belief_beh", "oracle_yield"])
 def test_every_planner_brakes_in_time_behind_a_slower_inattentive_bike(name):
     """The ego closes at up to 6 m/s on a bike 15 m ahead in its lane, riding at 2 m/s and blind to the

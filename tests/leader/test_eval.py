@@ -357,6 +357,7 @@ def children(pid: int) -> list[int]:
     return out
 
 
+@pytest.mark.slow
 def test_killed_evaluation_resumes_and_counts_each_run_once(tmp_path):
     """End to end: `leader eval` on two worker processes, SIGKILL mid-run, a cut-off line, then resume."""
     out = tmp_path / "ev"
@@ -480,6 +481,7 @@ def test_summit_scenes_have_five_spread_routes(summit_dir, tmp_path):
 
 
 @pytest.mark.slow
+@pytest.mark.xdist_group("ray")  # one local Ray cluster at a time
 def test_local_ray_runs_the_protocol(tmp_path):
     pytest.importorskip("ray")
     config = tiny_config(planners=("uniform",), runs=2, steps=6)

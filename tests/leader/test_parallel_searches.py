@@ -11,6 +11,10 @@ from leader.despot.config import PlannerConfig
 from leader.despot.problems import rocksample
 from leader.despot.search import Planner, _copy_data
 
+# One worker runs the tests on the classic problems, so their searches compile once in a run
+# whose numba cache is cold, not on every worker at the same time.
+pytestmark = pytest.mark.xdist_group("despot_problems")
+
 ONE = PlannerConfig(num_scenarios=64, depth=20, rollout_depth=20, time_per_move=None, max_trials=60)
 
 

@@ -48,6 +48,7 @@ def rollout(env, seed, actions):
     return out
 
 
+@pytest.mark.slow
 def test_the_gymnasium_checker_passes():
     env = make(render_mode="rgb_array")
     with warnings.catch_warnings():
@@ -67,6 +68,7 @@ def test_reset_with_a_seed_repeats_the_episode_bit_for_bit():
     assert first[0].tobytes() != other[0].tobytes()
 
 
+@pytest.mark.slow
 def test_reward_and_collisions_equal_the_planners_closed_loop_on_the_same_actions():
     scene = project_scene("straight")
     route = scene.route("train-0")

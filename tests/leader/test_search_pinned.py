@@ -18,6 +18,10 @@ from leader.despot.benchmark import make_problem
 from leader.despot.config import DESPOT_BENCHMARK
 from leader.despot.search import Planner
 
+# One worker runs the tests on the classic problems, so their searches compile once in a run
+# whose numba cache is cold, not on every worker at the same time.
+pytestmark = pytest.mark.xdist_group("despot_problems")
+
 # problem, trials, seed -> (action, value, lower, upper, nodes, expansions, max_depth). Tag re-pinned when
 # its default policy became the C++ DESPOT's MODE-MDP on a node's scenarios (the mode of the set, not of
 # the exact belief carried in every row): its lower bounds are meant to change; the search is as it was.

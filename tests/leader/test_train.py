@@ -125,6 +125,7 @@ def test_config_options_and_resume_rules(tmp_path):
         train_mod.resolve_config({"resume": True, "out": str(run), "trials": 9})
 
 
+@pytest.mark.slow
 def test_kill_and_resume_repeats_the_uninterrupted_run(tmp_path):
     """SIGKILL a running ``leader train`` after its first checkpoint; --resume reaches the same
     weights, counters and curves as a run that was never interrupted."""
@@ -193,6 +194,7 @@ def test_ctrl_c_checkpoints_and_resumes(tmp_path, sig, status):
     assert resumed["counters"]["env_steps"] >= after["counters"]["env_steps"] + 10
 
 
+@pytest.mark.slow
 def test_resume_of_a_corrupt_checkpoint_is_a_clear_error(tmp_path):
     run = tmp_path / "run"
     train_mod.train(train_mod.TrainConfig(**TINY, total_steps=20, out=str(run)))

@@ -62,6 +62,7 @@ def run_backend(backend, **kw):
     return {r.actor: r for r in results}
 
 
+@pytest.mark.slow
 def test_process_actors_give_what_the_in_process_actors_give():
     local = run_backend(actors_mod.InProcessActors(SPEC, 2, [0, 4]))
     procs = run_backend(actors_mod.ProcessActors(SPEC, 2, [0, 4]))
@@ -85,6 +86,7 @@ def test_a_failing_actor_process_is_reported():
 
 
 @pytest.mark.slow
+@pytest.mark.xdist_group("ray")  # one local Ray cluster at a time
 def test_ray_backend_trains_with_two_actors(tmp_path):
     ray = pytest.importorskip("ray")
     ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
@@ -162,6 +164,7 @@ def test_counterfactual_samples_share_the_real_state_and_leave_the_episode_alone
 SPEC_12 = actors_mod.ActorSpec(maps=("straight",), split="train", trials=5, max_episode_steps=12, net=NET, seed=5)
 
 
+@pytest.mark.slow
 def test_held_out_groups_planned_several_times_read_the_mean_and_leave_the_rest_alone():
     import dataclasses
 

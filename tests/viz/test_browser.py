@@ -37,7 +37,8 @@ TOLERANCE = 28
 # ... or a rendered (tone-mapped) colour when its hue is this close [deg].
 HUE_WINDOW = 22.0
 
-pytestmark = pytest.mark.slow
+# One worker runs the module, so the module-scoped browser is launched once.
+pytestmark = [pytest.mark.slow, pytest.mark.xdist_group("browser")]
 
 
 def free_port() -> int:
