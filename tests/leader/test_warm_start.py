@@ -30,7 +30,9 @@ def own_q(learner: Learner, s: dict) -> np.ndarray:
 
 def test_warm_start_fits_the_generator_to_ttc_on_stored_states():
     torch.manual_seed(0)
-    spec = actors_mod.ActorSpec(maps=("magic",), split="train", trials=5, max_episode_steps=30, net=NET, seed=2)
+    # Seed 3: on the crowd that follows in its lane, seed 2's episode met 9 agents where TTC's q is sharp,
+    # one short of what the fit below needs to mean something; seed 3's meets 20.
+    spec = actors_mod.ActorSpec(maps=("magic",), split="train", trials=5, max_episode_steps=30, net=NET, seed=3)
     actor = actors_mod.PlannerActor(spec, 0)
     s = actor.run(num_steps=29, warmup=True).samples
     # the actor stores TTC's q at warm-up steps: the warm start's target
