@@ -441,22 +441,33 @@ def search_section(candidates: list[tuple[KeptSet, dict]]) -> list[str]:
         out += ["| " + " | ".join(r) + " |" for r in rows] + [""]
     # Sampling: q = b with behaviours at more than one K on the same crowd.
     by_crowd: dict[str, list[tuple[int, KeptSet]]] = {}
+    seed_base: dict[str, int] = {}
     for kept, config in candidates:
         if any(r["planner"] == "belief_beh" for r in kept.rows):
             k = config.get("scenarios") or LEADER_PLANNER.num_scenarios
             by_crowd.setdefault(_crowd_text(config), []).append((int(k), kept))
+            seed_base.setdefault(_crowd_text(config), config.get("seed_base"))
     for crowd, ks in by_crowd.items():
         if len({k for k, _ in ks}) < 2:
             continue
         ks.sort(key=lambda x: x[0])
         label = tables.label("belief_beh")
+        # DESPOT-Uniform's runs of the same crowd and seeds, where a candidate has them: the pairs.
+        uniform = next(([r for r in kept.rows if r["planner"] == "uniform"] for kept, config in candidates
+                        if _crowd_text(config) == crowd and config.get("seed_base") == seed_base[crowd]
+                        and any(r["planner"] == "uniform" for r in kept.rows)), [])
         out += [f"{label} at K scenarios per search, on the same trial budget (crowd {crowd}):", "",
-                "| K | Candidate | Runs | At-fault collision rate | Collision rate, all | Cumulative reward |",
-                "|---|---|---|---|---|---|"]
+                "| K | Candidate | Runs | At-fault collision rate | Minus DESPOT-Uniform, paired | "
+                "Collision rate, all | Cumulative reward |",
+                "|---|---|---|---|---|---|---|"]
         for k, kept in ks:
-            st = tables.summaries([r for r in kept.rows if r["planner"] == "belief_beh"])[tables.ALL, "belief_beh"]
+            mine = [r for r in kept.rows if r["planner"] == "belief_beh"]
+            st = tables.summaries(mine)[tables.ALL, "belief_beh"]
+            d = tables.paired(mine + uniform, "belief_beh", "uniform") if uniform else None
+            versus = (f"{tables.fmt(d[metric], d[metric + '_2sem'])} ({d['pairs']} pairs)"
+                      if d and d["pairs"] and d[metric] is not None else "n/a")
             out.append(f"| {k} | {kept.folder.name} | {st['episodes']} | {tables.fmt(st[metric], st[metric + '_2sem'])} | "
-                       f"{tables.fmt(st['collisions_per_1000_steps'], st['collisions_per_1000_steps_2sem'])} | "
+                       f"{versus} | {tables.fmt(st['collisions_per_1000_steps'], st['collisions_per_1000_steps_2sem'])} | "
                        f"{tables.fmt(st['reward'], st['reward_2sem'])} |")
         (k_lo, lo), (k_hi, hi) = ks[0], ks[-1]
         pair_rows = [{**r, "planner": name} for name, kept in (("lo", lo), ("hi", hi)) for r in kept.rows

@@ -298,7 +298,9 @@ def test_the_contested_search_gets_one_row_per_candidate_and_the_sampling_share(
     assert "| a-kept | p_cross=0.3 | 4 | 10 | 3.5 ± 1.0 (Oracle+) | -6.5 ± 1.0 | 65% | yes |" in search
     assert "| b-spread | p_cross=0.5 | 4 | 10 |" in search and "| 50% | no |" in search
     # K from config.json, the planner's own where it says none; the pairs are the runs both drove.
-    assert "| 5 | k5 | 4 | 5.0 ± 1.2 |" in search and "| 50 | k50 | 4 | 3.5 ± 1.0 |" in search
+    # Each K beside DESPOT-Uniform of the candidate with the same crowd and seeds, run by run.
+    assert "| 5 | k5 | 4 | 5.0 ± 1.2 | -5.0 ± 1.2 (4 pairs) |" in search
+    assert "| 50 | k50 | 4 | 3.5 ± 1.0 | -6.5 ± 1.0 (4 pairs) |" in search
     assert "K = 50 minus K = 5, run by run over 4 pairs: at-fault -1.5 ± 1.0" in search
     # Without the folder, no section.
     assert results_page.SEARCH_SPEC.title not in results_page.build_page(FIXTURE)
