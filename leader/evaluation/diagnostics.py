@@ -39,9 +39,9 @@ from pathlib import Path
 import numpy as np
 
 from leader.despot import importance
+from leader.metrics import STOPPED_SPEED  # [m/s] an ego this slow at a collision was (nearly) standing still
 
 CONTESTED_MIN = 2  # valid intentions that make an agent contested
-STOPPED_SPEED = 0.5  # [m/s] an ego this slow at a collision was (nearly) standing still
 TIE_TOL = 1e-9
 
 
