@@ -142,7 +142,9 @@ def live_app():
     app = VizApp.live(config, port=free_port())
     app.session.set_speed(4.0)
     app.start()
-    assert app.session.wait_for(12, timeout=180)
+    # On a cold cache the first decisions wait for the planner's kernels to compile, which on two busy
+    # cores (the other test worker compiling too) took over 180 s once: a deadline, not a timing.
+    assert app.session.wait_for(12, timeout=600), "the live session did not reach 12 steps in 600 s"
     app.session.pause()
     time.sleep(0.5)
     yield app
