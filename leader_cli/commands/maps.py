@@ -8,6 +8,9 @@ from pathlib import Path
 
 from sim2d.errors import MapError
 
+MAIN_COMPONENT_NOTE = ("main_component: the lanes in the largest set that all reach each other by driving on; "
+                       "the other lanes only lead in from or out to the map's edge, or are cut off.")
+
 
 def register(subparsers) -> None:
     parser = subparsers.add_parser("maps", help="import OSM extracts, inspect lane graphs")
@@ -51,9 +54,11 @@ def register(subparsers) -> None:
                        help="the shortest route [m] (default %(default)s)")
     scene.set_defaults(func=_scene)
 
-    info = sub.add_parser("info", help="load a network or scene and print a summary")
+    info = sub.add_parser("info", help="load a network or scene and print a summary",
+                          description="Print a network's or scene's counts and extent, one per line. "
+                                      f"{MAIN_COMPONENT_NOTE}")
     info.add_argument("path", type=Path, help="a .net.xml file, a scene .toml, or a project scene's name (magic)")
-    info.add_argument("--json", action="store_true", help="print one JSON object only")
+    info.add_argument("--json", action="store_true", help="print one JSON object instead of the lines")
     info.set_defaults(func=_info)
 
 
@@ -73,10 +78,29 @@ def _import(args) -> int:
     return 0
 
 
+def _is_osm_export(path: Path) -> bool:
+    """Whether ``path`` is an OpenStreetMap XML file (by its suffix or its root element) rather than a network."""
+    if path.suffix.lower() == ".osm" or path.name.lower().endswith(".osm.xml"):
+        return True
+    import xml.etree.ElementTree as ET
+
+    try:
+        _, root = next(ET.iterparse(path, events=("start",)))
+    except (OSError, ET.ParseError, StopIteration):
+        return False
+    return root.tag == "osm"
+
+
 def _scene(args) -> int:
     from sim2d.scene import load_scene
     from sim2d.scene_writer import SceneSpec, write_scene
 
+    if args.network.is_file() and _is_osm_export(args.network):
+        net = args.network.name.removesuffix(".xml").removesuffix(".osm") + ".net.xml"
+        print(f"leader maps scene: {args.network}: this is an OpenStreetMap export, not a SUMO network; "
+              f"import it first: leader maps import {args.network} --righthand (or --lefthand) "
+              f"-o {args.network.with_name(net)}", file=sys.stderr)
+        return 2
     try:
         spec = SceneSpec(num_routes=args.routes, test_share=args.test_share, num_cars=args.cars,
                          num_bikes=args.bikes, num_pedestrians=args.pedestrians, seed=args.seed,
@@ -113,8 +137,10 @@ def _info(args) -> int:
     except MapError as exc:
         print(f"leader maps info: {exc}", file=sys.stderr)
         return 2
-    if not args.json:
-        for k, v in summary.items():
-            print(f"{k:>16}: {v}")
-    print(json.dumps(summary))
+    if args.json:
+        print(json.dumps(summary))
+        return 0
+    for k, v in summary.items():
+        print(f"{k:>16}: {v}")
+    print(MAIN_COMPONENT_NOTE)
     return 0
