@@ -312,6 +312,55 @@ def _with_mix(args) -> None:
         args.checkpoint = str(path)
 
 
+def missing_checkpoint(args) -> str | None:
+    """One line naming the first checkpoint file the planners need that does not exist, and how to make it;
+    None where all exist. LEADER's ``--checkpoint`` counts where a learned planner is listed or ``--mix`` is
+    given, each ``--rl-checkpoint`` path where its planner is listed (a run folder stands for its ``last.pt``).
+
+    Raises:
+        ValueError: ``--planners`` or ``--rl-checkpoint`` does not parse.
+    """
+    from leader import attention
+
+    def file_of(path: str) -> Path:
+        p = Path(path).expanduser()
+        return p / "last.pt" if p.is_dir() else p
+
+    specs = []
+    for name in planners_of(args):
+        try:
+            specs.append(attention.planner(name))
+        except ValueError:
+            pass  # an unknown name gets its own error where the jobs are made
+    learned = [p.name for p in specs if p.learned]
+    if args.checkpoint is not None and (learned or args.mix is not None) and not file_of(args.checkpoint).is_file():
+        return (f"leader eval: --checkpoint {args.checkpoint}: no such file ({file_of(args.checkpoint)}), needed by "
+                f"{', '.join(learned) or '--mix'}; train one with `leader train --maps ... --out runs/NAME` and "
+                "pass --checkpoint runs/NAME/last.pt, or leave --checkpoint out for the shipped one")
+    policies = {p.name for p in specs if p.policy}
+    if not policies:
+        return None
+    from leader.rl.policy import SHIPPED
+
+    for name, path in rl_checkpoints_of(args):
+        if name in policies and path != SHIPPED and not file_of(path).is_file():
+            return (f"leader eval: --rl-checkpoint {name}={path}: no such file ({file_of(path)}); train one with "
+                    f"`leader train-rl --algo {name} --maps ... --out runs/NAME` and pass "
+                    f"--rl-checkpoint {name}=runs/NAME")
+    return None
+
+
+def main_set_title(routes: str, scenes: list[tuple[str, str]]) -> str:
+    """The main set's table title: ``routes`` of the project maps where every scene is one of the project's
+    (given by name), else ``routes`` of the scenes by name. ``scenes`` holds (key, source) pairs."""
+    from sim2d.scene import project_scene_names
+
+    project = set(project_scene_names())
+    if all(key == source and key in project for key, source in scenes):
+        return f"{routes} of the project maps"
+    return f"{routes} of {', '.join(dict.fromkeys(key for key, _ in scenes))}"
+
+
 def run(args) -> int:
     from leader.evaluation import protocol, tables
     from leader.learning.checkpoint import CheckpointError
@@ -331,6 +380,14 @@ def run(args) -> int:
         return 2
     if args.plot_curves:
         return _plot(args)
+    if not args.table_only:
+        try:
+            missing = missing_checkpoint(args)
+        except ValueError as exc:
+            missing = f"leader eval: {exc}"
+        if missing:
+            print(missing, file=sys.stderr)
+            return 2
     try:
         _with_mix(args)
     except (ValueError, CheckpointError) as exc:
@@ -356,6 +413,9 @@ def run(args) -> int:
             crowd = {}
         if args.table_only:
             rows = protocol.RunLog(folder / protocol.RUNS_FILE).read()
+            if name == "main":
+                maps = [str(r["map"]) for r in rows if "map" in r]
+                title = main_set_title(routes, [(m, m) for m in maps]) if maps else title
             print(tables.write_tables(rows, folder, title))
             return 0
         config = protocol.ProtocolConfig(
@@ -374,6 +434,8 @@ def run(args) -> int:
                 return 0
         else:
             scenes = protocol.project_scenes([m.strip() for m in args.maps.split(",") if m.strip()])
+            if name == "main":
+                title = main_set_title(routes, [(s.key, s.source) for s in scenes])
         jobs = protocol.make_jobs(config, scenes)
     except ValueError as exc:
         print(f"leader eval: {exc}", file=sys.stderr)
