@@ -111,3 +111,24 @@ def one_thread():
     torch.set_num_threads(1)
     yield
     torch.set_num_threads(before)
+
+
+def place_blind_car(exo, start, heading: float, path, n: int, speed: float) -> None:
+    """Make slot 0 of a world's exo-agents one car (id 999), blind to the ego, at ``start`` [m] heading
+    ``heading`` [rad] at ``speed`` [m/s], with a single candidate path: ``path`` (fixed-spacing
+    points, ``n`` of them valid), its final intention."""
+    exo.valid[0] = True
+    exo.agent_id[0] = 999
+    exo.kind[0] = 0  # a car (sim2d.gamma.CAR)
+    exo.xy[0] = start
+    exo.heading[0] = heading
+    exo.speed[0] = exo.pref_speed[0] = speed
+    exo.length[0], exo.width[0] = 4.5, 1.8
+    exo.cand_points[0] = float("nan")
+    exo.cand_points[0, 0] = path
+    exo.cand_n[0] = 0
+    exo.cand_n[0, 0] = n
+    exo.intent[0] = 0
+    exo.progress[0] = 0.0
+    exo.is_final[0] = True
+    exo.sees_ego[0] = False

@@ -10,6 +10,7 @@ import math
 import numpy as np
 import pytest
 
+from conftest import place_blind_car
 from sim2d import collision, gamma, paths, world
 from sim2d.errors import MapError
 from sim2d.scene import project_scene
@@ -128,21 +129,7 @@ def _world_with_one_car(along: float, lateral_path: bool, speed: float, ego_spee
         buf, n = paths.resample(state.route[k:k + e.cand_points.shape[2]], 1.0, e.cand_points.shape[2])
         start = buf[0]
         heading = h
-    e.valid[0] = True
-    e.agent_id[0] = 999
-    e.kind[0] = gamma.CAR
-    e.xy[0] = start
-    e.heading[0] = heading
-    e.speed[0] = e.pref_speed[0] = speed
-    e.length[0], e.width[0] = 4.5, 1.8
-    e.cand_points[0] = np.nan
-    e.cand_points[0, 0] = buf
-    e.cand_n[0] = 0
-    e.cand_n[0, 0] = n
-    e.intent[0] = 0
-    e.progress[0] = 0.0
-    e.is_final[0] = True
-    e.sees_ego[0] = False
+    place_blind_car(e, start, heading, buf, n, speed)
     return sim, state, rng
 
 

@@ -136,21 +136,9 @@ def _lone_agent_world(delay):
     side = 30.0 + 5.0 * delay                     # starts this far to the side, at 5 m/s
     start = cross + side * normal
     buf, n = paths.resample(np.vstack([start, cross - 30.0 * normal]), 1.0, e.cand_points.shape[2])
-    e.valid[0] = True
-    e.agent_id[0] = 999
-    e.kind[0] = 0
-    e.xy[0] = start
-    e.heading[0] = math.atan2(-normal[1], -normal[0])
-    e.speed[0] = e.pref_speed[0] = 5.0
-    e.length[0], e.width[0] = 4.5, 1.8
-    e.cand_points[0] = np.nan
-    e.cand_points[0, 0] = buf
-    e.cand_n[0] = 0
-    e.cand_n[0, 0] = n
-    e.intent[0] = 0
-    e.progress[0] = 0.0
-    e.is_final[0] = True
-    e.sees_ego[0] = False
+    from conftest import place_blind_car  # here: the module is also imported alone, in a subprocess
+
+    place_blind_car(e, start, math.atan2(-normal[1], -normal[0]), buf, n, 5.0)
     return sim, state, rng
 
 
