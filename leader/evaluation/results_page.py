@@ -419,17 +419,14 @@ def search_section(candidates: list[tuple[KeptSet, dict]]) -> list[str]:
     rows = []
     for kept, config in candidates:
         data = list(kept.rows)
-        present = {r["planner"] for r in data}
-        ceiling = next((c for c in tables.CEILINGS if c in present), None)
-        if ceiling is None or "uniform" not in present:
+        gap = tables.ceiling_gap(data)
+        if gap is None:
             continue
+        ceiling, d, share = gap["ceiling"], gap["diff"], gap["share"]
         stats = tables.summaries(data)
         s_u, s_c = stats[tables.ALL, "uniform"], stats[tables.ALL, ceiling]
-        d = tables.paired(data, ceiling, "uniform")
-        if d[metric] is None:
-            continue
-        share = -d[metric] / s_u[metric] if s_u[metric] else float("nan")
-        kept_by_rule = share >= tables.KEEP_SHARE and d[metric] + d[metric + "_2sem"] < 0
+        share = float("nan") if share is None else share
+        kept_by_rule = gap["kept"]
         rows.append([kept.folder.name, _crowd_text(config), str(d["pairs"]),
                      tables.fmt(s_u[metric], s_u[metric + "_2sem"]),
                      f"{tables.fmt(s_c[metric], s_c[metric + '_2sem'])} ({tables.label(ceiling).split(' ')[0]})",

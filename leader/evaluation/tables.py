@@ -282,10 +282,12 @@ def uniform_pairs(rows: list[dict], planners: list[str], low: str = "uniform") -
     return out + [""] + ([verdict, ""] if verdict else [])
 
 
-def ceiling_verdict(rows: list[dict], low: str = "uniform") -> str | None:
-    """One sentence: the share of ``low``'s at-fault collision rate that the ceiling removes, its paired
-    interval, and whether that meets the contested set's rule (:data:`KEEP_SHARE`); None where the table
-    lacks the two planners or the at-fault figures."""
+def ceiling_gap(rows: list[dict], low: str = "uniform") -> dict | None:
+    """The ceiling against ``low`` on the at-fault collision rate, run by run: ``ceiling`` (the first of
+    :data:`CEILINGS` present), ``low_rate`` (``low``'s mean), ``diff`` (:func:`paired`), ``share`` of
+    ``low``'s rate removed (None where ``low`` has none) and ``kept`` (the contested set's rule: at least
+    :data:`KEEP_SHARE` with the paired interval below zero); None where the rows lack the two planners or
+    the at-fault figures."""
     present = {r["planner"] for r in rows}
     ceiling = next((c for c in CEILINGS if c in present), None)
     if ceiling is None or low not in present:
@@ -296,14 +298,26 @@ def ceiling_verdict(rows: list[dict], low: str = "uniform") -> str | None:
     if d[metric] is None or any(v is None for v in base) or not base:
         return None
     c_low = float(np.mean(base))
-    if c_low <= 0:
+    share = -d[metric] / c_low if c_low > 0 else None
+    kept = share is not None and share >= KEEP_SHARE and d[metric] + d[metric + "_2sem"] < 0
+    return dict(ceiling=ceiling, low_rate=c_low, diff=d, share=share, kept=kept)
+
+
+def ceiling_verdict(rows: list[dict], low: str = "uniform") -> str | None:
+    """One sentence: the share of ``low``'s at-fault collision rate that the ceiling removes, its paired
+    interval, and whether that meets the contested set's rule (:func:`ceiling_gap`); None where the table
+    lacks the two planners or the at-fault figures."""
+    gap = ceiling_gap(rows, low)
+    if gap is None:
+        return None
+    ceiling, c_low, d, metric = gap["ceiling"], gap["low_rate"], gap["diff"], "at_fault_per_1000_steps"
+    if gap["share"] is None:
         return f"{label(low)} has no at-fault collisions here: {label(ceiling)} has nothing to remove."
-    share, lo, hi = -d[metric] / c_low, d[metric] - d[metric + "_2sem"], d[metric] + d[metric + "_2sem"]
-    met = share >= KEEP_SHARE and hi < 0
+    lo, hi = d[metric] - d[metric + "_2sem"], d[metric] + d[metric + "_2sem"]
     return (f"{label(ceiling)} minus {label(low)} at-fault: {fmt(d[metric], d[metric + '_2sem'])} per 1000 steps "
-            f"over {d['pairs']} pairs (interval {lo:.3g} to {hi:.3g}), {share:.0%} of {label(low)}'s {c_low:.3g}. "
-            f"Ceiling removes at least {KEEP_SHARE:.0%} with the paired interval below zero: "
-            + ("yes." if met else "no."))
+            f"over {d['pairs']} pairs (interval {lo:.3g} to {hi:.3g}), {gap['share']:.0%} of {label(low)}'s "
+            f"{c_low:.3g}. Ceiling removes at least {KEEP_SHARE:.0%} with the paired interval below zero: "
+            + ("yes." if gap["kept"] else "no."))
 
 
 def csv_text(rows: list[dict]) -> str:
