@@ -163,7 +163,6 @@ class LaneGraph:
         self.lefthand = lefthand
         self.source = source
         self.lane_ids: tuple[str, ...] = tuple(graph.nodes[i]["id"] for i in range(len(graph)))
-        self._index = {lid: i for i, lid in enumerate(self.lane_ids)}
 
     # ------------------------------------------------------------------ build
     @classmethod
@@ -235,13 +234,6 @@ class LaneGraph:
     @property
     def num_lanes(self) -> int:
         return self.graph.number_of_nodes()
-
-    def lane_index(self, lane_id: str) -> int:
-        """Index of the lane with SUMO id ``lane_id``."""
-        try:
-            return self._index[lane_id]
-        except KeyError:
-            raise MapError(self.source, f"no lane with id {lane_id!r}") from None
 
     def polyline(self, lane: int) -> Polyline:
         return self.graph.nodes[lane]["polyline"]

@@ -211,11 +211,6 @@ class WorldState(NamedTuple):
     counters: np.ndarray
 
     @property
-    def step_count(self) -> int:
-        """Steps done since the reset."""
-        return int(self.counters[C_STEP])
-
-    @property
     def ego_collided(self) -> bool:
         """The ego overlapped an agent during the last step."""
         return bool(self.counters[C_HITS_NOW] > 0)
@@ -485,17 +480,3 @@ def copy_state(state: WorldState) -> WorldState:
     return state._replace(ego=state.ego.copy(), exo=ExoState(*(a.copy() for a in state.exo)),
                           counters=state.counters.copy())
 
-
-class World:
-    """A simulator with its state and streams, for scripts: ``World(...).step(accel)``."""
-
-    def __init__(self, graph, route, *, seed: int = 0, config: SimConfig = SimConfig(),
-                 crowd: CrowdConfig | dict = CrowdConfig(), ego_speed: float = 0.0):
-        self.sim = Simulator(graph, config, crowd)
-        self.rng = make_streams(seed)
-        self.state = self.sim.reset(route, self.rng, ego_speed=ego_speed)
-
-    def step(self, ego_accel: float) -> WorldState:
-        """One step at the ego's acceleration ``ego_accel`` [m/s^2]; the state, updated in place."""
-        self.sim.step_inplace(self.state, ego_accel, self.rng)
-        return self.state

@@ -47,10 +47,6 @@ class LearnedAttention:
         self.h_before = self.h
         self.last_behaviour_q = None
 
-    def load_weights(self, weights: dict[str, np.ndarray]) -> None:
-        """Refresh the generator's weights (what actors do between episodes)."""
-        self.generator.load_state_dict({k: torch.from_numpy(np.asarray(v)) for k, v in weights.items()})
-
     @torch.no_grad()
     def __call__(self, belief: np.ndarray, obs) -> np.ndarray:
         """q (N, M) for belief b (N, M) and observation z."""

@@ -212,10 +212,6 @@ class Learner:
         loss = float(np.mean((out - target) ** 2)) if n else float("nan")
         return out * self.config.value_scale, loss
 
-    def generator_weights(self) -> dict[str, np.ndarray]:
-        """The generator's weights as numpy arrays (what actors load)."""
-        return {k: v.detach().cpu().numpy().copy() for k, v in self.generator.state_dict().items()}
-
     def tensors(self) -> dict[str, torch.Tensor]:
         """Everything a checkpoint needs, as flat named tensors."""
         out = {f"generator.{k}": v for k, v in self.generator.state_dict().items()}
