@@ -6,7 +6,7 @@ real time), mean planner decision time, mean time to build and send one
 frame's scene and GUI updates, and, with ``--browser``, the page's animation
 frame rate in headless Chromium (software WebGL: a floor, not what a GPU gives).
 
-    .venv/bin/python bench/viz.py --decisions 30 --browser
+    .venv/bin/python bench/view_rates.py --decisions 30 --browser
 """
 
 from __future__ import annotations
@@ -15,15 +15,11 @@ import argparse
 import json
 import shutil
 import socket
-import sys
 import time
 from pathlib import Path
 
-# Run as a script, this file's folder leads sys.path and its own name would shadow the viz package.
-sys.path[:] = [p for p in sys.path if Path(p or ".").resolve() != Path(__file__).resolve().parent]
-
-from viz.app import VizApp  # noqa: E402
-from viz.session import SessionConfig  # noqa: E402
+from viz.app import VizApp
+from viz.session import SessionConfig
 
 ARGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-background-networking",
         "--disable-component-update", "--no-first-run", "--disable-sync", "--enable-unsafe-swiftshader"]
