@@ -40,11 +40,13 @@ if __package__ in (None, ""):  # run as a script from a checkout
 
 from sim2d.lane_graph import LaneGraph, load_lane_graph  # noqa: E402
 from sim2d.osm_import import import_osm  # noqa: E402
+from sim2d import scene_writer  # noqa: E402
 from sim2d.scene import load_scene  # noqa: E402
 
 MAPS_DIR = Path(__file__).resolve().parent
 EARTH_RADIUS_M = 6_371_008.8  # mean Earth radius [m]
 GENERATOR = "leader-py maps/make_maps.py"
+SCENE_NOTE = "Written by maps/make_maps.py: change the parameters there and regenerate."
 
 Point = tuple[float, float]
 
@@ -780,32 +782,6 @@ def snap(graph: LaneGraph, transform: np.ndarray, anchor: Anchor) -> tuple[Point
     return (round(float(p[0]), 2), round(float(p[1]), 2)), round(float(line.heading_at(pose.s)), 4)
 
 
-def scene_text(spec: MapSpec, routes: list[tuple[RouteSpec, Point, float, Point]]) -> str:
-    num_cars, num_bikes, num_pedestrians = spec.crowd
-    lines = [f"# {spec.description}",
-             "# Written by maps/make_maps.py: change the parameters there and regenerate.",
-             f'name = "{spec.name}"',
-             f'network = "{spec.name}.net.xml"',
-             f'osm = "{spec.name}.osm"',
-             f'traffic = "{"left" if spec.lefthand else "right"}"',
-             "",
-             "[crowd]",
-             f"num_cars = {num_cars}",
-             f"num_bikes = {num_bikes}",
-             f"num_pedestrians = {num_pedestrians}"]
-    for r, start, heading, goal in routes:
-        lines += ["",
-                  f"# {r.note}",
-                  "[[routes]]",
-                  f'name = "{r.name}"',
-                  f'split = "{r.split}"',
-                  f"start = [{start[0]:.2f}, {start[1]:.2f}]",
-                  f"goal = [{goal[0]:.2f}, {goal[1]:.2f}]",
-                  f"start_heading = {heading:.4f}",
-                  f"seed = {r.seed}"]
-    return "\n".join(lines) + "\n"
-
-
 def build_map(spec: MapSpec, out_dir: Path = MAPS_DIR) -> dict[str, float]:
     """Write ``NAME.osm``, ``NAME.net.xml`` and ``NAME.toml`` into ``out_dir``.
 
@@ -830,17 +806,19 @@ def build_map(spec: MapSpec, out_dir: Path = MAPS_DIR) -> dict[str, float]:
     for r in route_specs:
         start, heading = snap(graph, transform, r.start)
         goal, _ = snap(graph, transform, r.goal)
-        placed.append((r, start, heading, goal))
-    scene_path.write_text(scene_text(spec, placed), encoding="utf-8")
-    scene = load_scene(scene_path)
-    lengths = {}
-    for route in scene.routes:
-        length = scene.route_path(route).length
+        length = graph.route(start, goal, start_heading=heading).length
         if not spec.min_route_m <= length <= spec.max_route_m:
-            raise RuntimeError(f"{spec.name} {route.name}: path is {length:.1f} m, "
+            raise RuntimeError(f"{spec.name} {r.name}: path is {length:.1f} m, "
                                f"outside [{spec.min_route_m:g}, {spec.max_route_m:g}] m")
-        lengths[route.name] = round(length, 1)
-    return lengths
+        placed.append(scene_writer.SceneRoute(scene_writer.RouteChoice(start, goal, heading, length),
+                                              r.name, r.split, r.seed, note=r.note))
+    num_cars, num_bikes, num_pedestrians = spec.crowd
+    crowd = {"num_cars": num_cars, "num_bikes": num_bikes, "num_pedestrians": num_pedestrians}
+    text = scene_writer.scene_text(spec.name, net_path.name, spec.lefthand, placed, crowd, spec.description,
+                                   [SCENE_NOTE], osm=osm_path.name, lengths=False)
+    scene_path.write_text(text, encoding="utf-8")
+    scene = load_scene(scene_path)  # the file reads back, with the routes as placed
+    return {route.name: round(scene.route_path(route).length, 1) for route in scene.routes}
 
 
 def main(argv: list[str] | None = None, out_dir: Path | None = None) -> int:

@@ -80,12 +80,14 @@ class SceneRoute:
         name: its name in the scene (``train-0``, ``test-3``).
         split: ``train`` or ``test``.
         seed: the seed of its crowd set-up.
+        note: a comment line above it in the file (what it drives), or none.
     """
 
     route: RouteChoice
     name: str
     split: str
     seed: int
+    note: str = ""
 
 
 def _lane_point(graph, lane: int, s: float) -> tuple[np.ndarray, float]:
@@ -477,7 +479,8 @@ def _shortfall(options, chosen, split: str, asked: int, min_length: float, max_o
 
 
 def scene_text(name: str, network: str, lefthand: bool, routes: Sequence[SceneRoute],
-               crowd: Mapping[str, object], header: str, notes: Sequence[str] = ()) -> str:
+               crowd: Mapping[str, object], header: str, notes: Sequence[str] = (), *,
+               osm: str | None = None, lengths: bool = True) -> str:
     """A scene file's TOML text (see :mod:`sim2d.scene`).
 
     Args:
@@ -488,16 +491,18 @@ def scene_text(name: str, network: str, lefthand: bool, routes: Sequence[SceneRo
         crowd: the scene's crowd settings (name -> number).
         header: the first line's comment, without the ``#``.
         notes: more comment lines after it (why a scene has fewer routes than asked).
+        osm: the OpenStreetMap file the network was imported from, relative to the scene file, or none.
+        lengths: a comment after each route with its length [m].
     """
     lines = [f"# {header}", *(f"# {note}" for note in notes), f'name = "{name}"', f'network = "{network}"',
-             f'traffic = "{"left" if lefthand else "right"}"', "", "[crowd]"]
+             *([f'osm = "{osm}"'] if osm else []), f'traffic = "{"left" if lefthand else "right"}"', "", "[crowd]"]
     lines += [f"{k} = {v}" for k, v in crowd.items()]
     for r in routes:
         c = r.route
-        lines += ["", "[[routes]]", f'name = "{r.name}"', f'split = "{r.split}"',
-                  f"start = [{c.start[0]:.2f}, {c.start[1]:.2f}]", f"goal = [{c.goal[0]:.2f}, {c.goal[1]:.2f}]",
-                  f"start_heading = {c.start_heading:.4f}", f"seed = {r.seed}",
-                  f"# {c.length:.0f} m"]
+        lines += ["", *([f"# {r.note}"] if r.note else []), "[[routes]]", f'name = "{r.name}"',
+                  f'split = "{r.split}"', f"start = [{c.start[0]:.2f}, {c.start[1]:.2f}]",
+                  f"goal = [{c.goal[0]:.2f}, {c.goal[1]:.2f}]", f"start_heading = {c.start_heading:.4f}",
+                  f"seed = {r.seed}", *([f"# {c.length:.0f} m"] if lengths else [])]
     return "\n".join(lines) + "\n"
 
 
