@@ -54,7 +54,7 @@ import csv
 import json
 import math
 import time
-from dataclasses import asdict, dataclass, field, fields
+from dataclasses import asdict, dataclass, fields
 from pathlib import Path
 
 import numpy as np
@@ -68,18 +68,18 @@ from leader.learning.checkpoint import CheckpointError, load_checkpoint, save_ch
 from leader.learning.learner import WARM_STARTS, Learner, LearnerConfig
 from leader.learning.networks import CRITICS, NetConfig
 from leader.learning.replay import PAIR_FIELDS, ReplayBuffer
-
-
-def _f(default, help: str, runtime: bool = False, **kw):
-    """A config field with its command-line help; ``runtime`` fields may change on --resume."""
-    return field(default=default, metadata={"help": help, "runtime": runtime, **kw})
+from leader.learning.run_config import RunConfig, out_field
+from leader.learning.run_config import config_field as _f
 
 
 @dataclass(frozen=True)
-class TrainConfig:
-    """Everything a training run takes; each field is a ``leader train`` option."""
+class TrainConfig(RunConfig):
+    """Everything a training run takes; each field is a ``leader train`` option.
 
-    out: str = _f("runs/leader", "run folder: checkpoints, curves, TensorBoard logs", runtime=True)
+    The budget, seed, log and checkpoint cadence and ``resume`` are :class:`RunConfig`'s.
+    """
+
+    out: str = out_field("runs/leader")
     maps: str = _f("magic,meskel,highway", "comma-separated project scene names or scene files whose routes the "
                                                  "actors drive")
     split: str = _f("train", "which routes of the maps: train or test")
@@ -91,14 +91,10 @@ class TrainConfig:
                       runtime=True)
     ray_address: str | None = _f(None, "Ray cluster address (e.g. auto or ray://host:10001); implies "
                                        "--backend ray", runtime=True)
-    hours: float = _f(2.0, "wall-clock budget of this invocation [h] (fractions allowed)", runtime=True)
-    total_steps: int = _f(0, "stop once the run has this many planner decisions in all (0: no limit)",
-                          runtime=True)
     trials: int = _f(50, "planner trial budget per decision (the actors plan with a fixed budget)")
     light_rollouts: bool = _f(False, "the actors' planners roll out a crowd whose agents avoid the ego but not "
                                      "each other (faster rollouts; the search tree keeps the full model)")
     max_episode_steps: int = _f(240, "episode length cap [decisions, 3 per second]")
-    seed: int = _f(1, "root seed of the networks, the replay sampling and every episode")
     warmup_steps: int = _f(3000, "decisions planned with uniform attention while only the critic trains")
     updates_per_step: float = _f(1.0, "learner updates per planner decision collected")
     batch: int = _f(128, "samples per learner update")
@@ -154,16 +150,11 @@ class TrainConfig:
     gate_min_groups: int = _f(20, "the check's least number of held-out decisions for a verdict")
     chunk_steps: int = _f(10, "decisions per actor request (an actor gets new weights between requests)")
     weights_every: int = _f(50, "learner updates between weight refreshes sent to the actors")
-    checkpoint_minutes: float = _f(5.0, "minutes between checkpoints (and one at the end)", runtime=True)
-    checkpoint_steps: int = _f(0, "also checkpoint every this many decisions (0: off)", runtime=True)
-    log_seconds: float = _f(10.0, "seconds between progress lines, log.jsonl rows and TensorBoard losses",
-                            runtime=True)
-    resume: bool = _f(False, "continue the run in --out from its last checkpoint", runtime=True)
     export: str | None = _f(None, "write the networks of --out's last checkpoint (no replay, no optimiser) "
                                   "to this file and exit", runtime=True)
-    quiet: bool = _f(False, "no progress lines", runtime=True)
 
     def __post_init__(self):
+        super().__post_init__()
         if self.backend not in ("inprocess", "process", "ray"):
             raise ValueError(f"backend must be inprocess, process or ray, not {self.backend!r}")
         if self.critic not in CRITICS:
@@ -181,14 +172,13 @@ class TrainConfig:
                      "weights_every", "counterfactual_buffer", "check_every", "check_groups"):
             if getattr(self, name) < 1:
                 raise ValueError(f"{name} must be at least 1")
-        for name in ("warmup_steps", "total_steps", "checkpoint_steps", "counterfactual_every", "holdout_every"):
+        for name in ("warmup_steps", "counterfactual_every", "holdout_every"):
             if getattr(self, name) < 0:
                 raise ValueError(f"{name} must be non-negative")
         if not 0.0 <= self.mix <= 1.0:
             raise ValueError(f"mix must lie in [0, 1], not {self.mix}")
-        if not (self.hours > 0 and self.updates_per_step >= 0 and self.checkpoint_minutes > 0
-                and self.log_seconds > 0):
-            raise ValueError("hours, checkpoint_minutes and log_seconds must be positive, updates_per_step >= 0")
+        if not self.updates_per_step >= 0:
+            raise ValueError(f"updates_per_step must be non-negative, not {self.updates_per_step}")
         unknown = [a for a in self.alternatives if a not in actors_mod.ALTERNATIVES]
         if unknown or (self.counterfactual_every and not self.alternatives):
             raise ValueError(f"counterfactual_q must name one or more of {', '.join(actors_mod.ALTERNATIVES)}, "

@@ -38,7 +38,7 @@ from __future__ import annotations
 import json
 import time
 from collections import deque
-from dataclasses import asdict, dataclass, field, fields
+from dataclasses import asdict, dataclass, fields
 from pathlib import Path
 
 import numpy as np
@@ -47,6 +47,8 @@ import torch
 from leader.driving.loop import DriveConfig
 from leader.learning import train as leader_train
 from leader.learning.checkpoint import CheckpointError, atomic_save, read_payload
+from leader.learning.run_config import RunConfig, out_field
+from leader.learning.run_config import config_field as _f
 from leader.metrics import episode_metrics
 
 ALGOS = ("esac", "smbpo")
@@ -60,27 +62,21 @@ SMBPO_LOSSES = ("model_nll", "unsafe_loss", "penalty_c", "imagined_unsafe_share"
 REPLAY_FIELDS = ("observations", "next_observations", "actions", "rewards", "dones", "timeouts")
 
 
-def _f(default, help: str, runtime: bool = False):
-    """A config field with its command-line help; ``runtime`` fields may change on --resume."""
-    return field(default=default, metadata={"help": help, "runtime": runtime})
-
-
 @dataclass(frozen=True)
-class RLConfig:
-    """Everything an RL training run takes; each field is a ``leader train-rl`` option."""
+class RLConfig(RunConfig):
+    """Everything an RL training run takes; each field is a ``leader train-rl`` option.
 
-    out: str = _f("runs/esac", "run folder: checkpoints, curves, TensorBoard logs", runtime=True)
+    The budget, seed, log and checkpoint cadence and ``resume`` are :class:`RunConfig`'s.
+    """
+
+    out: str = out_field("runs/esac")
     algo: str = _f("esac", "the algorithm: esac or smbpo")
     maps: str = _f("magic,meskel,highway", "comma-separated maps (names or scene files), one environment each")
     split: str = _f("train", "which routes of the maps: train or test")
-    hours: float = _f(2.0, "wall-clock budget of this invocation [h] (fractions allowed)", runtime=True)
-    total_steps: int = _f(0, "stop once the run has this many environment steps in all (0: no limit)",
-                          runtime=True)
     max_episode_steps: int = _f(240, "episode length cap [decisions, 3 per second]")
     crowd: str = _f("", "crowd settings merged onto every route's own, NAME=VALUE,... (sim2d.crowd.CrowdConfig "
                         "fields) or stress (the stress set's p_inattentive, p_cut_in, p_nonyielding, "
                         "p_cross = 0.3); empty: each route's own crowd")
-    seed: int = _f(1, "root seed of the networks, the replay sampling and every episode")
     n_critics: int = _f(5, "esac: critics in the ensemble (N); smbpo has SAC's two")
     abort_threshold: float = _f(-200.0, "the Leave-No-Trace abort brakes when the ensemble minimum of Q of the "
                                         "proposed action is below this [reward units]")
@@ -101,16 +97,11 @@ class RLConfig:
     model_hidden: int = _f(200, "smbpo: width of the models' two hidden layers")
     rollout_batch: int = _f(32, "smbpo: imagined rollouts started per vector-environment step")
     threads: int = _f(1, "torch threads", runtime=True)
-    checkpoint_minutes: float = _f(5.0, "minutes between checkpoints (and one at the end)", runtime=True)
-    checkpoint_steps: int = _f(0, "also checkpoint every this many environment steps (0: off)", runtime=True)
-    log_seconds: float = _f(10.0, "seconds between progress lines, log.jsonl rows and TensorBoard losses",
-                            runtime=True)
-    resume: bool = _f(False, "continue the run in --out from its last checkpoint", runtime=True)
     export: str | None = _f(None, "write the policy of --out's last checkpoint (the actor and, for the abort, "
                                   "the critics; no replay, no optimisers) to this file and exit", runtime=True)
-    quiet: bool = _f(False, "no progress lines", runtime=True)
 
     def __post_init__(self):
+        super().__post_init__()
         if self.algo not in ALGOS:
             raise ValueError(f"algo must be one of {', '.join(ALGOS)}, not {self.algo!r}")
         if not self.map_list:
@@ -120,8 +111,8 @@ class RLConfig:
                 raise ValueError(f"{name} must be at least 1, not {getattr(self, name)!r}")
         if self.n_critics < 2:
             raise ValueError(f"n_critics must be at least 2 (an ensemble), not {self.n_critics}")
-        if not (self.hours > 0 and 0 < self.gamma < 1 and self.lr > 0):
-            raise ValueError("hours and lr must be positive and gamma in (0, 1)")
+        if not (0 < self.gamma < 1 and self.lr > 0):
+            raise ValueError("lr must be positive and gamma in (0, 1)")
         self.crowd_overrides  # a bad --crowd fails here, naming the item
 
     @property
