@@ -36,7 +36,7 @@ def register(subparsers) -> None:
 
 def add_arguments(p) -> None:
     from leader import attention
-    from leader.evaluation import protocol
+    from leader.evaluation import diagnosis, protocol
     from leader_cli import flags
 
     config = protocol.ProtocolConfig
@@ -108,7 +108,7 @@ def add_arguments(p) -> None:
     p.add_argument("--baselines", default=None,
                    help="with --plot-curves: an eval folder whose planners are drawn as levels "
                         "(default: OUT if it holds runs)")
-    p.add_argument("--diagnose", choices=DIAGNOSES, default=None,
+    p.add_argument("--diagnose", choices=diagnosis.DIAGNOSES, default=None,
                    help="instead of the protocol: 'attention' replays the main set's first --runs runs per planner "
                         "and measures their attention and collisions; 'critic' re-plans LEADER's decisions with "
                         "three attentions and compares the critic's values; 'replay' fits the critic to the "
@@ -148,86 +148,39 @@ def planners_of(args) -> tuple[str, ...]:
     return tuple(attention.resolve(n, behaviours, evaluation=True) if n in short else n for n in names)
 
 
-DIAGNOSES = ("attention", "critic", "replay", "belief", "belief-fit", "collisions")
-DIAGNOSIS_FILES = {"attention": "diagnostics.json", "critic": "critic_check.json", "replay": "replay_fit.json",
-                   "belief": "belief_check.json", "belief-fit": "belief_fit.json", "collisions": "collisions.json"}
-
-
 def _diagnose(args) -> int:
-    from leader.evaluation import belief_check, belief_fit, collisions, diagnostics, protocol
+    from leader.evaluation import diagnosis, protocol
     from leader.learning.checkpoint import CheckpointError
 
-    out = Path(args.out) / DIAGNOSIS_FILES[args.diagnose]
     try:
         if args.diagnose == "replay":
             if not args.run_dir:
                 raise ValueError("--diagnose replay needs --run-dir (a training run folder)")
-            result = diagnostics.replay_fit(args.run_dir)
-            print(json.dumps(result))
-            print(diagnostics.write_json(out, result))
-            return 0
-        if args.every < 1:
-            raise ValueError("--every must be at least 1")
-        planners = planners_of(args)
-        from leader import attention
-
-        policies = [p for p in planners if attention.planner(p).policy]
-        if policies:
-            raise ValueError(f"--diagnose looks inside the planners' attention; {', '.join(policies)} drive "
-                             "without one")
-        if args.summit:
-            raise ValueError("--diagnose reads the project maps' routes: the main set or, with --stress, the "
-                             "stress set (not --summit)")
-        set_name = "stress" if args.stress else "contested" if args.contested else "main"
-        crowd = protocol.crowd_pairs(_parse_crowd(args.stress_crowd, set_name)) if set_name != "main" else ()
-        config = protocol.ProtocolConfig(planners=planners, runs=args.runs, steps=args.steps, trials=args.trials,
-                                         seed_base=args.seed_base, checkpoint=args.checkpoint, split=args.split,
-                                         crowd=crowd, name=set_name, light_rollouts=args.light_rollouts,
-                                         searches=args.searches, scenarios=args.scenarios)
-        jobs = protocol.make_jobs(config, protocol.project_scenes([m.strip() for m in args.maps.split(",")]))
-        bar = None
-        if not args.no_progress:
-            from tqdm import tqdm
-
-            bar = tqdm(total=len(jobs), desc=f"diagnose {args.diagnose}")
-        tick = (lambda job: bar.update(1)) if bar is not None else None
-        if args.diagnose == "critic":
-            checked = diagnostics.critic_check(jobs, args.checkpoint, every=args.every, progress=tick)
-            result = [checked["summary"]]
-        elif args.diagnose == "belief":
-            result = [t.summary() for t in belief_check.belief_check(jobs, tick).values()]
-        elif args.diagnose == "belief-fit":
-            result = [belief_fit.fit_report(belief_fit.record_tracks(jobs, tick))]
-        elif args.diagnose == "collisions":
-            tallies = collisions.collisions(jobs, tick)
-            result = [t.summary() for t in tallies.values()]
+            found = diagnosis.replay(args.run_dir, args.out)
         else:
-            result = [d.summary() for d in diagnostics.diagnose(jobs, tick).values()]
-        if bar is not None:
-            bar.close()
+            if args.every < 1:
+                raise ValueError("--every must be at least 1")
+            if args.summit:
+                raise ValueError("--diagnose reads the project maps' routes: the main set or, with --stress, the "
+                                 "stress set (not --summit)")
+            planners = planners_of(args)
+            diagnosis.check_planners(planners)
+            set_name = "stress" if args.stress else "contested" if args.contested else "main"
+            crowd = protocol.crowd_pairs(_parse_crowd(args.stress_crowd, set_name)) if set_name != "main" else ()
+            config = protocol.ProtocolConfig(planners=planners, runs=args.runs, steps=args.steps,
+                                             trials=args.trials, seed_base=args.seed_base,
+                                             checkpoint=args.checkpoint, split=args.split, crowd=crowd,
+                                             name=set_name, light_rollouts=args.light_rollouts,
+                                             searches=args.searches, scenarios=args.scenarios)
+            found = diagnosis.diagnose(args.diagnose, config, [m.strip() for m in args.maps.split(",")], args.out,
+                                       every=args.every, progress=not args.no_progress)
     except (ValueError, CheckpointError) as exc:
         print(f"leader eval: {exc}", file=sys.stderr)
         return 2
-    short = {"belief": belief_check.short_summary, "belief-fit": belief_fit.short_report,
-             "collisions": collisions.short_summary}.get(args.diagnose)
-    for row in result:
-        print(json.dumps(short(row) if short else row))
-    settings = dict(diagnose=args.diagnose, planners=list(planners), runs=args.runs, steps=args.steps,
-                    trials=args.trials, maps=args.maps, seed_base=args.seed_base, checkpoint=args.checkpoint,
-                    every=args.every, split=args.split, crowd=dict(crowd))
-    if args.diagnose == "belief":
-        print(belief_check.plot_reliability(result, out.with_suffix(".png")))
-    if args.diagnose == "critic":
-        import numpy as np
-
-        # the raw values beside the summary: decisions x attentions (x replans for the planner)
-        out.parent.mkdir(parents=True, exist_ok=True)
-        np.savez_compressed(out.with_suffix(".npz"), planner=checked["planner"], critic=checked["critic"])
-        print(out.with_suffix(".npz"))
-    if args.diagnose == "collisions":
-        print(diagnostics.write_json(out, collisions.payload(tallies, settings)))
-        return 0
-    print(diagnostics.write_json(out, dict(settings=settings, planners=result)))
+    for row in found.rows:
+        print(json.dumps(row))
+    for path in found.files:
+        print(path)
     return 0
 
 

@@ -5,6 +5,7 @@ import json
 import numpy as np
 import pytest
 
+from leader.evaluation import diagnosis
 from leader.evaluation import diagnostics as dg
 from leader.evaluation import protocol
 
@@ -122,3 +123,14 @@ def test_collision_summary_by_hand():
     assert s["collisions"] == 2 and s["collisions_per_1000_steps"] == pytest.approx(20.0)
     assert s["collision_penalty_per_episode"] == pytest.approx((20 * 0.5 + 20 * 9.5) / 2)
     assert s["collisions_ego_stopped_share"] == 0.5 and s["collision_speed_mean"] == pytest.approx(1.5)
+
+
+def test_a_diagnosis_refuses_what_it_cannot_look_into(tmp_path):
+    config = protocol.ProtocolConfig(planners=("ttc",), runs=1)
+    with pytest.raises(ValueError, match="no diagnosis 'replay'"):
+        diagnosis.diagnose("replay", config, ["magic"], tmp_path)
+    with pytest.raises(ValueError, match="every"):
+        diagnosis.diagnose("critic", config, ["magic"], tmp_path, every=0)
+    with pytest.raises(ValueError, match="esac drive without one"):
+        diagnosis.check_planners(["ttc", "esac"])
+    assert set(diagnosis.DIAGNOSIS_FILES) == set(diagnosis.DIAGNOSES)
