@@ -236,8 +236,12 @@ def markdown(rows: list[dict], title: str = "Results") -> str:
                 cells = [label(b), str(d["pairs"])] + [fmt(d[m], d[m + "_2sem"]) for m in PAIRED]
                 out.append("| " + " | ".join(cells) + " |")
             out.append("")
-            out += headline(stats, baselines=[b for b in ("uniform", "ttc") if b in others] or others)
-            out.append("")
+            # The paper's claim is LEADER against DESPOT-Uniform and DESPOT-TTC: against any other
+            # planner (a ceiling, a variant) the sentence would claim what the paper never did.
+            baselines = [b for b in ("uniform", "ttc") if b in others]
+            if baselines:
+                out += headline(stats, baselines=baselines)
+                out.append("")
     return "\n".join(out)
 
 

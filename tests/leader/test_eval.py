@@ -269,6 +269,18 @@ def test_headline_says_met_or_not():
     assert tables.headline(stats)[-1].endswith("no.")
 
 
+def test_the_headline_line_only_where_leader_meets_uniform_or_ttc():
+    runs = [row(p, run=k, reward=-1.0 - k) for p in ("leader", "oracle") for k in range(3)]
+    md = tables.markdown(runs, "Mine")
+    # LEADER against the ceiling only: the paired rows, but not the paper's claim.
+    assert "### LEADER minus each baseline" in md and "| Oracle (true intentions: a ceiling) | 3 | 0 |" in md
+    assert "Headline claim" not in md
+    assert "Headline claim" not in tables.markdown([row("uniform", run=k) for k in range(3)], "No LEADER")
+    md = tables.markdown(runs + [row("ttc", run=k, reward=-2.0) for k in range(3)], "Mine")
+    claim = [x for x in md.splitlines() if x.startswith("Headline claim")]
+    assert len(claim) == 1 and "LEADER vs DESPOT-TTC" in md and "LEADER vs Oracle" not in md
+
+
 # ---------------------------------------------------------------------- learning curves
 def test_curves_from_the_training_log_fixture(tmp_path):
     c = curves.load_curves(FIXTURES / "train_run")
