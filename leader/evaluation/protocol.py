@@ -326,7 +326,15 @@ def run_job(job: Job) -> dict:
         extra["checkpoint_sha256"] = checkpoint_digest(job.checkpoint)
     return dict(set=job.set_name, planner=job.planner, map=job.scene.key, route=job.route, run=job.run,
                 seed=job.seed, max_steps=job.steps, trials=job.trials, **metrics.to_dict(),
+                route_length_m=round(route_length(job.scene.source, job.route), 1),
                 wall_s=round(wall, 3), pid=os.getpid(), **extra)
+
+
+@lru_cache(maxsize=64)
+def route_length(source: str, route: str) -> float:
+    """The length [m] of a scene's route (its reference path start -> goal), ``source`` as in :class:`SceneRef`."""
+    scene = _load_scene(source)
+    return float(scene.route_path(scene.route(route)).length)
 
 
 # ---------------------------------------------------------------------- the run log

@@ -202,6 +202,9 @@ def markdown(rows: list[dict], title: str = "Results") -> str:
                "decision for every planner. Mean ± two standard deviations of the mean (2 SEM). The "
                "collision rate counts every collision, the at-fault rate those that count against the ego "
                "(all but those where it stood and was struck, or an agent closed on its rear or side).")
+    driven = route_note(rows, [stats[ALL, p]["distance_m"] for p in planners])
+    if driven:
+        out += ["", driven]
     old = sum(1 for r in rows if r.get("at_fault_collisions") is None)
     if old:
         out.append("")
@@ -243,6 +246,50 @@ def markdown(rows: list[dict], title: str = "Results") -> str:
                 out += headline(stats, baselines=baselines)
                 out.append("")
     return "\n".join(out)
+
+
+def route_lengths(rows: list[dict]) -> dict[tuple[str, str], float] | None:
+    """The length [m] of each (map, route) the rows drive: the run log's ``route_length_m``, or, for logs
+    from before it was logged, the project scene of the map's name; None where any route is unknown."""
+    from sim2d.errors import MapError
+    from sim2d.scene import project_scene
+
+    lengths, scenes = {}, {}
+    for r in rows:
+        key = (str(r["map"]), str(r["route"]))
+        if key in lengths:
+            continue
+        if r.get("route_length_m") is not None:
+            lengths[key] = float(r["route_length_m"])
+            continue
+        try:
+            if key[0] not in scenes:
+                scenes[key[0]] = project_scene(key[0])
+            scene = scenes[key[0]]
+            lengths[key] = float(scene.route_path(scene.route(key[1])).length)
+        except (MapError, KeyError, ValueError):
+            return None
+    return lengths
+
+
+def route_note(rows: list[dict], distances: list[float]) -> str:
+    """The sentence that puts an episode's travelled distance beside the routes' lengths: an episode of
+    at most N decisions drives only the first part of a long route. Empty where a route's length is unknown.
+
+    Args:
+        rows: the run log's rows.
+        distances: each planner's mean travelled distance [m] over the table.
+    """
+    lengths = route_lengths(rows)
+    if not lengths or not distances:
+        return ""
+
+    def span(lo: float, hi: float) -> str:
+        return f"{lo:,.0f} m" if round(lo) == round(hi) else f"{lo:,.0f}-{hi:,.0f} m"
+
+    return (f"Routes of {span(min(lengths.values()), max(lengths.values()))}, of which an episode drives about "
+            f"its first {span(min(distances), max(distances))} (the travelled distance column, each "
+            "planner's mean).")
 
 
 def behaviour_pairs(rows: list[dict], planners: list[str]) -> list[str]:

@@ -17,6 +17,7 @@ import numpy as np
 import pytest
 
 from leader.evaluation import curves, protocol, tables
+from sim2d.scene import project_scene
 
 ROOT = Path(__file__).resolve().parents[2]
 FIXTURES = Path(__file__).resolve().parent / "fixtures"
@@ -76,6 +77,8 @@ def test_a_run_is_reproducible_from_its_job():
     timing = {"latency_mean_s", "latency_p99_s", "wall_s"}
     assert {k: v for k, v in a.items() if k not in timing} == {k: v for k, v in b.items() if k not in timing}
     assert a["steps"] == TINY["steps"] and a["trials"] == TINY["trials"] and a["seed"] == protocol.SEED_BASE + 1
+    scene = job.scene.load()
+    assert a["route_length_m"] == pytest.approx(scene.route_path(scene.route(job.route)).length, abs=0.05)
 
 
 def test_leader_plans_with_a_given_checkpoint(tmp_path):
@@ -209,6 +212,21 @@ def test_tables_give_all_and_at_fault_collisions_and_na_for_old_rows(tmp_path):
     assert csv_old["all", "uniform"]["at_fault_per_1000_steps_pooled"] == ""
     assert float(csv_old["all", "leader"]["at_fault_per_1000_steps"]) == 0.0  # leader's rows have the field
     tables.write_tables(old, tmp_path, "Old only")
+
+
+def test_tables_put_the_distance_driven_beside_the_routes_lengths():
+    rows = [row(p, "mine", f"test-{k}", k, distance_m=d, route_length_m=length)
+            for p, d in (("uniform", 90.0), ("ttc", 110.0)) for k, length in enumerate((249.0, 3690.0))]
+    md = tables.markdown(rows, "Mine")
+    caption = md.splitlines().index(next(x for x in md.splitlines() if "episodes of at most 10 decisions" in x))
+    assert md.splitlines()[caption + 2] == ("Routes of 249-3,690 m, of which an episode drives about its first "
+                                            "90-110 m (the travelled distance column, each planner's mean).")
+    # A log from before the length was logged: the project scene of the map's name says, or nothing does.
+    scene = project_scene("magic")
+    length = scene.route_path(scene.route("test-0")).length
+    assert f"Routes of {length:,.0f} m, of which" in tables.markdown([row("uniform", "magic", "test-0")])
+    old = [{k: v for k, v in r.items() if k != "route_length_m"} for r in rows]
+    assert "Routes of" not in tables.markdown(old, "Mine")
 
 
 def test_tables_pair_each_planner_with_behaviours_with_its_base():
