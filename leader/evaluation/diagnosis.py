@@ -8,7 +8,9 @@ options; each diagnosis itself lives in its own module:
 - ``replay``: critics fitted on a training run's replay (:func:`leader.evaluation.diagnostics.replay_fit`);
 - ``belief``: the belief against the true intentions (:mod:`leader.evaluation.belief_check`);
 - ``belief-fit``: the belief's likelihood fitted on the runs (:mod:`leader.evaluation.belief_fit`);
-- ``collisions``: every collision, classified (:mod:`leader.evaluation.collisions`).
+- ``collisions``: every collision, classified (:mod:`leader.evaluation.collisions`);
+- ``alignment``: the hand-made attentions' V-hat at the same decisions against their closed loop
+  (:mod:`leader.evaluation.alignment`).
 
 Every diagnosis but ``replay`` runs the protocol's jobs (the same seeds,
 routes and crowds as the table's first runs) and writes ``OUT/FILE``
@@ -18,6 +20,7 @@ cheap to import (the command line lists them); the diagnoses load when run.
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Sequence
@@ -25,9 +28,10 @@ from typing import TYPE_CHECKING, Sequence
 if TYPE_CHECKING:
     from leader.evaluation import protocol
 
-DIAGNOSES = ("attention", "critic", "replay", "belief", "belief-fit", "collisions")
+DIAGNOSES = ("attention", "critic", "replay", "belief", "belief-fit", "collisions", "alignment")
 DIAGNOSIS_FILES = {"attention": "diagnostics.json", "critic": "critic_check.json", "replay": "replay_fit.json",
-                   "belief": "belief_check.json", "belief-fit": "belief_fit.json", "collisions": "collisions.json"}
+                   "belief": "belief_check.json", "belief-fit": "belief_fit.json", "collisions": "collisions.json",
+                   "alignment": "alignment.json"}
 """The file each diagnosis writes in its output folder."""
 
 @dataclass(frozen=True)
@@ -66,7 +70,7 @@ def check_planners(planners: Sequence[str]) -> None:
 
 
 def diagnose(name: str, config: protocol.ProtocolConfig, maps: Sequence[str], out_dir: str | Path, *,
-             every: int = 1, progress: bool = True) -> Diagnosis:
+             every: int = 1, progress: bool = True, replans: int = 3, loop: str | Path | None = None) -> Diagnosis:
     """Run diagnosis ``name`` (any of :data:`DIAGNOSES` but ``replay``) over the protocol's jobs.
 
     Args:
@@ -75,14 +79,16 @@ def diagnose(name: str, config: protocol.ProtocolConfig, maps: Sequence[str], ou
         maps: the scenes, by project name or scene file.
         out_dir: where it writes :data:`DIAGNOSIS_FILES` ``[name]`` (and, for ``belief``, the reliability
             plot; for ``critic``, the raw values as ``.npz``).
-        every: ``critic``: check every this many decisions.
+        every: ``critic`` and ``alignment``: check every this many decisions.
         progress: show a tqdm bar on stderr.
+        replans: ``alignment``: searches per attention and decision.
+        loop: ``alignment``: a ``runs.jsonl`` of the same attentions' closed-loop runs (same set and split).
 
     Raises:
         ValueError: an unknown diagnosis, ``every`` below 1, or a planner with no attention to look into
-            (an RL policy).
+            (an RL policy); for ``alignment``, a planner that is not one of its hand-made attentions.
     """
-    from leader.evaluation import belief_check, belief_fit, collisions, diagnostics, protocol
+    from leader.evaluation import alignment, belief_check, belief_fit, collisions, diagnostics, protocol
 
     if name not in DIAGNOSES or name == "replay":
         raise ValueError(f"no diagnosis {name!r} of the protocol's runs; there are "
@@ -91,6 +97,14 @@ def diagnose(name: str, config: protocol.ProtocolConfig, maps: Sequence[str], ou
         raise ValueError(f"every must be at least 1, not {every}")
     check_planners(config.planners)
     out = Path(out_dir) / DIAGNOSIS_FILES[name]
+    compared = tuple(config.planners)
+    if name == "alignment":
+        odd = [p for p in compared if p not in alignment.ALIGNMENT_ATTENTIONS]
+        if odd:
+            raise ValueError(f"--diagnose alignment compares the hand-made attentions with behaviours "
+                             f"({', '.join(alignment.ALIGNMENT_ATTENTIONS)}), not {', '.join(odd)}")
+        loop_rows = protocol.RunLog(loop).read() if loop else None
+        config = dataclasses.replace(config, planners=(alignment.REFERENCE,))  # the reference drives
     jobs = protocol.make_jobs(config, protocol.project_scenes(maps))
     bar = None
     if progress:
@@ -109,6 +123,9 @@ def diagnose(name: str, config: protocol.ProtocolConfig, maps: Sequence[str], ou
         elif name == "collisions":
             tallies = collisions.collisions(jobs, tick)
             result = [t.summary() for t in tallies.values()]
+        elif name == "alignment":
+            vhat, where = alignment.vhat_at_decisions(jobs, compared, every=every, replans=replans, progress=tick)
+            result = [alignment.summary(vhat, compared, loop_rows)]
         else:
             result = [d.summary() for d in diagnostics.diagnose(jobs, tick).values()]
     finally:
@@ -120,6 +137,9 @@ def diagnose(name: str, config: protocol.ProtocolConfig, maps: Sequence[str], ou
     settings = dict(diagnose=name, planners=list(config.planners), runs=config.runs, steps=config.steps,
                     trials=config.trials, maps=",".join(maps), seed_base=config.seed_base,
                     checkpoint=config.checkpoint, every=every, split=config.split, crowd=dict(config.crowd))
+    if name == "alignment":
+        settings.update(planners=list(compared), reference=alignment.REFERENCE, replans=replans,
+                        loop=None if loop is None else str(loop), scenarios=config.scenarios)
     files = []
     if name == "belief":
         files.append(belief_check.plot_reliability(result, out.with_suffix(".png")))
@@ -129,6 +149,13 @@ def diagnose(name: str, config: protocol.ProtocolConfig, maps: Sequence[str], ou
         # the raw values beside the summary: decisions x attentions (x replans for the planner)
         out.parent.mkdir(parents=True, exist_ok=True)
         np.savez_compressed(out.with_suffix(".npz"), planner=checked["planner"], critic=checked["critic"])
+        files.append(out.with_suffix(".npz"))
+    if name == "alignment":
+        import numpy as np
+
+        out.parent.mkdir(parents=True, exist_ok=True)
+        np.savez_compressed(out.with_suffix(".npz"), vhat=vhat, attentions=np.array(compared),
+                            run=np.array([w["run"] for w in where]), t=np.array([w["t"] for w in where]))
         files.append(out.with_suffix(".npz"))
     payload = collisions.payload(tallies, settings) if name == "collisions" else dict(settings=settings,
                                                                                        planners=result)

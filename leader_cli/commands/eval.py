@@ -13,6 +13,8 @@
     leader eval --diagnose belief --split train --runs 15 --steps 80 --out results/NAME  # OUT/belief_check.json
     leader eval --diagnose belief-fit --split train --runs 24 --steps 80 --out results/NAME  # OUT/belief_fit.json
     leader eval --diagnose collisions --planners oracle,uniform --runs 60 --out results/NAME  # OUT/collisions.json
+    leader eval --diagnose alignment --contested --split train --runs 20 --every 4 \
+        --loop results/NAME/contested/runs.jsonl --out results/NAME                    # OUT/alignment.json
     leader eval --planners leader --mix 0.3 --runs 60 --out results/NAME              # LEADER with q = 0.7 q_G + 0.3 b
     leader eval --planners uniform,ttc,leader,esac,smbpo --rl-checkpoint esac=runs/esac,smbpo=runs/smbpo \
         --runs 400 --out results/NAME                                                 # with the RL baselines
@@ -116,8 +118,16 @@ def add_arguments(p) -> None:
                         "intention belief against the true intentions (leader/evaluation/belief_check.py); "
                         "'belief-fit' records what the belief sees along the runs and picks the likelihood "
                         "settings with the lowest log-loss (leader/evaluation/belief_fit.py); "
-                        "'collisions' records and classifies every collision (leader/evaluation/collisions.py)")
-    p.add_argument("--every", type=int, default=6, help="with --diagnose critic: every EVERY-th decision")
+                        "'collisions' records and classifies every collision (leader/evaluation/collisions.py); "
+                        "'alignment' re-plans q = b with behaviours' decisions under each hand-made attention and "
+                        "sets their V-hat against their closed-loop collisions (leader/evaluation/alignment.py)")
+    p.add_argument("--every", type=int, default=6,
+                   help="with --diagnose critic or alignment: every EVERY-th decision")
+    p.add_argument("--replans", type=int, default=3,
+                   help="with --diagnose alignment: searches per attention and decision, each with its own stream")
+    p.add_argument("--loop", default=None, metavar="RUNS_JSONL",
+                   help="with --diagnose alignment: the compared attentions' closed-loop runs (a runs.jsonl of "
+                        "leader eval on the same set and split), to set V-hat against at-fault collisions")
     p.add_argument("--run-dir", default=None, help="with --diagnose replay: a training run folder (its last.pt)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
 
@@ -137,6 +147,10 @@ def planners_of(args) -> tuple[str, ...]:
 
     if args.diagnose == "critic":
         return ("leader",)
+    if args.planners is None and args.diagnose == "alignment":
+        from leader.evaluation.alignment import ALIGNMENT_ATTENTIONS
+
+        return ALIGNMENT_ATTENTIONS
     if args.planners is None:
         names = ("uniform",) if args.diagnose in ("belief", "belief-fit") else protocol.ProtocolConfig.planners
     else:
@@ -158,8 +172,10 @@ def _diagnose(args) -> int:
                 raise ValueError("--diagnose replay needs --run-dir (a training run folder)")
             found = diagnosis.replay(args.run_dir, args.out)
         else:
-            if args.every < 1:
-                raise ValueError("--every must be at least 1")
+            if args.every < 1 or args.replans < 1:
+                raise ValueError("--every and --replans must be at least 1")
+            if args.loop and not Path(args.loop).is_file():
+                raise ValueError(f"--loop {args.loop}: no such run log (a runs.jsonl of leader eval)")
             if args.summit:
                 raise ValueError("--diagnose reads the project maps' routes: the main set or, with --stress, the "
                                  "stress set (not --summit)")
@@ -173,7 +189,8 @@ def _diagnose(args) -> int:
                                              name=set_name, light_rollouts=args.light_rollouts,
                                              searches=args.searches, scenarios=args.scenarios)
             found = diagnosis.diagnose(args.diagnose, config, [m.strip() for m in args.maps.split(",")], args.out,
-                                       every=args.every, progress=not args.no_progress)
+                                       every=args.every, progress=not args.no_progress, replans=args.replans,
+                                       loop=args.loop)
     except (ValueError, CheckpointError) as exc:
         print(f"leader eval: {exc}", file=sys.stderr)
         return 2

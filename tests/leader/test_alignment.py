@@ -68,3 +68,28 @@ def test_two_attentions_at_a_few_decisions_bit_for_bit():
     np.testing.assert_array_equal(vhat, again)
     s = alignment.summary(vhat, names)
     assert set(s["vhat"]) == set(names) and "verdict" not in s
+
+
+def test_the_command_writes_its_summary_and_values(tmp_path, capsys):
+    import json
+
+    from leader_cli.main import main
+
+    loop = tmp_path / "runs.jsonl"
+    loop.write_text("".join(json.dumps(_row(p, k, a, -50.0)) + "\n"
+                            for p, a in (("uniform_beh", 1), ("belief_beh", 0)) for k in range(3)))
+    common = ["eval", "--diagnose", "alignment", "--maps", "straight", "--split", "train", "--runs", "1",
+              "--steps", "4", "--trials", "3", "--every", "2", "--replans", "2", "--out", str(tmp_path),
+              "--no-progress"]
+    assert main(common + ["--planners", "uniform_beh,belief_beh", "--loop", str(loop)]) == 0
+    saved = json.loads((tmp_path / "alignment.json").read_text())
+    [s] = saved["planners"]
+    assert saved["settings"]["reference"] == "belief_beh" and saved["settings"]["replans"] == 2
+    assert s["decisions"] == 2 and s["loop"]["uniform_beh"]["runs"] == 3
+    values = np.load(tmp_path / "alignment.npz")
+    assert values["vhat"].shape == (2, 2, 2) and list(values["t"]) == [0, 2]
+    capsys.readouterr()
+    assert main(common + ["--planners", "oracle"]) == 2
+    assert "hand-made attentions" in capsys.readouterr().err
+    assert main(common + ["--loop", str(tmp_path / "missing.jsonl")]) == 2
+    assert "no such run log" in capsys.readouterr().err
