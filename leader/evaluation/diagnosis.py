@@ -103,7 +103,6 @@ def diagnose(name: str, config: protocol.ProtocolConfig, maps: Sequence[str], ou
         if odd:
             raise ValueError(f"--diagnose alignment compares the hand-made attentions with behaviours "
                              f"({', '.join(alignment.ALIGNMENT_ATTENTIONS)}), not {', '.join(odd)}")
-        loop_rows = protocol.RunLog(loop).read() if loop else None
         config = dataclasses.replace(config, planners=(alignment.REFERENCE,))  # the reference drives
     jobs = protocol.make_jobs(config, protocol.project_scenes(maps))
     bar = None
@@ -125,7 +124,8 @@ def diagnose(name: str, config: protocol.ProtocolConfig, maps: Sequence[str], ou
             result = [t.summary() for t in tallies.values()]
         elif name == "alignment":
             vhat, where = alignment.vhat_at_decisions(jobs, compared, every=every, replans=replans, progress=tick)
-            result = [alignment.summary(vhat, compared, loop_rows)]
+            # the closed-loop log is read when the replans are done (it may still be growing when they start)
+            result = [alignment.summary(vhat, compared, protocol.RunLog(loop).read() if loop else None)]
         else:
             result = [d.summary() for d in diagnostics.diagnose(jobs, tick).values()]
     finally:
