@@ -21,6 +21,7 @@ what is drawn.
 
 from __future__ import annotations
 
+import contextlib
 import functools
 import ipaddress
 import signal
@@ -43,6 +44,10 @@ from viz.session import LABELS, PLANNERS, LiveSession, ReplaySession, SessionCon
 AUTO = "auto (nearest)"
 NEAREST_CHOICES = 8
 VIEW_ONLY_REFUSED = "view only: this page's controls are off"
+STOP_WAIT = 1.0
+"""[s] How long a view stopped by a signal waits for the session's decision in progress. A decision at the
+default budget takes less; a first episode on a cold numba cache compiles for minutes and is not waited for
+(the session's thread is a daemon, and the recording holds the decisions made)."""
 
 
 def _guarded(method):
@@ -233,8 +238,9 @@ class VizApp:
     def start(self) -> None:
         self.session.start()
 
-    def close(self) -> None:
-        self.session.stop()
+    def close(self, timeout: float = 5.0) -> None:
+        """Stop the session, waiting up to ``timeout`` [s] for its decision in progress, and the server."""
+        self.session.stop(timeout)
         self.server.stop()
 
     def _build_gui(self) -> None:
@@ -473,8 +479,32 @@ class VizApp:
         self.session.seek(int(self.time_slider.value))
 
 
+@contextlib.contextmanager
+def interrupts():
+    """Inside the block SIGINT (Ctrl-C) and SIGTERM (``kill``, a service manager's stop) raise
+    :class:`KeyboardInterrupt` in the main thread; the old handlers come back after it.
+
+    A shell that starts a background job ignores SIGINT, so the view takes both signals back.
+    """
+
+    def interrupt(signum, _frame):
+        raise KeyboardInterrupt
+
+    old = {sig: signal.getsignal(sig) for sig in (signal.SIGINT, signal.SIGTERM)}
+    for sig in old:
+        signal.signal(sig, interrupt)
+    try:
+        yield
+    finally:
+        for sig, handler in old.items():
+            signal.signal(sig, handler)
+
+
 def serve_forever(app: VizApp, ready: str | None = None) -> None:
     """Start the session, run until Ctrl-C or SIGTERM, then shut the session and the server down (saving a recording).
+
+    The session's decision in progress gets :data:`STOP_WAIT` to finish; a
+    signal during the shutdown is ignored, so that it is not cut short.
 
     Args:
         app: the view, its server already up.
@@ -482,20 +512,16 @@ def serve_forever(app: VizApp, ready: str | None = None) -> None:
             time after it, even while the session is still starting, stops
             the view cleanly.
     """
-
-    def interrupt(signum, _frame):
-        raise KeyboardInterrupt
-
-    # A shell that starts us in the background ignores SIGINT; take both signals back.
-    signal.signal(signal.SIGINT, interrupt)
-    signal.signal(signal.SIGTERM, interrupt)
-    try:
-        if ready:
-            print(ready, flush=True)
-        app.start()
-        while True:
-            time.sleep(1.0)
-    except KeyboardInterrupt:
-        pass
-    finally:
-        app.close()
+    with interrupts():
+        try:
+            if ready:
+                print(ready, flush=True)
+            app.start()
+            while True:
+                time.sleep(1.0)
+        except KeyboardInterrupt:
+            pass
+        finally:
+            for sig in (signal.SIGINT, signal.SIGTERM):
+                signal.signal(sig, signal.SIG_IGN)
+            app.close(STOP_WAIT)

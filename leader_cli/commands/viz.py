@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 
 
@@ -67,10 +68,7 @@ def register(subparsers) -> None:
 
 
 def run(args) -> int:
-    from sim2d.errors import MapError
-    from sim2d.scene import resolve_scene
-    from viz.app import VizApp, network_warning, serve_forever
-    from viz.session import SessionConfig
+    from viz.app import interrupts, network_warning
 
     if args.paused and args.view_only:
         print("leader viz: --paused and --view-only do not go together (nobody could press Play)", file=sys.stderr)
@@ -78,6 +76,28 @@ def run(args) -> int:
     warning = network_warning(args.host, args.port, view_only=args.view_only)
     if warning:
         print(f"leader viz: {warning}", file=sys.stderr, flush=True)
+    # From here a signal stops the view cleanly, also while it still loads the scene and the planner.
+    with interrupts():
+        try:
+            status = _serve(args)
+        except KeyboardInterrupt:
+            status = 0
+    if status == 0:
+        # Everything is closed and saved; the interpreter's own teardown of the compiled planner and
+        # simulator would add a second or two to the stop.
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(0)
+    return status
+
+
+def _serve(args) -> int:
+    """Build the view from the options and serve it until a signal; 2 for bad options."""
+    from sim2d.errors import MapError
+    from sim2d.scene import resolve_scene
+    from viz.app import VizApp, serve_forever
+    from viz.session import SessionConfig
+
     try:
         if args.replay:
             app = VizApp.replay(args.replay, host=args.host, port=args.port, view_only=args.view_only)
