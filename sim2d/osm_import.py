@@ -2,8 +2,9 @@
 
 OSM ways carry roads, not lanes; netconvert derives lanes, junction connector
 lanes and turn rules (roundabouts, lane drops, left-hand traffic included),
-as the SUMMIT simulator does for the paper's maps. Traffic side is not
-detected from the data: the caller says which it is.
+as the SUMMIT simulator does for the paper's maps. The caller says which
+traffic side to build; :func:`sim2d.traffic_side.expected_side` says which
+side the export's place drives on, for a caller that wants to check.
 """
 
 from __future__ import annotations

@@ -16,13 +16,26 @@ def register(subparsers) -> None:
     parser = subparsers.add_parser("maps", help="import OSM extracts, inspect lane graphs")
     sub = parser.add_subparsers(dest="maps_command", metavar="ACTION", required=True)
 
-    imp = sub.add_parser("import", help="convert an OSM file into a SUMO network with netconvert")
+    imp = sub.add_parser("import", help="convert an OSM file into a SUMO network with netconvert",
+                         description="Convert an OpenStreetMap export into a SUMO network with lanes and "
+                                     "junction lanes. The traffic side is looked up from where the export "
+                                     "lies (its <bounds>, or its nodes), or from a driving_side tag in its "
+                                     "data: without --lefthand or --righthand that side is used, and a flag "
+                                     "that disagrees gets a warning on stderr (the import goes ahead as "
+                                     "asked).")
     imp.add_argument("osm", type=Path, help="OpenStreetMap XML file")
-    side = imp.add_mutually_exclusive_group(required=True)
-    side.add_argument("--lefthand", dest="lefthand", action="store_true", help="left-hand traffic (UK, Singapore)")
-    side.add_argument("--righthand", dest="lefthand", action="store_false", help="right-hand traffic")
+    side = imp.add_mutually_exclusive_group()
+    side.add_argument("--lefthand", dest="lefthand", action="store_true",
+                      help="left-hand traffic: the UK and Ireland, Malta, Cyprus, India, Pakistan, "
+                           "Bangladesh, Sri Lanka, Nepal, Japan, Thailand, Singapore, Malaysia, Indonesia, "
+                           "Hong Kong, Macau, Australia, New Zealand, southern and eastern Africa (South "
+                           "Africa to Kenya and Uganda), Jamaica, Guyana, Suriname and other islands "
+                           "(sim2d/traffic_side.py lists them all)")
+    side.add_argument("--righthand", dest="lefthand", action="store_false",
+                      help="right-hand traffic: everywhere else (continental Europe, the Americas, mainland "
+                           "China, Korea, the Middle East, most of Africa)")
     imp.add_argument("-o", "--output", type=Path, required=True, help="the .net.xml to write")
-    imp.set_defaults(func=_import)
+    imp.set_defaults(func=_import, lefthand=None)
 
     from sim2d.scene_writer import MAX_TEST_OVERLAP, SceneSpec
 
@@ -62,12 +75,47 @@ def register(subparsers) -> None:
     info.set_defaults(func=_info)
 
 
-def _import(args) -> int:
-    from sim2d.lane_graph import load_lane_graph
-    from sim2d.osm_import import import_osm
+def _side_note(osm: Path, lefthand: bool | None) -> tuple[bool | None, str]:
+    """The side to import ``osm`` with, and what to say on stderr about it (empty: nothing).
+
+    A flag given is kept, with a warning where the export's place says the other side; without a
+    flag, the place's side, or None where it cannot tell.
+    """
+    import xml.etree.ElementTree as ET
+
+    from sim2d.traffic_side import expected_side
 
     try:
-        out = import_osm(args.osm, args.output, lefthand=args.lefthand)
+        expected = expected_side(osm)
+    except (OSError, ET.ParseError):
+        expected = None  # import_osm says what is wrong with the file
+    word = {True: "left", False: "right"}
+    if lefthand is None:
+        if expected is None:
+            return None, (f"{osm}: cannot tell its traffic side from where it lies (its bounds straddle a "
+                          "border between left- and right-hand traffic, lie at sea, or lie outside the table "
+                          "in sim2d/traffic_side.py): give --lefthand or --righthand")
+        return expected.lefthand, (f"{osm}: importing with {word[expected.lefthand]}-hand traffic: "
+                                   f"{expected.reason}; give --{word[not expected.lefthand]}hand to override")
+    if expected is not None and expected.lefthand != lefthand:
+        return lefthand, (f"warning: {osm}: --{word[lefthand]}hand given, but {expected.reason}, so it "
+                          f"should be imported with --{word[expected.lefthand]}hand; importing with "
+                          f"--{word[lefthand]}hand as asked")
+    return lefthand, ""
+
+
+def _import(args) -> int:
+    from sim2d.lane_graph import load_lane_graph
+    from sim2d.osm_import import check_osm, import_osm
+
+    try:
+        check_osm(args.osm)
+        lefthand, note = _side_note(args.osm, args.lefthand)
+        if note:
+            print(f"leader maps import: {note}", file=sys.stderr)
+        if lefthand is None:
+            return 2
+        out = import_osm(args.osm, args.output, lefthand=lefthand)
         graph = load_lane_graph(out)
     except MapError as exc:
         print(f"leader maps import: {exc}", file=sys.stderr)
@@ -98,7 +146,7 @@ def _scene(args) -> int:
     if args.network.is_file() and _is_osm_export(args.network):
         net = args.network.name.removesuffix(".xml").removesuffix(".osm") + ".net.xml"
         print(f"leader maps scene: {args.network}: this is an OpenStreetMap export, not a SUMO network; "
-              f"import it first: leader maps import {args.network} --righthand (or --lefthand) "
+              f"import it first: leader maps import {args.network} "
               f"-o {args.network.with_name(net)}", file=sys.stderr)
         return 2
     try:
