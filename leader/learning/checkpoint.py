@@ -11,13 +11,55 @@ from __future__ import annotations
 
 import json
 import os
+import subprocess
 import tempfile
+from functools import lru_cache
 from pathlib import Path
 
 import numpy as np
 import torch
 
 FORMAT = "leader-checkpoint-v1"
+
+COMMIT = "commit"
+"""The metadata key of the source commit a checkpoint was trained on (:func:`source_commit`); a run
+resumed on other code also lists every commit it ran on, in order, under ``commits``."""
+
+_ROOT = Path(__file__).resolve().parents[2]
+
+
+@lru_cache(maxsize=1)
+def source_commit() -> str:
+    """The commit of the code that runs (looked up once per process: the code it imported): ``git rev-parse`` of the checkout it was imported from (12 hex
+    digits), with ``+dirty`` where tracked files differ from it; outside a git checkout (an installed
+    wheel) the package's name and version, e.g. ``leader-py 0.1.0``."""
+    try:
+        head = subprocess.run(["git", "-C", str(_ROOT), "rev-parse", "--short=12", "HEAD"], capture_output=True,
+                              text=True, timeout=10)
+        if head.returncode == 0 and (_ROOT / "leader").is_dir() and (_ROOT / ".git").exists():
+            dirty = subprocess.run(["git", "-C", str(_ROOT), "status", "--porcelain", "--untracked-files=no"],
+                                   capture_output=True, text=True, timeout=10)
+            return head.stdout.strip() + ("+dirty" if dirty.returncode != 0 or dirty.stdout.strip() else "")
+    except (OSError, subprocess.SubprocessError):
+        pass
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return f"leader-py {version('leader-py')}"
+    except PackageNotFoundError:
+        return "unknown"
+
+
+def with_commit(meta: dict, previous: dict | None = None) -> dict:
+    """``meta`` with :data:`COMMIT` (the first commit the run was trained on) and ``commits`` (every
+    one, in order), carried over from the run's ``previous`` metadata and this process's commit. A run
+    resumed from a checkpoint that recorded none starts its list with ``not recorded``."""
+    previous = previous or {}
+    commits = list(previous.get("commits") or [previous.get(COMMIT) or "not recorded"] if previous else [])
+    mine = source_commit()
+    if not commits or commits[-1] != mine:
+        commits.append(mine)
+    return {**meta, COMMIT: commits[0], "commits": commits}
 
 
 class CheckpointError(ValueError):

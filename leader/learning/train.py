@@ -64,7 +64,7 @@ from leader.despot import importance
 from leader.driving.model import NUM_BEHAVIOURS
 from leader.learning import actors as actors_mod
 from leader.learning import critic_check
-from leader.learning.checkpoint import CheckpointError, load_checkpoint, save_checkpoint
+from leader.learning.checkpoint import COMMIT, CheckpointError, load_checkpoint, save_checkpoint, with_commit
 from leader.learning.learner import WARM_STARTS, Learner, LearnerConfig
 from leader.learning.networks import CRITICS, NetConfig
 from leader.learning.replay import PAIR_FIELDS, ReplayBuffer
@@ -381,7 +381,7 @@ def export_checkpoint(src: str | Path, dst: str | Path) -> Path:
     keep = {k: v for k, v in tensors.items() if k.startswith(("generator.", "critic."))}
     if not any(k.startswith("generator.") for k in keep):
         raise CheckpointError(src, "no generator weights")
-    small = {k: meta[k] for k in ("net", "learner", "updates", "counters", "config") if k in meta}
+    small = {k: meta[k] for k in ("net", "learner", "updates", "counters", "config", COMMIT, "commits") if k in meta}
     small["exported_from"] = str(src)
     return save_checkpoint(dst, keep, small)
 
@@ -432,6 +432,7 @@ class Trainer:
                         if counterfactual and config.holdout_every else None)
         self.counters = dict(env_steps=0, episodes=0, updates=0, version=0, train_seconds=0.0,
                              actor_episodes=[0] * config.actors, plans=0, heldout_groups=0, critic_check=None)
+        self.previous_meta = None  # the metadata of the checkpoint a resumed run continues
         saved_actor_weights = self._restore() if config.resume else None
         (self.out / "config.json").write_text(json.dumps(asdict(config), indent=1, sort_keys=True))
 
@@ -473,6 +474,7 @@ class Trainer:
         """Load the run's checkpoint; the actors' weights saved with it, if any."""
         path = self.out / CHECKPOINT
         tensors, meta = load_checkpoint(path)
+        self.previous_meta = meta
         self.learner.load(tensors, meta, str(path))
         try:
             self.replay.load_state_dict({k: v.numpy() if hasattr(v, "numpy") else v for k, v in tensors.items()
@@ -720,4 +722,4 @@ class Trainer:
                 meta[buffer.prefix] = {k: v for k, v in rs.items() if not isinstance(v, np.ndarray)}
         tensors.update({f"actor_weights.{k}": v for k, v in self.current.items()})
         meta.update(counters=self.counters, config=asdict(self.config), replay_rng=self.replay_rng.bit_generator.state)
-        save_checkpoint(self.out / CHECKPOINT, tensors, meta)
+        save_checkpoint(self.out / CHECKPOINT, tensors, with_commit(meta, self.previous_meta))

@@ -46,7 +46,7 @@ import torch
 
 from leader.driving.loop import DriveConfig
 from leader.learning import train as leader_train
-from leader.learning.checkpoint import CheckpointError, atomic_save, read_payload
+from leader.learning.checkpoint import CheckpointError, atomic_save, read_payload, with_commit
 from leader.learning.run_config import RunConfig, out_field
 from leader.learning.run_config import config_field as _f
 from leader.metrics import episode_metrics
@@ -56,7 +56,8 @@ CHECKPOINT = "last.pt"
 FORMAT = "leader-rl-checkpoint-v1"
 POLICY_FORMAT = "leader-rl-policy-v1"
 """An exported policy (:func:`export_policy`): the networks evaluation uses and the run's metadata."""
-EXPORTED_META = ("counters", "config", "num_timesteps", "n_updates", "episode_num", "aborts", "decisions")
+EXPORTED_META = ("counters", "config", "num_timesteps", "n_updates", "episode_num", "aborts", "decisions", "commit",
+                 "commits")
 SMBPO_LOSSES = ("model_nll", "unsafe_loss", "penalty_c", "imagined_unsafe_share")
 """What SMBPO logs beyond SAC (log.jsonl columns and TensorBoard ``losses/`` tags, where present)."""
 REPLAY_FIELDS = ("observations", "next_observations", "actions", "rewards", "dones", "timeouts")
@@ -179,16 +180,18 @@ def policy_kwargs(config: RLConfig) -> dict:
     return esac.policy_kwargs(config.n_critics, config.abort_threshold if config.abort else None, config.hidden)
 
 
-def save_state(path: Path, model, counters: dict, config: RLConfig) -> Path:
-    """Write the learner's whole state and the counters to ``path`` atomically."""
+def save_state(path: Path, model, counters: dict, config: RLConfig, previous: dict | None = None) -> Path:
+    """Write the learner's whole state and the counters to ``path`` atomically, with the source commit
+    (:func:`leader.learning.checkpoint.with_commit`; ``previous``: the metadata of the checkpoint a
+    resumed run continues)."""
     policy, buffer = model.policy, model.replay_buffer
     filled = buffer.buffer_size if buffer.full else buffer.pos
     payload = {
         "format": FORMAT,
-        "meta": json.dumps(dict(counters=counters, config=asdict(config), replay_pos=int(buffer.pos),
-                                replay_full=bool(buffer.full), num_timesteps=int(model.num_timesteps),
-                                n_updates=int(model._n_updates), episode_num=int(model._episode_num),
-                                aborts=policy.num_aborts, decisions=policy.num_decisions)),
+        "meta": json.dumps(with_commit(dict(counters=counters, config=asdict(config), replay_pos=int(buffer.pos),
+                                            replay_full=bool(buffer.full), num_timesteps=int(model.num_timesteps),
+                                            n_updates=int(model._n_updates), episode_num=int(model._episode_num),
+                                            aborts=policy.num_aborts, decisions=policy.num_decisions), previous)),
         "policy": policy.state_dict(),
         "actor_optimizer": policy.actor.optimizer.state_dict(),
         "critic_optimizer": policy.critic.optimizer.state_dict(),
@@ -319,8 +322,10 @@ class RLTrainer:
         self.env = make_vec_env(config)
         self.model = make_model(config, self.env)
         self.counters = dict(env_steps=0, episodes=0, updates=0, train_seconds=0.0)
+        self.previous_meta = None  # the metadata of the checkpoint a resumed run continues
         if config.resume:
-            self.counters.update(load_state(self.out / CHECKPOINT, self.model)["counters"])
+            self.previous_meta = load_state(self.out / CHECKPOINT, self.model)
+            self.counters.update(self.previous_meta["counters"])
         else:
             (self.out / "config.json").write_text(json.dumps(asdict(config), indent=1))
         self.log_files = leader_train.TrainLog(self.out, self.counters["episodes"], self.counters["env_steps"],
@@ -430,7 +435,7 @@ class RLTrainer:
 
     def checkpoint(self) -> Path:
         self._sync_counters()
-        path = save_state(self.out / CHECKPOINT, self.model, self.counters, self.config)
+        path = save_state(self.out / CHECKPOINT, self.model, self.counters, self.config, self.previous_meta)
         self.last_checkpoint, self.last_checkpoint_steps = time.perf_counter(), self.model.num_timesteps
         return path
 

@@ -96,3 +96,20 @@ def test_failed_write_keeps_the_old_file(tmp_path, monkeypatch):
         save_checkpoint(path, learner.tensors(), learner.meta())
     assert path.read_bytes() == before
     assert sorted(p.name for p in tmp_path.iterdir()) == ["ck.pt"]
+
+
+def test_the_source_commit_is_recorded_and_carried_over_on_resume():
+    from leader.learning.checkpoint import COMMIT, source_commit, with_commit
+
+    mine = source_commit()
+    assert mine and mine != "unknown"
+    if not mine.startswith("leader-py"):  # a git checkout: 12 hex digits, perhaps +dirty
+        int(mine.split("+")[0], 16)
+        assert len(mine.split("+")[0]) == 12
+    fresh = with_commit({"updates": 3})
+    assert fresh[COMMIT] == mine and fresh["commits"] == [mine] and fresh["updates"] == 3
+    assert with_commit({}, fresh)["commits"] == [mine]  # resumed on the same code: listed once
+    older = with_commit({}, {COMMIT: "0123456789ab", "commits": ["0123456789ab"]})
+    assert older[COMMIT] == "0123456789ab" and older["commits"] == ["0123456789ab", mine]
+    unrecorded = with_commit({}, {"updates": 1})  # a checkpoint from before commits were recorded
+    assert unrecorded[COMMIT] == "not recorded" and unrecorded["commits"] == ["not recorded", mine]

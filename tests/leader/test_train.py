@@ -15,7 +15,7 @@ import pytest
 import torch
 
 from leader.learning import train as train_mod
-from leader.learning.checkpoint import CheckpointError, load_checkpoint
+from leader.learning.checkpoint import CheckpointError, load_checkpoint, source_commit
 from leader.learning.replay import ReplayBuffer, Sample
 from leader.learning.shipped import SHIPPED, load_learned_attention
 
@@ -151,6 +151,8 @@ def test_kill_and_resume_repeats_the_uninterrupted_run(tmp_path):
     assert {k: v for k, v in ma["counters"].items() if k not in drop} == \
         {k: v for k, v in mb["counters"].items() if k not in drop}
     assert ma["updates"] == mb["updates"] == ma["counters"]["updates"]
+    # both record the code they were trained on, the resumed run once (the same code in both processes)
+    assert ma["commit"] == mb["commit"] == source_commit() and mb["commits"] == [source_commit()]
     for key in a:
         if key.startswith(("generator.", "critic.", "opt_", "replay.", "actor_weights.")):
             assert torch.equal(a[key], b[key]), key
