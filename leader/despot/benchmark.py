@@ -32,16 +32,19 @@ PUBLISHED = {
 move (Ye et al., JAIR 2017), for comparison."""
 
 
-def make_problem(name: str, max_steps: int | None = None) -> Problem:
-    """The problem called ``name`` (see :data:`PROBLEM_NAMES`)."""
+def make_problem(name: str, max_steps: int | None = None, rocks=None) -> Problem:
+    """The problem called ``name`` (see :data:`PROBLEM_NAMES`); ``rocks``, for
+    RockSample only, its layout ((K, 2) cells (x, y)) instead of the default."""
     kwargs = {} if max_steps is None else {"max_steps": max_steps}
+    if rocks is not None and not name.startswith("rocksample-"):
+        raise ValueError(f"rocks: only RockSample takes a rock layout, not {name!r}")
     if name == "tiger":
         return tiger.make_problem(**kwargs)
     if name == "tag":
         return tag.make_problem(**kwargs)
     match = re.fullmatch(r"rocksample-(\d+)-(\d+)", name)
     if match:
-        return rocksample.make_problem(int(match[1]), int(match[2]), **kwargs)
+        return rocksample.make_problem(int(match[1]), int(match[2]), rocks=rocks, **kwargs)
     raise ValueError(f"unknown problem {name!r}; known: {', '.join(PROBLEM_NAMES)}")
 
 
@@ -68,6 +71,7 @@ def run(
     max_steps: int | None = None,
     progress: bool = True,
     particles: int = 0,
+    rocks=None,
 ) -> dict:
     """Play ``episodes`` episodes and summarise them.
 
@@ -79,6 +83,8 @@ def run(
             keeps a :class:`leader.despot.belief.ParticleBelief` of this many
             particles drawn from it at the start (its own stream, spawned
             from the world's generator).
+        rocks: RockSample's layout ((K, 2) cells (x, y)), or None for the
+            default (:func:`leader.despot.problems.rocksample.layout`).
 
     Returns:
         problem, time_per_move, max_trials, episodes, reward (mean discounted
@@ -86,13 +92,18 @@ def run(
         second of search), tree_nodes_per_s (belief nodes created per
         second), trials_per_cpu_s and nodes_per_cpu_s (the same per second
         of the process's CPU time over the episodes, belief updates and
-        sampling included), trials, expansions, cpu_s, steps (mean per
-        episode), max_move_s (slowest search),
-        compile_s, cpu_share (CPU time over wall time while the episodes ran:
+        sampling included), trials_per_search_cpu_s (per CPU-second inside
+        the searches alone), trials, expansions, cpu_s, search_cpu_s,
+        startup_cpu_s (building the problem and the planner, numba's cache
+        loads or compiles included: what comes before the first episode),
+        steps (mean per episode), max_move_s (slowest search),
+        compile_s (the planner's construction, wall-clock), cpu_share (CPU
+        time over wall time while the episodes ran:
         under 1 where other processes took the cores a time budget counts
         on), seed, and the published figure where there is one.
     """
-    problem = make_problem(problem_name, max_steps)
+    startup0 = time.process_time()
+    problem = make_problem(problem_name, max_steps, rocks)
     if particles < 0:
         raise ValueError(f"particles must be 0 (the exact belief) or positive, got {particles}")
     if particles:
@@ -103,9 +114,10 @@ def run(
     t0 = time.perf_counter()
     planner = Planner(problem.model, config)
     compile_s = time.perf_counter() - t0
+    startup_cpu_s = time.process_time() - startup0
     returns = []
     trials = expansions = nodes = steps = 0
-    search_time = max_move = 0.0
+    search_time = search_cpu = max_move = 0.0
     generators = episode_generators(seed, episodes)
     wall0, cpu0 = time.perf_counter(), time.process_time()
     bar = tqdm(generators, desc=problem_name, unit="episode", disable=not progress, leave=False)
@@ -117,6 +129,7 @@ def run(
         nodes += result.nodes
         steps += result.steps
         search_time += result.search_time_s
+        search_cpu += result.search_cpu_s
         max_move = max(max_move, result.max_search_time_s)
         bar.set_postfix(reward=f"{np.mean(returns):.2f}")
     cpu_s = time.process_time() - cpu0
@@ -134,9 +147,12 @@ def run(
         "nodes_per_s": round(expansions / search_time, 1),
         "trials_per_cpu_s": round(trials / cpu_s, 1),
         "nodes_per_cpu_s": round(expansions / cpu_s, 1),
+        "trials_per_search_cpu_s": round(trials / search_cpu, 1) if search_cpu > 0 else float("nan"),
         "trials": trials,
         "expansions": expansions,
         "cpu_s": round(cpu_s, 2),
+        "search_cpu_s": round(search_cpu, 2),
+        "startup_cpu_s": round(startup_cpu_s, 2),
         "tree_nodes_per_s": round(nodes / search_time, 1),
         "steps": round(steps / episodes, 2),
         "max_move_s": round(max_move, 4),
@@ -148,6 +164,8 @@ def run(
         "seed": seed,
         "belief": f"{particles} particles" if particles else "exact",
     }
+    if rocks is not None:
+        out["rocks"] = np.asarray(rocks).tolist()
     if problem_name in PUBLISHED:
         out["published_reward"], out["published_se"] = PUBLISHED[problem_name]
     return out

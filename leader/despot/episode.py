@@ -9,6 +9,7 @@ no state.
 from __future__ import annotations
 
 import dataclasses
+import time
 from typing import Any, Callable
 
 import numpy as np
@@ -46,6 +47,8 @@ class EpisodeResult:
     """Total wall-clock time of the episode's searches [s]."""
     max_search_time_s: float
     """The slowest search of the episode [s]."""
+    search_cpu_s: float = 0.0
+    """Total CPU time of the process during the episode's searches [s]."""
 
 
 def run_episode(
@@ -72,12 +75,14 @@ def run_episode(
     scale = 1.0
     terminal = False
     trials = expansions = nodes = 0
-    search_time = max_time = 0.0
+    search_time = max_time = search_cpu = 0.0
     steps = 0
     for steps in range(1, problem.max_steps + 1):
         q = None if proposal is None else proposal(belief)
         states, weights = belief.sample(num, plan_rng, q)
+        cpu0 = time.process_time()
         result = planner.search(states, weights, plan_rng)
+        search_cpu += time.process_time() - cpu0
         trials += result.trials
         expansions += result.expansions
         nodes += result.nodes
@@ -100,6 +105,7 @@ def run_episode(
         nodes=nodes,
         search_time_s=search_time,
         max_search_time_s=max_time,
+        search_cpu_s=search_cpu,
     )
 
 

@@ -142,6 +142,44 @@ def test_rocksample_layouts():
     np.testing.assert_array_equal(big, rocksample.layout(15, 15))
 
 
+# The C++ DESPOT's fixed layouts (examples/cpp_models/rock_sample/src/base/base_rock_sample.cpp,
+# BaseRockSample::Init_N_K), rock i at row i.
+CXX_LAYOUTS = {
+    (4, 4): [[3, 1], [2, 1], [1, 3], [1, 0]],
+    (5, 5): [[2, 4], [0, 4], [3, 3], [2, 2], [4, 1]],
+    (5, 7): [[1, 0], [2, 1], [1, 2], [2, 2], [4, 2], [0, 3], [3, 4]],
+    (7, 8): [[2, 0], [0, 1], [3, 1], [6, 3], [2, 4], [3, 4], [5, 5], [1, 6]],
+    (11, 11): [[0, 3], [0, 7], [1, 8], [2, 4], [3, 3], [3, 8], [4, 3], [5, 8], [6, 1], [9, 3], [9, 9]],
+}
+
+
+@pytest.mark.parametrize("size,num_rocks", sorted(CXX_LAYOUTS))
+def test_rocksample_fixed_layouts_are_the_cxx_despots(size, num_rocks):
+    np.testing.assert_array_equal(rocksample.layout(size, num_rocks), CXX_LAYOUTS[(size, num_rocks)])
+
+
+def test_rocksample_plays_a_given_layout_and_refuses_a_bad_one():
+    # The C++'s (15, 15) drawn at -r 1, one rock per row.
+    rocks = [[7, 12], [8, 12], [2, 8], [9, 8], [0, 8], [1, 11], [6, 6], [10, 9], [0, 1], [6, 7],
+             [6, 4], [6, 9], [0, 11], [0, 10], [7, 9]]
+    problem = rocksample.make_problem(15, 15, rocks=rocks)
+    data = problem.model.data
+    np.testing.assert_array_equal(data[rocksample.D_ROCKS], rocks)
+    for i, (x, y) in enumerate(rocks):
+        assert data[rocksample.D_GRID][x, y] == i
+    assert (data[rocksample.D_GRID] >= 0).sum() == 15
+    default = rocksample.make_model(7, 8)
+    given = rocksample.make_model(7, 8, rocks=CXX_LAYOUTS[(7, 8)])
+    for a, b in zip(default.data, given.data):
+        np.testing.assert_array_equal(a, b)
+    with pytest.raises(ValueError, match="distinct"):
+        rocksample.make_model(5, 2, rocks=[[1, 1], [1, 1]])
+    with pytest.raises(ValueError, match="grid"):
+        rocksample.make_model(5, 2, rocks=[[1, 1], [5, 0]])
+    with pytest.raises(ValueError, match="shape"):
+        rocksample.make_model(5, 2, rocks=[[1, 1]])
+
+
 def test_rocksample_step():
     model = rocksample.make_model(7, 8)
     data = model.data

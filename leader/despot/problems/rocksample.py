@@ -19,11 +19,15 @@ bound: the value with every rock's quality known (the DESPOT code's MDP
 bound), computed exactly over subsets of good rocks: from a rock just
 sampled, go to the next good rock or leave, whichever is worth more.
 
-Layouts: (7, 8) and (11, 11) are Smith and Simmons' (as the DESPOT code has
-them), rover starting at (0, n // 2). No fixed (15, 15) layout is standard (the
-DESPOT code draws one at random); ours, like every other (n, k), takes k
-distinct cells other than the start from numpy's generator seeded with
-``1000 * n + k``.
+Layouts: (7, 8) and (11, 11) are Smith and Simmons', and (4, 4), (5, 5) and
+(5, 7) the C++ DESPOT's own (examples/cpp_models/rock_sample,
+``BaseRockSample::Init_*``): the same cells in the same order as that code,
+rover starting at (0, n // 2). No fixed (15, 15) layout is standard: the C++
+draws k distinct cells (the start not excluded) from its random number
+generator seeded by ``-r``, so its layout follows the seed; ours, like every
+other (n, k), takes k distinct cells other than the start from numpy's
+generator seeded with ``1000 * n + k``. ``make_problem(..., rocks=...)`` plays
+any given layout (``bench/despot.py`` gives ours the C++'s drawn one).
 """
 
 from __future__ import annotations
@@ -49,8 +53,11 @@ DISCOUNT = 0.95
 _DX = (0, 1, 0, -1)
 _DY = (1, 0, -1, 0)
 
-# Smith and Simmons' layouts, (x, y) per rock.
+# Fixed layouts, (x, y) per rock, as the C++ DESPOT has them (its Init_N_K).
 LAYOUTS = {
+    (4, 4): ((3, 1), (2, 1), (1, 3), (1, 0)),
+    (5, 5): ((2, 4), (0, 4), (3, 3), (2, 2), (4, 1)),
+    (5, 7): ((1, 0), (2, 1), (1, 2), (2, 2), (4, 2), (0, 3), (3, 4)),
     (7, 8): ((2, 0), (0, 1), (3, 1), (6, 3), (2, 4), (3, 4), (5, 5), (1, 6)),
     (11, 11): ((0, 3), (0, 7), (1, 8), (2, 4), (3, 3), (3, 8), (4, 3), (5, 8), (6, 1),
                (9, 3), (9, 9)),
@@ -67,7 +74,9 @@ D_SIZES = 5  # [size, num_rocks]
 
 
 def layout(size: int, num_rocks: int) -> np.ndarray:
-    """(num_rocks, 2) int64 rock cells (x, y) of RockSample(size, num_rocks)."""
+    """(num_rocks, 2) int64 rock cells (x, y) of RockSample(size, num_rocks): the
+    fixed one in :data:`LAYOUTS`, else one drawn from a generator seeded by the
+    size and the count."""
     if (size, num_rocks) in LAYOUTS:
         return np.array(LAYOUTS[(size, num_rocks)], dtype=np.int64)
     start = (0, size // 2)
@@ -183,12 +192,26 @@ def upper_bound(state, depth, discount, data):
     return best
 
 
-def make_model(size: int = 7, num_rocks: int = 8) -> Model:
-    """RockSample(size, num_rocks) on the layout :func:`layout` gives."""
+def check_rocks(size: int, num_rocks: int, rocks) -> np.ndarray:
+    """``rocks`` as a (num_rocks, 2) int64 array of distinct cells (x, y) on the grid."""
+    cells = np.asarray(rocks, dtype=np.int64)
+    if cells.shape != (num_rocks, 2):
+        raise ValueError(f"rocks must be ({num_rocks}, 2) cells (x, y), got shape {cells.shape}")
+    if cells.min() < 0 or cells.max() >= size:
+        raise ValueError(f"rocks must lie on the {size} x {size} grid, got {cells.tolist()}")
+    if len({tuple(c) for c in cells.tolist()}) != num_rocks:
+        raise ValueError(f"rocks must lie in distinct cells, got {cells.tolist()}")
+    return cells
+
+
+def make_model(size: int = 7, num_rocks: int = 8, rocks=None) -> Model:
+    """RockSample(size, num_rocks) on the layout :func:`layout` gives, or on
+    ``rocks`` ((num_rocks, 2) cells (x, y), rock i at row i) where given."""
     if size < 2:
         raise ValueError(f"size must be at least 2, got {size}")
     if not 1 <= num_rocks <= MAX_ROCKS:
         raise ValueError(f"num_rocks must lie in [1, {MAX_ROCKS}], got {num_rocks}")
+    rock_xy = layout(size, num_rocks) if rocks is None else check_rocks(size, num_rocks, rocks)
     return Model(
         name=f"rocksample_{size}_{num_rocks}",
         num_actions=CHECK + num_rocks,
@@ -197,7 +220,7 @@ def make_model(size: int = 7, num_rocks: int = 8) -> Model:
         default_action=default_action,
         upper_bound=upper_bound,
         rollout=rollout,
-        data=_tables(size, layout(size, num_rocks), DISCOUNT),
+        data=_tables(size, rock_xy, DISCOUNT),
         discount=DISCOUNT,
     )
 
@@ -250,10 +273,11 @@ class RockBelief:
         return dataclasses.replace(self, good=good)
 
 
-def make_problem(size: int = 7, num_rocks: int = 8, max_steps: int = 90) -> Problem:
+def make_problem(size: int = 7, num_rocks: int = 8, max_steps: int = 90, rocks=None) -> Problem:
     """Episodes of RockSample(size, num_rocks): every rock good with probability
-    1/2, the rover at (0, size // 2), the belief uniform."""
-    model = make_model(size, num_rocks)
+    1/2, the rover at (0, size // 2), the belief uniform; ``rocks`` as in
+    :func:`make_model`."""
+    model = make_model(size, num_rocks, rocks)
 
     def initial(rng: np.random.Generator):
         belief = RockBelief(0, size // 2, np.full(num_rocks, 0.5), model.data)
