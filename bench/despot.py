@@ -50,14 +50,17 @@ line): over the whole run, after start-up, and inside the searches alone.
 The C++'s start-up (``startup_cpu_s``) is its process's CPU time when it
 prints its first episode's header; on RockSample it is mostly the value
 iteration of its MDP upper bound (``value_iteration_cpu_s``, by its own
-clock) over all n**2 2**K states, 34 s on (15, 15), which ours does not pay
-(its bound is a table over the rocks alone). Ours' start-up is building the
+clock) over all n**2 2**K states, 38-40 s of CPU on (15, 15) here, which
+ours does not pay (its bound is a table over the rocks alone). Ours'
+start-up is building the
 problem and the planner, numba's cache loads included (a cold cache
 compiles: run once before timing). The C++'s own search CPU
 (``search_cpu_s``) leaves out the rest of each move, which its wall-clock
-timers split (``move_wall_s``, ``move_wall_share``): on RockSample(7, 8)
-mostly freeing the search tree's particles and deleting the tree (about a
-fifth of a move), its particle belief's update about 2 %. Both stop a search
+timers split (``move_wall_s``, ``move_wall_share``, shares of their sum):
+on Tag and RockSample(7, 8) and (11, 11) the rest is mostly freeing the
+search tree's particles and deleting the tree (5 % of a move on Tag, 15-17 %
+on RockSample), its particle belief's update 1.5-3.5 %; on (15, 15), whose
+belief holds 2**15 particles, the update is over a third. Both stop a search
 on their own clock: the C++ on CPU time, ours on wall-clock time. Each line
 records ``os.getloadavg()`` at its start and end (``load``, ``load_end``).
 """
@@ -106,7 +109,6 @@ _MOVE_WALL = {
     "delete_tree": re.compile(r"\[DESPOT::Search\] Time for deleting tree: (\S+)s"),
     "world_step": re.compile(r"\[RunStep\] Time spent in ExecuteAction\(\): (\S+)"),
     "belief_update": re.compile(r"\[RunStep\] Time spent in Update\(\): (\S+)"),
-    "move": re.compile(r"\[main\] Time for step: actual / allocated = (\S+) /"),
 }
 
 # What each side starts an episode from (the true start state is drawn alike on both).
@@ -161,7 +163,7 @@ def parse_cxx(text: str) -> dict:
             "search_cpu_s": search_cpu,
             "value_iteration_cpu_s": float(vi[2]) if vi else 0.0,
             "move_wall_s": {name: sum(float(v) for v in pattern.findall(text))
-                            for name, pattern in _MOVE_WALL.items()}}
+                            for name, pattern in _MOVE_WALL.items()}}  # a move: their sum
 
 
 def parse_cxx_layout(text: str, size: int, num_rocks: int) -> np.ndarray:
@@ -248,11 +250,10 @@ def run_cxx(build: Path, problem: str, episodes: int, seconds: float, config: Pl
         "startup_wall_s": round(startup_wall or 0.0, 2),
         "value_iteration_cpu_s": round(stats["value_iteration_cpu_s"], 2),
         "search_cpu_s": round(stats["search_cpu_s"], 2),
-        # Its own wall-clock timers, summed over the moves, and their shares of a move.
+        # Its own wall-clock timers, summed over the moves, and their shares of their sum.
         "move_wall_s": {name: round(value, 3) for name, value in move_wall.items()},
-        "move_wall_share": {name: round(value / move_wall["move"], 3)
-                            for name, value in move_wall.items()
-                            if name != "move" and move_wall["move"] > 0},
+        "move_wall_share": {name: round(value / max(sum(move_wall.values()), 1e-9), 3)
+                            for name, value in move_wall.items()},
         "cpu_share": round(cpu / wall, 2),
         "steps": round(stats["searches"] / stats["episodes"], 2),
         "num_scenarios": config.num_scenarios,
