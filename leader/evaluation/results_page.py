@@ -39,8 +39,9 @@ saying that it has not been run on today's code yet, and the command that
 would make it.
 
 The page opens with a verdict computed from the logs: the planner with the
-lowest at-fault collision rate on the main set (or, without one, on the
-first set present), the ceilings aside, and whether the paper's headline
+lowest at-fault collision rate on the contested set, the one built to tell
+planners apart (or, without one, on the main set, else the first set
+present), the ceilings aside, and whether the paper's headline
 holds there (:func:`leader.evaluation.tables.headline`, where LEADER has
 rows). Each set's tables are :func:`leader.evaluation.tables.markdown` of its
 log. The same logs give the same bytes: the page holds no date or commit but
@@ -324,15 +325,21 @@ def _drivers(stats: dict, planners: list[str]) -> list[str]:
     return [p for p in planners if not (p in specs and specs[p].evaluation_only) and (tables.ALL, p) in stats]
 
 
+VERDICT_SETS = ("contested", "main")
+"""The sets the verdict is read off, the first present: the contested set was chosen (on the training
+routes) so that knowing the hidden state is worth something there; on the default crowd of the main set
+collisions are rare for every planner."""
+
+
 def verdict(kept: list[KeptSet]) -> list[str]:
     """The page's two verdict lines: the safest planner by at-fault collisions, and the paper's headline.
 
-    Read off the main set or, where it is absent, the first set present.
+    Read off the contested set (:data:`VERDICT_SETS`), else the main set, else the first set present.
     """
     if not kept:
         return ["**Best planner:** none named yet: no set has been run on today's code.",
                 "**The paper's headline:** not tested: LEADER has not been evaluated on today's code."]
-    first = kept[0]
+    first = next((k for name in VERDICT_SETS for k in kept if k.spec.name == name), kept[0])
     rows = list(first.rows)
     stats = tables.summaries(rows)
     planners = tables.planners_in(rows)

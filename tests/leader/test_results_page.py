@@ -99,6 +99,20 @@ def test_without_a_main_set_the_verdict_is_read_off_the_first_set_present(result
     assert "Not run on today's code yet; `leader eval --planners uniform,ttc,belief_beh,leader,oracle" in page
 
 
+def test_with_a_contested_set_the_verdict_is_read_off_it(results):
+    shutil.copytree(results / "stress", results / "contested")
+    about = results / "contested" / "about.toml"
+    about.write_text(about.read_text().replace("Fixture: stress set (made-up rows)", "Fixture: contested set"))
+    config = json.loads((results / "contested" / "config.json").read_text())
+    (results / "contested" / "config.json").write_text(json.dumps({**config, "set": "contested"}))
+    log = results / "contested" / "runs.jsonl"
+    log.write_text("".join(json.dumps({**json.loads(line), "set": "contested"}) + "\n"
+                           for line in log.read_text().splitlines()))
+    top = "\n".join(results_page.build_page(results).splitlines()[:10])
+    assert "**Best planner** (contested set, `results/contested/`): DESPOT-TTC" in top
+    assert "**The paper's headline** (contested set, `results/contested/`)" in top
+
+
 def test_a_best_planner_apart_from_every_other_is_said_so(results):
     log = results / "main" / "runs.jsonl"
     rows = [json.loads(line) for line in log.read_text().splitlines()]
