@@ -19,8 +19,11 @@ for the hand-made attentions, on the same decisions and the same episodes:
 
 The objective *follows safety* here when the attentions' order by V-hat is
 their order by at-fault collisions (a rank correlation above 0 across the
-attentions: lower V-hat, fewer collisions) and the attention G would pick at
-most decisions (the lowest V-hat) is among the safest. Where it does not, a
+attentions: lower V-hat, fewer collisions) and the attention of the lowest
+mean V-hat, where descending V-hat leads G, is among the safest (its interval
+overlaps the safest one's). ``g_picks`` is the share of decisions at which
+each attention has the lowest V-hat; with one search's noise much larger
+than the differences, it says little. Where it does not, a
 generator that minimises V-hat is pushed away from the safer attentions, and
 the learning signal has to change before any training budget is spent.
 
@@ -155,7 +158,9 @@ def summary(vhat: np.ndarray, names, rows: list[dict] | None = None) -> dict:
         m, e = _mean_2sem(mean[:, k])
         d, de = _mean_2sem(mean[:, k] - mean[:, ref])
         out["vhat"][name] = dict(mean=m, ci=e, minus_reference=d, minus_reference_ci=de, g_picks=float(picks[k]))
-    g_choice = names[int(np.argmax(picks))]
+    # G descends the expected V-hat: its direction is the attention of the lowest mean, not the one that
+    # wins the most single decisions (those are mostly the search's noise)
+    g_choice = names[int(np.argmin(mean.mean(axis=0)))]
     out["g_choice"] = g_choice
     if rows:
         loop = closed_loop(rows, names)
@@ -176,11 +181,14 @@ def summary(vhat: np.ndarray, names, rows: list[dict] | None = None) -> dict:
 
 def verdict(s: dict) -> str:
     """One sentence: does minimising V-hat lead towards the safer attentions here?"""
+    from leader.evaluation.tables import label
+
     rho, g = s.get("rank_correlation"), s["g_choice"]
-    pick = f"G's choice at most decisions (the lowest V-hat, {s['vhat'][g]['g_picks']:.0%} of them) is {g}"
+    pick = f"G's direction (the lowest mean V-hat) is {label(g)}"
     if rho is None or "g_choice_among_safest" not in s:
         return f"not enough closed-loop runs to tell: {pick}"
-    among = "among the safest" if s["g_choice_among_safest"] else f"not among the safest ({s['safest']} is safest)"
+    among = ("among the safest" if s["g_choice_among_safest"]
+             else f"not among the safest ({label(s['safest'])} is the safest)")
     follows = "follows" if rho > 0 and s["g_choice_among_safest"] else "does not follow"
     return (f"the objective {follows} closed-loop safety: V-hat against at-fault collisions across the "
             f"attentions has rank correlation {rho:+.2f} (above 0: lower V-hat, fewer collisions); "

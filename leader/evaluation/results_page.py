@@ -38,6 +38,13 @@ candidates with q = b with behaviours at more than one K (config.json's
 saying that it has not been run on today's code yet, and the command that
 would make it.
 
+The objective's alignment check, ``results/alignment/`` (``alignment.npz`` of
+``leader eval --diagnose alignment`` beside the compared attentions' closed-loop
+``runs.jsonl``, ``config.json`` and ``about.toml``, rows of the ``contested``
+set), follows the search: each attention's V-hat at the same decisions, paired
+with q = b's, beside its closed-loop collisions, and the verdict of
+:func:`leader.evaluation.alignment.summary`.
+
 The page opens with a verdict computed from the logs: the planner with the
 lowest at-fault collision rate on the contested set, the one built to tell
 planners apart (or, without one, on the main set, else the first set
@@ -391,6 +398,71 @@ def _below(s_a: dict, s_b: dict, metric: str) -> bool:
     return tables.apart(s_a, s_b, metric) == -1
 
 
+ALIGNMENT = "alignment"
+"""The folder of the objective's alignment check: its V-hats (``alignment.npz``, from ``leader eval
+--diagnose alignment``) and the compared attentions' closed-loop runs (``runs.jsonl``, with its
+``config.json`` and ``about.toml``)."""
+ALIGNMENT_SPEC = SetSpec(ALIGNMENT, "contested", "Does the paper's objective follow safety? (contested set, training routes)",
+                         "leader eval --diagnose alignment --contested --split train --runs 20 --every 4 "
+                         "--loop results/alignment/runs.jsonl --out results/alignment")
+
+
+def read_alignment(results_dir: str | os.PathLike) -> tuple[KeptSet, dict] | None:
+    """The alignment check's closed-loop log and its V-hats (None: not kept).
+
+    Raises:
+        ResultsPageError: the folder cannot be read, or its V-hats are missing or malformed.
+    """
+    import numpy as np
+
+    folder = Path(results_dir) / ALIGNMENT
+    if not folder.exists():
+        return None
+    kept = read_set(ALIGNMENT_SPEC, folder)
+    path = folder / "alignment.npz"
+    if not path.is_file():
+        raise ResultsPageError(f"{path}: missing; leader eval --diagnose alignment writes it")
+    try:
+        with np.load(path) as data:
+            vhat, names = np.array(data["vhat"]), [str(n) for n in data["attentions"]]
+    except (OSError, KeyError, ValueError) as exc:
+        raise ResultsPageError(f"{path}: not the alignment check's values ({exc})") from None
+    if vhat.ndim != 3 or vhat.shape[1] != len(names):
+        raise ResultsPageError(f"{path}: vhat of shape {vhat.shape} does not fit {len(names)} attentions")
+    return kept, dict(vhat=vhat, attentions=names)
+
+
+def alignment_section(kept: KeptSet, values: dict) -> list[str]:
+    """The alignment check's lines: each attention's V-hat at the same decisions beside its closed loop."""
+    from leader.evaluation import alignment
+
+    about = kept.about
+    s = alignment.summary(values["vhat"], values["attentions"], list(kept.rows))
+    ref = tables.label(s["reference"])
+    out = [f"## {about.title}", "",
+           f"Run on commit `{about.commit}`, {about.date}, on the {SPLITS[about.split]}; the V-hats are "
+           f"`results/{ALIGNMENT}/alignment.npz`, the closed-loop log `results/{ALIGNMENT}/runs.jsonl`:", "",
+           "```sh", about.command, "```", "", about.note, "",
+           f"V-hat at {s['decisions']} decisions of {ref}'s episodes, each attention planned {s['replans']} times "
+           f"there with the same random streams (one search's own noise: {s['replan_noise_sd']:.1f} sd); "
+           "LEADER's generator is trained to lower it. At-fault and all collisions per 1000 steps and the "
+           "cumulative reward are each attention's own closed-loop runs on the same routes and seeds. "
+           "Mean ± 2 SEM.", "",
+           "| Attention | V-hat | Minus q = b, paired | Decisions it is lowest | Runs | At-fault collision rate | "
+           "Collision rate, all | Cumulative reward |",
+           "|---|---|---|---|---|---|---|---|"]
+    for name in s["attentions"]:
+        v, loop = s["vhat"][name], s["loop"].get(name)
+        cells = ["n/a"] * 4 if loop is None else [
+            str(loop["runs"]), tables.fmt(*loop["at_fault_per_1000_steps"]),
+            tables.fmt(*loop["collisions_per_1000_steps"]), tables.fmt(*loop["reward"])]
+        out.append(f"| {tables.label(name)} | {tables.fmt(v['mean'], v['ci'])} | "
+                   f"{tables.fmt(v['minus_reference'], v['minus_reference_ci'])} | {v['g_picks']:.0%} | "
+                   + " | ".join(cells) + " |")
+    verdict_text = s.get("verdict") or "no closed-loop runs kept: nothing to set V-hat against"
+    return out + ["", f"Verdict: {verdict_text}.", ""]
+
+
 def set_section(kept: KeptSet) -> list[str]:
     """A kept set's lines: its heading, where and how its log was made, its note, then its tables."""
     about = kept.about
@@ -506,11 +578,12 @@ def build_page(results_dir: str | os.PathLike = RESULTS_DIR, findings: str = FIN
               "Written by `leader eval --results-page` (`make results`) from the run logs kept in "
               "`results/<set>/` ([results/README.md](../results/README.md) says how to add a set); each set "
               "below gives the command and the commit its figures come from.", ""]
-    search = read_search(results_dir)
+    search, aligned = read_search(results_dir), read_alignment(results_dir)
     for s in sets:
         lines += set_section(s) if isinstance(s, KeptSet) else absent_section(s)
-        if s is not None and (s.spec.name if isinstance(s, KeptSet) else s.name) == "contested" and search:
-            lines += search_section(search)
+        if (s.spec.name if isinstance(s, KeptSet) else s.name) == "contested":
+            lines += search_section(search) if search else []
+            lines += alignment_section(*aligned) if aligned else []
     text = "\n".join(line.rstrip() for line in lines).rstrip("\n") + "\n"
     return re.sub(r"\n{3,}", "\n\n", text)
 

@@ -325,3 +325,45 @@ def test_a_search_candidate_on_the_held_out_routes_is_refused(tmp_path):
     write_candidate(root, "peeked", {"uniform": [1.0], "oracle_yield": [0.0]}, {}, split="test")
     with pytest.raises(results_page.ResultsPageError, match="peeked.*chosen on the training routes"):
         results_page.build_page(root)
+
+
+def _alignment_folder(results: Path, with_values: bool = True) -> Path:
+    """A made-up alignment check: two attentions, three decisions, two closed-loop runs each."""
+    import numpy as np
+
+    folder = results / "alignment"
+    folder.mkdir()
+    rows = []
+    for planner, at_fault in (("uniform_beh", 2), ("belief_beh", 0)):
+        for k in range(2):
+            rows.append(dict(set="contested", planner=planner, map="magic", route="train-0", run=k, seed=50000 + k,
+                             max_steps=80, trials=50, steps=80, reward=-50.0 - 10 * at_fault, collisions=at_fault,
+                             collisions_per_1000_steps=12.5 * at_fault, at_fault_collisions=at_fault,
+                             at_fault_per_1000_steps=12.5 * at_fault, distance_m=80.0, smoothness=3.0,
+                             mean_speed=3.0, latency_mean_s=0.05, latency_p99_s=0.1, wall_s=5.0, pid=1))
+    (folder / "runs.jsonl").write_text("".join(json.dumps(r) + "\n" for r in rows))
+    (folder / "config.json").write_text(json.dumps(dict(set="contested", steps=80, trials=50, split="train")))
+    (folder / "about.toml").write_text('title = "Fixture: alignment"\ncommand = "leader eval --diagnose alignment"\n'
+                                       'commit = "2222222"\ndate = 2026-01-03\nsplit = "train"\nnote = "Made up."\n')
+    if with_values:
+        vhat = np.array([[[-20.0, -18.0], [-10.0, -12.0]]] * 3)  # uniform lower everywhere
+        np.savez_compressed(folder / "alignment.npz", vhat=vhat, attentions=np.array(["uniform_beh", "belief_beh"]))
+    return folder
+
+
+def test_the_alignment_check_follows_the_contested_set(results):
+    _alignment_folder(results)
+    got = sections(results_page.build_page(results))
+    names = list(got)
+    assert names.index("Fixture: alignment") == names.index("Contested set (held-out routes)") + 1
+    text = got["Fixture: alignment"]
+    assert "V-hat at 3 decisions of DESPOT-Belief + behaviours (q = b)'s episodes" in text
+    assert "| DESPOT-Uniform + behaviours | -19 | -8 | 100% | 2 | 25 | 25 | -70 |" in text
+    assert "Verdict: not enough closed-loop runs to tell: G's direction (the lowest mean V-hat) is DESPOT-Uniform + behaviours" in text
+
+
+def test_an_alignment_folder_without_its_values_is_named(results):
+    folder = _alignment_folder(results, with_values=False)
+    with pytest.raises(results_page.ResultsPageError, match="alignment.npz: missing"):
+        results_page.build_page(results)
+    assert folder.is_dir()
