@@ -52,17 +52,17 @@ prints its first episode's header; on RockSample it is mostly the value
 iteration of its MDP upper bound (``value_iteration_cpu_s``, by its own
 clock) over all n**2 2**K states, 38-40 s of CPU on (15, 15) here, which
 ours does not pay (its bound is a table over the rocks alone). Ours'
-start-up is building the
-problem and the planner, numba's cache loads included (a cold cache
-compiles: run once before timing). The C++'s own search CPU
-(``search_cpu_s``) leaves out the rest of each move, which its wall-clock
-timers split (``move_wall_s``, ``move_wall_share``, shares of their sum):
-on Tag and RockSample(7, 8) and (11, 11) the rest is mostly freeing the
-search tree's particles and deleting the tree (5 % of a move on Tag, 15-17 %
-on RockSample), its particle belief's update 1.5-3.5 %; on (15, 15), whose
-belief holds 2**15 particles, the update is over a third. Both stop a search
-on their own clock: the C++ on CPU time, ours on wall-clock time. Each line
-records ``os.getloadavg()`` at its start and end (``load``, ``load_end``).
+start-up is building the problem and the planner, numba's cache loads
+included (a cold cache compiles: run once before timing). The C++'s own
+search CPU (``search_cpu_s``) leaves out the rest of each move, which its
+wall-clock timers split (``move_wall_s``, ``move_wall_share``, shares of
+their sum): on Tag and RockSample(7, 8) and (11, 11) the rest is mostly
+freeing the search tree's particles and deleting the tree (5 % of a move on
+Tag, 15-17 % on RockSample), its particle belief's update 1.3-3.5 %; on (15,
+15), whose belief holds 2**15 particles, the update is over a third. Both
+stop a search on their own clock: the C++ on CPU time, ours on wall-clock
+time. Each line records ``os.getloadavg()`` at its start and end (``load``,
+``load_end``).
 """
 
 from __future__ import annotations
