@@ -132,3 +132,19 @@ def place_blind_car(exo, start, heading: float, path, n: int, speed: float) -> N
     exo.progress[0] = 0.0
     exo.is_final[0] = True
     exo.sees_ego[0] = False
+
+
+def checkpoint_with_and_without(tmp_path: Path, net, field: str):
+    """A fresh learner of NetConfig ``net`` saved as ``new.pt``, and ``old.pt``: the same tensors, saved as a
+    checkpoint from before ``field`` existed would be (its net metadata without it).
+
+    Returns ``(new_path, old_path, tensors, meta)``, the last two as ``new.pt`` loads.
+    """
+    from leader.learning.checkpoint import load_checkpoint, save_checkpoint
+    from leader.learning.learner import Learner, LearnerConfig
+
+    learner = Learner(net, LearnerConfig(), seed=0)
+    path = save_checkpoint(tmp_path / "new.pt", learner.tensors(), learner.meta())
+    tensors, meta = load_checkpoint(path)
+    old_meta = {**meta, "net": {k: v for k, v in meta["net"].items() if k != field}}
+    return path, save_checkpoint(tmp_path / "old.pt", tensors, old_meta), tensors, meta

@@ -11,12 +11,13 @@ from hypothesis.extra import numpy as hnp
 
 from leader.despot import importance
 from leader.learning import train as train_mod
-from leader.learning.checkpoint import load_checkpoint, save_checkpoint
+from leader.learning.checkpoint import load_checkpoint
 from leader.learning.encoding import encode_belief, encode_obs, intention_mask
 from leader.learning.learned_attention import LearnedAttention
 from leader.learning.learner import Learner, LearnerConfig, load_generator
 from leader.learning.networks import Generator, NetConfig, defensive_mixture, masked_softmax
 from leader.learning.shipped import SHIPPED, load_learned_attention
+from conftest import checkpoint_with_and_without
 from obs_factory import line, make_obs
 
 N, M = 3, 4
@@ -111,14 +112,10 @@ def test_mix_zero_is_the_generator_alone_bit_for_bit():
 
 def test_checkpoints_carry_the_mix_and_old_ones_load_as_zero(tmp_path):
     cfg = NetConfig(num_slots=N, num_intentions=M, hidden=16, generator_layers=2, critic_layers=2, mix=0.25)
-    learner = Learner(cfg, LearnerConfig(), seed=0)
-    path = save_checkpoint(tmp_path / "new.pt", learner.tensors(), learner.meta())
-    tensors, meta = load_checkpoint(path)
+    path, old, tensors, meta = checkpoint_with_and_without(tmp_path, cfg, "mix")
     assert load_generator(tensors, meta).config.mix == 0.25
     assert load_learned_attention(path, mix=0.5).generator.config.mix == 0.5
     # a checkpoint saved before the mixture existed has no mix: G alone, and a run resumes from it
-    old_meta = {**meta, "net": {k: v for k, v in meta["net"].items() if k != "mix"}}
-    old = save_checkpoint(tmp_path / "old.pt", tensors, old_meta)
     assert load_learned_attention(old).generator.config.mix == 0.0
     Learner(dataclasses.replace(cfg, mix=0.0), LearnerConfig(), seed=1).load(*load_checkpoint(old))
     if SHIPPED.is_file():

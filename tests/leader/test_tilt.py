@@ -9,9 +9,10 @@ import pytest
 import torch
 
 from leader.learning import train as train_mod
-from leader.learning.checkpoint import load_checkpoint, save_checkpoint
+from leader.learning.checkpoint import load_checkpoint
 from leader.learning.learner import Learner, LearnerConfig, load_generator
 from leader.learning.networks import Generator, NetConfig, by_group, normalise_on
+from conftest import checkpoint_with_and_without
 
 N, M, B = 4, 5, 3
 REL_TOL = 1e-5
@@ -76,12 +77,8 @@ def test_the_tilt_is_refused_where_it_means_nothing():
 
 def test_checkpoints_carry_the_tilt_and_old_ones_load_without(tmp_path):
     cfg = NetConfig(num_slots=N, num_intentions=M, hidden=16, generator_layers=2, noise_dim=4, tilt=0.5)
-    learner = Learner(cfg, LearnerConfig(), seed=0)
-    path = save_checkpoint(tmp_path / "new.pt", learner.tensors(), learner.meta())
-    tensors, meta = load_checkpoint(path)
+    _, old, tensors, meta = checkpoint_with_and_without(tmp_path, cfg, "tilt")
     assert load_generator(tensors, meta).config.tilt == 0.5
-    old_meta = {**meta, "net": {k: v for k, v in meta["net"].items() if k != "tilt"}}
-    old = save_checkpoint(tmp_path / "old.pt", tensors, old_meta)
     assert load_generator(*load_checkpoint(old)).config.tilt == 0.0
     # the training option reaches the network, and a run saved before it resumes without one
     assert train_mod.TrainConfig(tilt=0.5).net().tilt == 0.5
