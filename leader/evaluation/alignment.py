@@ -122,9 +122,12 @@ def spearman(a, b) -> float | None:
     return float(np.corrcoef(ra, rb)[0, 1])
 
 
-def closed_loop(rows: list[dict], names) -> dict:
+def closed_loop(rows: list[dict], names, reference: str = REFERENCE) -> dict:
     """Per attention of ``names`` found in the run log ``rows``: runs, and (mean, 2 SEM) of at-fault
-    collisions, all collisions [/1000 steps] and cumulative reward."""
+    collisions, all collisions [/1000 steps] and cumulative reward; and the at-fault rate minus the
+    ``reference``'s run by run (``at_fault_minus_reference``: mean, 2 SEM, pairs; None without pairs)."""
+    from leader.evaluation.tables import paired
+
     out = {}
     for name in names:
         mine = [r for r in rows if r["planner"] == name]
@@ -133,6 +136,10 @@ def closed_loop(rows: list[dict], names) -> dict:
         s = summarise(mine)
         out[name] = dict(runs=s["episodes"], **{k: (s[k], s[k + "_2sem"]) for k in
                                                 ("at_fault_per_1000_steps", "collisions_per_1000_steps", "reward")})
+        d = paired(rows, name, reference) if name != reference else None
+        out[name]["at_fault_minus_reference"] = (
+            None if not d or not d["pairs"] or d["at_fault_per_1000_steps"] is None else
+            (d["at_fault_per_1000_steps"], d["at_fault_per_1000_steps_2sem"], d["pairs"]))
     return out
 
 
@@ -163,7 +170,7 @@ def summary(vhat: np.ndarray, names, rows: list[dict] | None = None) -> dict:
     g_choice = names[int(np.argmin(mean.mean(axis=0)))]
     out["g_choice"] = g_choice
     if rows:
-        loop = closed_loop(rows, names)
+        loop = closed_loop(rows, names, names[ref])
         out["loop"] = loop
         both = [n for n in names if n in loop]
         at_fault = [loop[n]["at_fault_per_1000_steps"][0] for n in both]
@@ -188,7 +195,7 @@ def verdict(s: dict) -> str:
     if rho is None or "g_choice_among_safest" not in s:
         return f"not enough closed-loop runs to tell: {pick}"
     among = ("among the safest" if s["g_choice_among_safest"]
-             else f"not among the safest ({label(s['safest'])} is the safest)")
+             else f"not among the safest (the safest: {label(s['safest'])})")
     follows = "follows" if rho > 0 and s["g_choice_among_safest"] else "does not follow"
     return (f"the objective {follows} closed-loop safety: V-hat against at-fault collisions across the "
             f"attentions has rank correlation {rho:+.2f} (above 0: lower V-hat, fewer collisions); "

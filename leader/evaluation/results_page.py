@@ -449,12 +449,14 @@ def alignment_section(kept: KeptSet, values: dict) -> list[str]:
            "cumulative reward are each attention's own closed-loop runs on the same routes and seeds. "
            "Mean ± 2 SEM.", "",
            "| Attention | V-hat | Minus q = b, paired | Decisions it is lowest | Runs | At-fault collision rate | "
-           "Collision rate, all | Cumulative reward |",
-           "|---|---|---|---|---|---|---|---|"]
+           "At-fault minus q = b, paired | Collision rate, all | Cumulative reward |",
+           "|---|---|---|---|---|---|---|---|---|"]
     for name in s["attentions"]:
         v, loop = s["vhat"][name], s["loop"].get(name)
-        cells = ["n/a"] * 4 if loop is None else [
+        d = None if loop is None else loop["at_fault_minus_reference"]
+        cells = ["n/a"] * 5 if loop is None else [
             str(loop["runs"]), tables.fmt(*loop["at_fault_per_1000_steps"]),
+            "0" if name == s["reference"] else "n/a" if d is None else tables.fmt(d[0], d[1]),
             tables.fmt(*loop["collisions_per_1000_steps"]), tables.fmt(*loop["reward"])]
         out.append(f"| {tables.label(name)} | {tables.fmt(v['mean'], v['ci'])} | "
                    f"{tables.fmt(v['minus_reference'], v['minus_reference_ci'])} | {v['g_picks']:.0%} | "

@@ -358,7 +358,7 @@ def test_the_alignment_check_follows_the_contested_set(results):
     assert names.index("Fixture: alignment") == names.index("Contested set (held-out routes)") + 1
     text = got["Fixture: alignment"]
     assert "V-hat at 3 decisions of DESPOT-Belief + behaviours (q = b)'s episodes" in text
-    assert "| DESPOT-Uniform + behaviours | -19 | -8 | 100% | 2 | 25 | 25 | -70 |" in text
+    assert "| DESPOT-Uniform + behaviours | -19 | -8 | 100% | 2 | 25 | 25 | 25 | -70 |" in text
     assert "Verdict: not enough closed-loop runs to tell: G's direction (the lowest mean V-hat) is DESPOT-Uniform + behaviours" in text
 
 
