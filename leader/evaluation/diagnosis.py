@@ -34,6 +34,7 @@ DIAGNOSIS_FILES = {"attention": "diagnostics.json", "critic": "critic_check.json
                    "alignment": "alignment.json"}
 """The file each diagnosis writes in its output folder."""
 
+
 @dataclass(frozen=True)
 class Diagnosis:
     """What a diagnosis found and wrote.
