@@ -381,6 +381,32 @@ class Episode(WorldLoop):
         self.records.append(rec)
         return rec
 
+    def fork(self, attention=None) -> "Episode":
+        """A copy of this episode as it stands, to be stepped on its own: the world, its random
+        streams, the beliefs, the planner's stream and the records so far are copies; the scene,
+        the simulator and the compiled planner are shared (neither keeps episode state).
+
+        Stepped with the same attention, the fork repeats this episode step for step, bit for bit.
+        ``attention``: the fork's attention from here on, instead of a copy of this one's (it is
+        not reset: an attention with a history continues from the one it has).
+
+        Raises:
+            ValueError: the attention proposes behaviours and this episode keeps no behaviour
+                belief, or the other way round (the planner's model would change mid-episode).
+        """
+        import copy
+
+        if attention is not None and ((getattr(attention, "behaviour_q", None) is not None)
+                                      != (self.behaviour_belief is not None)):
+            raise ValueError("Episode.fork: the attention given and the episode's must both propose "
+                             "behaviours or both not (the episode keeps a behaviour belief only for the former)")
+        twin = copy.copy(self)
+        for name in ("streams", "state", "start_xy", "_in_contact", "belief", "behaviour_belief", "plan_rng"):
+            setattr(twin, name, copy.deepcopy(getattr(self, name)))
+        twin.attention = copy.deepcopy(self.attention) if attention is None else attention
+        twin.records = list(self.records)
+        return twin
+
     def run(self, progress=None) -> EpisodeMetrics:
         """Step until done; ``progress(record)`` is called after each step."""
         while not self.done:

@@ -186,17 +186,103 @@ def summary(vhat: np.ndarray, names, rows: list[dict] | None = None) -> dict:
     return out
 
 
-def verdict(s: dict) -> str:
+def rollouts_at_decisions(jobs, names=ALIGNMENT_ATTENTIONS, every: int = 8, config=None,
+                          progress=None) -> tuple[np.ndarray, list[dict]]:
+    """The closed-loop signal (:mod:`leader.learning.closed_loop_signal`) of each attention ``names``
+    at every ``every``-th decision of the reference ``jobs``' episodes: from that decision's world
+    state, one fork per attention drives ``config.horizon`` decisions with it.
+
+    Returns ``(scores, where)``: ``scores`` is decisions x attentions x
+    :data:`leader.learning.closed_loop_signal.FIELDS`, ``where`` one dict per decision.
+
+    Raises:
+        ValueError: ``every`` is below 1, or no attention is named.
+    """
+    from leader.attention import make_attention
+    from leader.evaluation.protocol import job_episode
+    from leader.learning import closed_loop_signal as signal
+
+    config = signal.RolloutConfig() if config is None else config
+    if every < 1:
+        raise ValueError(f"every must be at least 1, not {every}")
+    if not names:
+        raise ValueError("name at least one attention to compare")
+    out, where = [], []
+    for job in jobs:
+        ep = job_episode(job, job.steps)
+        while not ep.done:
+            t = len(ep.records)
+            if t % every == 0:
+                out.append(signal.scores(ep, [make_attention(n, evaluation=True) for n in names], config))
+                where.append(dict(planner=job.planner, map=job.scene.key, route=job.route, run=job.run, t=t))
+            ep.step()
+        if progress is not None:
+            progress(job)
+    return np.asarray(out, np.float64).reshape(len(out), len(names), len(signal.FIELDS)), where
+
+
+def rollout_summary(scores: np.ndarray, names, rows: list[dict] | None = None) -> dict:
+    """What the closed-loop signal says: each attention's mean discounted return and at-fault rate
+    over its forks, paired differences to the reference, and, with the closed-loop run log ``rows``,
+    whether a higher return goes with fewer at-fault collisions in the full episodes.
+
+    ``scores`` is decisions x attentions x (ret, at_fault, collisions, steps), attentions in ``names`` order.
+    A generator trained on this signal raises the return: its direction is the attention of the
+    highest mean return (``g_choice``).
+    """
+    scores = np.asarray(scores, np.float64)
+    names = list(names)
+    if scores.ndim != 3 or scores.shape[1] != len(names) or scores.shape[2] != 4:
+        raise ValueError(f"scores must be decisions x {len(names)} attentions x 4, not of shape {scores.shape}")
+    if len(scores) == 0:
+        raise ValueError("no decisions to summarise: the episodes were shorter than one decision")
+    ret, at_fault, steps = scores[..., 0], scores[..., 1], np.maximum(scores[..., 3], 1.0)
+    rate = 1000.0 * at_fault / steps
+    ref = names.index(REFERENCE) if REFERENCE in names else 0
+    spread = np.ptp(ret, axis=1) > 1e-9
+    out = dict(decisions=int(len(scores)), attentions=names, reference=names[ref], signal={}, loop={},
+               decisions_differing=float(spread.mean()), horizon_steps=float(scores[..., 3].max()))
+    for k, name in enumerate(names):
+        m, e = _mean_2sem(ret[:, k])
+        d, de = _mean_2sem(ret[:, k] - ret[:, ref])
+        f, fe = _mean_2sem(rate[:, k])
+        fd, fde = _mean_2sem(rate[:, k] - rate[:, ref])
+        out["signal"][name] = dict(ret=m, ret_ci=e, ret_minus_reference=d, ret_minus_reference_ci=de,
+                                   at_fault_per_1000_steps=f, at_fault_ci=fe, at_fault_minus_reference=fd,
+                                   at_fault_minus_reference_ci=fde, forks_at_fault=int(at_fault[:, k].sum()))
+    g_choice = names[int(np.argmax(ret.mean(axis=0)))]
+    out["g_choice"] = g_choice
+    if rows:
+        loop = closed_loop(rows, names, names[ref])
+        out["loop"] = loop
+        both = [n for n in names if n in loop]
+        closed = [loop[n]["at_fault_per_1000_steps"][0] for n in both]
+        # above 0: a higher return in the forks goes with fewer at-fault collisions in the full episodes
+        out["rank_correlation"] = spearman([-out["signal"][n]["ret"] for n in both], closed)
+        out["rank_correlation_at_fault"] = spearman([out["signal"][n]["at_fault_per_1000_steps"] for n in both],
+                                                    closed)
+        if both:
+            safest = both[int(np.argmin(closed))]
+            lo = loop[safest]["at_fault_per_1000_steps"]
+            out["safest"] = safest
+            if g_choice in loop:
+                mine = loop[g_choice]["at_fault_per_1000_steps"]
+                out["g_choice_among_safest"] = bool(mine[0] - mine[1] <= lo[0] + lo[1])
+        out["verdict"] = verdict(out, signal="the closed-loop signal", value="return", above="higher return")
+    return out
+
+
+def verdict(s: dict, signal: str = "the objective", value: str = "V-hat", above: str = "lower V-hat") -> str:
     """One sentence: does minimising V-hat lead towards the safer attentions here?"""
     from leader.evaluation.tables import label
 
     rho, g = s.get("rank_correlation"), s["g_choice"]
-    pick = f"G's direction (the lowest mean V-hat) is {label(g)}"
+    pick = f"G's direction (the {'lowest' if value == 'V-hat' else 'highest'} mean {value}) is {label(g)}"
     if rho is None or "g_choice_among_safest" not in s:
         return f"not enough closed-loop runs to tell: {pick}"
     among = ("among the safest" if s["g_choice_among_safest"]
              else f"not among the safest (the safest: {label(s['safest'])})")
     follows = "follows" if rho > 0 and s["g_choice_among_safest"] else "does not follow"
-    return (f"the objective {follows} closed-loop safety: V-hat against at-fault collisions across the "
-            f"attentions has rank correlation {rho:+.2f} (above 0: lower V-hat, fewer collisions); "
+    return (f"{signal} {follows} closed-loop safety: {value} against at-fault collisions across the "
+            f"attentions has rank correlation {rho:+.2f} (above 0: {above}, fewer collisions); "
             f"{pick}, {among}")

@@ -10,7 +10,9 @@ options; each diagnosis itself lives in its own module:
 - ``belief-fit``: the belief's likelihood fitted on the runs (:mod:`leader.evaluation.belief_fit`);
 - ``collisions``: every collision, classified (:mod:`leader.evaluation.collisions`);
 - ``alignment``: the hand-made attentions' V-hat at the same decisions against their closed loop
-  (:mod:`leader.evaluation.alignment`).
+  (:mod:`leader.evaluation.alignment`);
+- ``rollouts``: the same attentions scored by the closed-loop signal, short forks of the episode from
+  the same decisions, against their closed loop (:func:`leader.evaluation.alignment.rollouts_at_decisions`).
 
 Every diagnosis but ``replay`` runs the protocol's jobs (the same seeds,
 routes and crowds as the table's first runs) and writes ``OUT/FILE``
@@ -28,10 +30,10 @@ from typing import TYPE_CHECKING, Sequence
 if TYPE_CHECKING:
     from leader.evaluation import protocol
 
-DIAGNOSES = ("attention", "critic", "replay", "belief", "belief-fit", "collisions", "alignment")
+DIAGNOSES = ("attention", "critic", "replay", "belief", "belief-fit", "collisions", "alignment", "rollouts")
 DIAGNOSIS_FILES = {"attention": "diagnostics.json", "critic": "critic_check.json", "replay": "replay_fit.json",
                    "belief": "belief_check.json", "belief-fit": "belief_fit.json", "collisions": "collisions.json",
-                   "alignment": "alignment.json"}
+                   "alignment": "alignment.json", "rollouts": "rollouts.json"}
 """The file each diagnosis writes in its output folder."""
 
 
@@ -71,7 +73,8 @@ def check_planners(planners: Sequence[str]) -> None:
 
 
 def diagnose(name: str, config: protocol.ProtocolConfig, maps: Sequence[str], out_dir: str | Path, *,
-             every: int = 1, progress: bool = True, replans: int = 3, loop: str | Path | None = None) -> Diagnosis:
+             every: int = 1, progress: bool = True, replans: int = 3, loop: str | Path | None = None,
+             horizon: int = 12) -> Diagnosis:
     """Run diagnosis ``name`` (any of :data:`DIAGNOSES` but ``replay``) over the protocol's jobs.
 
     Args:
@@ -80,14 +83,17 @@ def diagnose(name: str, config: protocol.ProtocolConfig, maps: Sequence[str], ou
         maps: the scenes, by project name or scene file.
         out_dir: where it writes :data:`DIAGNOSIS_FILES` ``[name]`` (and, for ``belief``, the reliability
             plot; for ``critic``, the raw values as ``.npz``).
-        every: ``critic`` and ``alignment``: check every this many decisions.
+        every: ``critic``, ``alignment`` and ``rollouts``: check every this many decisions.
         progress: show a tqdm bar on stderr.
         replans: ``alignment``: searches per attention and decision.
-        loop: ``alignment``: a ``runs.jsonl`` of the same attentions' closed-loop runs (same set and split).
+        loop: ``alignment`` and ``rollouts``: a ``runs.jsonl`` of the same attentions' closed-loop runs
+            (same set and split).
+        horizon: ``rollouts``: decisions each fork drives.
 
     Raises:
         ValueError: an unknown diagnosis, ``every`` below 1, or a planner with no attention to look into
-            (an RL policy); for ``alignment``, a planner that is not one of its hand-made attentions.
+            (an RL policy); for ``alignment`` and ``rollouts``, a planner that is not one of its
+            hand-made attentions.
     """
     from leader.evaluation import alignment, belief_check, belief_fit, collisions, diagnostics, protocol
 
@@ -99,10 +105,10 @@ def diagnose(name: str, config: protocol.ProtocolConfig, maps: Sequence[str], ou
     check_planners(config.planners)
     out = Path(out_dir) / DIAGNOSIS_FILES[name]
     compared = tuple(config.planners)
-    if name == "alignment":
+    if name in ("alignment", "rollouts"):
         odd = [p for p in compared if p not in alignment.ALIGNMENT_ATTENTIONS]
         if odd:
-            raise ValueError(f"--diagnose alignment compares the hand-made attentions with behaviours "
+            raise ValueError(f"--diagnose {name} compares the hand-made attentions with behaviours "
                              f"({', '.join(alignment.ALIGNMENT_ATTENTIONS)}), not {', '.join(odd)}")
         config = dataclasses.replace(config, planners=(alignment.REFERENCE,))  # the reference drives
     jobs = protocol.make_jobs(config, protocol.project_scenes(maps))
@@ -127,6 +133,12 @@ def diagnose(name: str, config: protocol.ProtocolConfig, maps: Sequence[str], ou
             vhat, where = alignment.vhat_at_decisions(jobs, compared, every=every, replans=replans, progress=tick)
             # the closed-loop log is read when the replans are done (it may still be growing when they start)
             result = [alignment.summary(vhat, compared, protocol.RunLog(loop).read() if loop else None)]
+        elif name == "rollouts":
+            from leader.learning.closed_loop_signal import RolloutConfig
+
+            forks, where = alignment.rollouts_at_decisions(jobs, compared, every=every,
+                                                           config=RolloutConfig(horizon=horizon), progress=tick)
+            result = [alignment.rollout_summary(forks, compared, protocol.RunLog(loop).read() if loop else None)]
         else:
             result = [d.summary() for d in diagnostics.diagnose(jobs, tick).values()]
     finally:
@@ -140,6 +152,9 @@ def diagnose(name: str, config: protocol.ProtocolConfig, maps: Sequence[str], ou
                     checkpoint=config.checkpoint, every=every, split=config.split, crowd=dict(config.crowd))
     if name == "alignment":
         settings.update(planners=list(compared), reference=alignment.REFERENCE, replans=replans,
+                        loop=None if loop is None else str(loop), scenarios=config.scenarios)
+    if name == "rollouts":
+        settings.update(planners=list(compared), reference=alignment.REFERENCE, horizon=horizon,
                         loop=None if loop is None else str(loop), scenarios=config.scenarios)
     files = []
     if name == "belief":
@@ -156,6 +171,13 @@ def diagnose(name: str, config: protocol.ProtocolConfig, maps: Sequence[str], ou
 
         out.parent.mkdir(parents=True, exist_ok=True)
         np.savez_compressed(out.with_suffix(".npz"), vhat=vhat, attentions=np.array(compared),
+                            run=np.array([w["run"] for w in where]), t=np.array([w["t"] for w in where]))
+        files.append(out.with_suffix(".npz"))
+    if name == "rollouts":
+        import numpy as np
+
+        out.parent.mkdir(parents=True, exist_ok=True)
+        np.savez_compressed(out.with_suffix(".npz"), scores=forks, attentions=np.array(compared),
                             run=np.array([w["run"] for w in where]), t=np.array([w["t"] for w in where]))
         files.append(out.with_suffix(".npz"))
     payload = collisions.payload(tallies, settings) if name == "collisions" else dict(settings=settings,

@@ -15,6 +15,8 @@
     leader eval --diagnose collisions --planners oracle,uniform --runs 60 --out results/NAME  # OUT/collisions.json
     leader eval --diagnose alignment --contested --split train --runs 20 --every 4 \
         --loop results/NAME/contested/runs.jsonl --out results/NAME                    # OUT/alignment.json
+    leader eval --diagnose rollouts --contested --split train --runs 20 --every 8 --horizon 12 \
+        --loop results/NAME/contested/runs.jsonl --out results/NAME                    # OUT/rollouts.json
     leader eval --planners leader --mix 0.3 --runs 60 --out results/NAME              # LEADER with q = 0.7 q_G + 0.3 b
     leader eval --planners uniform,ttc,leader,esac,smbpo --rl-checkpoint esac=runs/esac,smbpo=runs/smbpo \
         --runs 400 --out results/NAME                                                 # with the RL baselines
@@ -120,13 +122,18 @@ def add_arguments(p) -> None:
                         "settings with the lowest log-loss (leader/evaluation/belief_fit.py); "
                         "'collisions' records and classifies every collision (leader/evaluation/collisions.py); "
                         "'alignment' re-plans q = b with behaviours' decisions under each hand-made attention and "
-                        "sets their V-hat against their closed-loop collisions (leader/evaluation/alignment.py)")
+                        "sets their V-hat against their closed-loop collisions (leader/evaluation/alignment.py); "
+                        "'rollouts' forks q = b with behaviours' episodes at its decisions, drives each fork "
+                        "--horizon decisions with each hand-made attention and sets the forks' returns against "
+                        "the closed-loop collisions (leader/learning/closed_loop_signal.py)")
     p.add_argument("--every", type=int, default=6,
-                   help="with --diagnose critic or alignment: every EVERY-th decision")
+                   help="with --diagnose critic, alignment or rollouts: every EVERY-th decision")
     p.add_argument("--replans", type=int, default=3,
                    help="with --diagnose alignment: searches per attention and decision, each with its own stream")
+    p.add_argument("--horizon", type=int, default=12,
+                   help="with --diagnose rollouts: decisions each fork drives (3 per second)")
     p.add_argument("--loop", default=None, metavar="RUNS_JSONL",
-                   help="with --diagnose alignment: the compared attentions' closed-loop runs (a runs.jsonl of "
+                   help="with --diagnose alignment or rollouts: the compared attentions' closed-loop runs (a runs.jsonl of "
                         "leader eval on the same set and split), to set V-hat against at-fault collisions")
     p.add_argument("--run-dir", default=None, help="with --diagnose replay: a training run folder (its last.pt)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
@@ -147,7 +154,7 @@ def planners_of(args) -> tuple[str, ...]:
 
     if args.diagnose == "critic":
         return ("leader",)
-    if args.planners is None and args.diagnose == "alignment":
+    if args.planners is None and args.diagnose in ("alignment", "rollouts"):
         from leader.evaluation.alignment import ALIGNMENT_ATTENTIONS
 
         return ALIGNMENT_ATTENTIONS
@@ -172,8 +179,8 @@ def _diagnose(args) -> int:
                 raise ValueError("--diagnose replay needs --run-dir (a training run folder)")
             found = diagnosis.replay(args.run_dir, args.out)
         else:
-            if args.every < 1 or args.replans < 1:
-                raise ValueError("--every and --replans must be at least 1")
+            if args.every < 1 or args.replans < 1 or args.horizon < 1:
+                raise ValueError("--every, --replans and --horizon must be at least 1")
             if args.loop and not Path(args.loop).is_file():
                 raise ValueError(f"--loop {args.loop}: no such run log (a runs.jsonl of leader eval)")
             if args.summit:
@@ -190,7 +197,7 @@ def _diagnose(args) -> int:
                                              searches=args.searches, scenarios=args.scenarios)
             found = diagnosis.diagnose(args.diagnose, config, [m.strip() for m in args.maps.split(",")], args.out,
                                        every=args.every, progress=not args.no_progress, replans=args.replans,
-                                       loop=args.loop)
+                                       loop=args.loop, horizon=args.horizon)
     except (ValueError, CheckpointError) as exc:
         print(f"leader eval: {exc}", file=sys.stderr)
         return 2
