@@ -17,7 +17,15 @@ Counterfactual decisions. At every ``counterfactual_every``-th decision of an
 episode (t = 0, n, 2n, ...) the actor plans again from the same (b, z) and
 the same random stream (a copy of the planner's generator taken before the
 real plan, one fresh copy per alternative, so every alternative draws the
-same random numbers) under a few other q's (:data:`ALTERNATIVES`). Each
+same random numbers) under a few other q's (:data:`ALTERNATIVES`). With the
+closed-loop signal (``signal="rollout"``), each q of the decision, the real
+one included, is scored instead by a fork of the episode from the state
+before the decision, driven ``rollout_horizon`` decisions with that q first and
+the actor's own attention after it
+(:mod:`leader.learning.closed_loop_signal`); the rows' values are then the
+forks' costs (minus their returns), and the real q's row joins the
+alternatives' (it is what the critic's level is fitted on: the on-policy
+rows keep V-hat, which this signal's critic does not read). Each
 alternative is one more row that shares the real sample's b, z, mask and both
 GRU states, and differs in q and V-hat: the critic sees how V-hat changes
 with q at a fixed state. The executed action stays the real plan's, and no
@@ -58,6 +66,9 @@ from leader.learning.encoding import encode_belief, encode_obs, intention_mask
 from leader.learning.networks import Critic, Generator, NetConfig
 from leader.learning.replay import FIELDS, GROUP_FIELDS, PAIR_FIELDS
 
+SIGNALS = ("vhat", "rollout")
+"""What a counterfactual row's value is: the planner's V-hat (the paper's), or the closed-loop signal's cost."""
+
 ALTERNATIVES = ("uniform", "generator", "ttc", "resample", "mix")
 """The alternative q's of a counterfactual decision: uniform; G's q at this step (the real q once
 warm-up is over, so not planned again then); TTC's; G's q from the same GRU state with fresh noise
@@ -84,6 +95,8 @@ class ActorSpec:
         crowd: crowd settings merged onto every route's own, as (name, value) pairs (none: the routes'
             own crowds).
         light_rollouts: the planner's light rollouts (:attr:`leader.driving.loop.DriveConfig.light_rollouts`).
+        signal: what a counterfactual row's value is (:data:`SIGNALS`).
+        rollout_horizon: with ``signal="rollout"``, decisions each fork drives.
     """
 
     maps: tuple[str, ...]
@@ -98,8 +111,14 @@ class ActorSpec:
     holdout_replans: int = 1
     crowd: tuple[tuple[str, float], ...] = ()
     light_rollouts: bool = False
+    signal: str = "vhat"
+    rollout_horizon: int = 12
 
     def __post_init__(self):
+        if self.signal not in SIGNALS:
+            raise ValueError(f"signal must be one of {', '.join(SIGNALS)}, not {self.signal!r}")
+        if self.rollout_horizon < 1:
+            raise ValueError(f"rollout_horizon must be at least 1 decision, not {self.rollout_horizon}")
         unknown = [a for a in self.alternatives if a not in ALTERNATIVES]
         if unknown:
             raise ValueError(f"unknown counterfactual q {unknown}: choose from {', '.join(ALTERNATIVES)}")
@@ -297,7 +316,9 @@ class PlannerActor:
             ep = self.episode
             t = len(ep.records)
             due = every > 0 and t % every == 0
-            stream = copy.deepcopy(ep.plan_rng) if due else None
+            forks = self.spec.signal == "rollout"
+            stream = copy.deepcopy(ep.plan_rng) if due and not forks else None
+            base = ep.fork() if due and forks else None  # the state before the decision, for the forks
             rec = ep.step()
             decisions += 1
             plans += 1
@@ -312,25 +333,32 @@ class PlannerActor:
                                             torch.from_numpy(np.asarray(q_rec, np.float32))[None], h_critic)
             row = dict(b=b, z=z, mask=mask, q=q_rec, value=rec.value, h_gen=h_gen[0].numpy(),
                        h_critic=h_critic[0].numpy(), q_ttc=self._warm_start_target(rec))
-            alts = []
+            alts, scored = [], []
             if due:
                 t1 = time.perf_counter()
                 warm = self._episode_info["phase"] == "warmup"
-                alts = [dict(row, q=q, value=replan(ep.planner, stream, rec, q).value, q_real=q_rec,
-                             value_real=rec.value)
-                        for q in self.alternatives(rec, b, z, mask, h_gen, ttc_q=row["q_ttc"] if warm else None)]
-                plans += len(alts)
+                qs = self.alternatives(rec, b, z, mask, h_gen, ttc_q=row["q_ttc"] if warm else None)
+                if forks:
+                    cost, fork_plans = self._fork_costs(base, rec, [q_rec, *qs])
+                    plans += fork_plans
+                    # the real q's row, scored like the alternatives (no pair of its own: q_real zero)
+                    scored = [dict(row, value=cost[0], q_real=np.zeros_like(q_rec), value_real=0.0)]
+                    alts = [dict(row, q=q, value=c, q_real=q_rec, value_real=cost[0]) for q, c in zip(qs, cost[1:])]
+                else:
+                    alts = [dict(row, q=q, value=replan(ep.planner, stream, rec, q).value, q_real=q_rec,
+                                 value_real=rec.value) for q in qs]
+                    plans += len(alts)
                 cf_seconds += time.perf_counter() - t1
             if alts and holdout > 0 and (t // every) % holdout == self._holdout_offset:
                 group = len({r["group"] for r in heldout})
                 t1 = time.perf_counter()
-                rows_held = self._replanned_means(ep.planner, rec, t, [row, *alts])
-                plans += (self.spec.holdout_replans - 1) * len(rows_held)
+                rows_held, extra_plans = self._replanned_means(ep.planner, rec, t, [*(scored or [row]), *alts], base)
+                plans += extra_plans
                 cf_seconds += time.perf_counter() - t1
                 heldout += [dict(r, group=group, real=k == 0) for k, r in enumerate(rows_held)]
             else:
                 rows.append(row)
-                counterfactual += alts
+                counterfactual += scored + alts
             if ep.done:
                 episodes.append({**self._episode_info, **ep.metrics().to_dict()})
                 self.episode = None
@@ -342,20 +370,46 @@ class PlannerActor:
                            heldout=_stack(heldout, FIELDS + GROUP_FIELDS), plans=plans,
                            counterfactual_seconds=cf_seconds)
 
-    def _replanned_means(self, planner, rec, t: int, rows: list[dict]) -> list[dict]:
-        """A held-out group's rows with each value the mean over ``holdout_replans`` searches.
+    def _fork_costs(self, base, rec, qs: list[np.ndarray], plan_rng=None) -> tuple[list[float], int]:
+        """Each q of ``qs`` at decision ``rec`` scored by a fork of ``base`` (the episode before that
+        decision): q first, then a copy of the actor's attention, for ``rollout_horizon`` decisions.
+        Returns the forks' costs (:func:`leader.learning.closed_loop_signal.critic_target`) and the
+        searches they took. ``plan_rng``: a generator to copy for every fork's planner stream instead
+        of the episode's."""
+        from leader.learning import closed_loop_signal as signal
+
+        config = signal.RolloutConfig(horizon=self.spec.rollout_horizon)
+        m = rec.q.shape[1]
+        costs, plans = [], 0
+        for q in qs:
+            score = signal.rollout(base, signal.FirstThen(q, copy.deepcopy(base.attention), m), config,
+                                   None if plan_rng is None else copy.deepcopy(plan_rng))
+            costs.append(signal.critic_target(score.ret))
+            plans += score.steps
+        return costs, plans
+
+    def _replanned_means(self, planner, rec, t: int, rows: list[dict], base=None) -> tuple[list[dict], int]:
+        """A held-out group's rows with each value the mean over ``holdout_replans`` searches, and the
+        searches the extra ones took.
 
         Search r = 0 is the one the row has (the real plan's stream); r >= 1 draw from
         SeedSequence([episode's replan seed, t, r]), the same stream for every q of the group,
         so the group's differences stay paired by stream as with one search. The episode's
-        own generator is not touched.
+        own generator is not touched. With the closed-loop signal (``base``: the episode before
+        the decision), each extra search is a fork per q with that planner stream.
         """
         extra = self.spec.holdout_replans - 1
         if extra == 0:
-            return rows
+            return rows, 0
         streams = [np.random.SeedSequence([self._replan_seed, t, r]) for r in range(1, extra + 1)]
+        if base is not None:
+            sums, plans = np.array([r["value"] for r in rows], np.float64), 0
+            for s in streams:
+                cost, n = self._fork_costs(base, rec, [r["q"] for r in rows], np.random.default_rng(s))
+                sums, plans = sums + np.asarray(cost), plans + n
+            return [dict(r, value=float(v) / (extra + 1)) for r, v in zip(rows, sums)], plans
         return [dict(r, value=(r["value"] + sum(plan_with(planner, rec, r["q"], np.random.default_rng(s)).value
-                                                for s in streams)) / (extra + 1)) for r in rows]
+                                                for s in streams)) / (extra + 1)) for r in rows], extra * len(rows)
 
     def _warm_start_target(self, rec) -> np.ndarray:
         """DESPOT-TTC's q at a warm-up episode's step (the warm start's target; with behaviours, the

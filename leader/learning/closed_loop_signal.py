@@ -120,10 +120,17 @@ class FirstThen:
         return (self.q[:, :self.m], self.q[:, self.m:]) if self.calls == 1 else (q, q_beh)
 
 
-def rollout(episode, attention, config: RolloutConfig = RolloutConfig()) -> RolloutScore:
+def rollout(episode, attention, config: RolloutConfig = RolloutConfig(),
+            plan_rng: np.random.Generator | None = None) -> RolloutScore:
     """A fork of ``episode`` driven by ``attention`` for ``config.horizon`` decisions (fewer where
-    the episode ends); ``episode`` itself is not stepped."""
+    the episode ends); ``episode`` itself is not stepped.
+
+    ``plan_rng``: the fork's planner stream instead of a copy of the episode's (another sample
+    of the search's noise from the same world state and world streams).
+    """
     fork = episode.fork(attention)
+    if plan_rng is not None:
+        fork.plan_rng = plan_rng
     ret, at_fault, hits, steps, weight = 0.0, 0, 0, 0, 1.0
     while steps < config.horizon and not fork.done:
         rec = fork.step()
@@ -142,3 +149,14 @@ def scores(episode, attentions, config: RolloutConfig = RolloutConfig()) -> np.n
     """
     return np.stack([rollout(episode, a, config).as_array() for a in attentions]) if attentions else \
         np.zeros((0, len(FIELDS)))
+
+
+def critic_target(ret: float) -> float:
+    """What the critic fits for a fork of return ``ret``: its cost, minus the return.
+
+    The learner's generator lowers the critic's value, as the paper's lowers V-hat; on this
+    signal lowering the cost is raising the closed-loop return, the direction that follows
+    safety. (The sign is the one thing that tells the two signals' directions apart:
+    ``tests/leader/test_synthetic_minimax.py`` fails with it flipped.)
+    """
+    return -float(ret)

@@ -45,6 +45,10 @@ class LearnerConfig:
             q-difference C(q) - C(q_real) against the planner's V-hat(q) -
             V-hat(q_real) / value_scale, both at the row's state. The state's
             value cancels in it, so it fits what the generator's gradient reads.
+        critic_on_replay: the critic fits the on-policy rows (``batch``) as well as the
+            counterfactual ones; False: the counterfactual rows alone (the closed-loop signal's,
+            :mod:`leader.learning.closed_loop_signal`, whose on-policy rows carry V-hat, not the
+            signal's cost).
     """
 
     lr_critic: float = 1e-4
@@ -55,6 +59,7 @@ class LearnerConfig:
     warm_start: str = "none"
     lr_warm_start: float | None = None
     pair_weight: float = 0.0
+    critic_on_replay: bool = True
 
     def __post_init__(self):
         if not (self.lr_critic > 0 and self.lr_generator > 0 and self.value_scale > 0 and self.grad_clip > 0):
@@ -100,9 +105,17 @@ class Learner:
         if train_generator and warm_up:
             raise ValueError("the generator does not train in warm-up")
         t = {k: torch.from_numpy(np.ascontiguousarray(v)) for k, v in batch.items()}
-        c = t if critic_extra is None else {
-            k: torch.from_numpy(np.ascontiguousarray(np.concatenate([batch[k], critic_extra[k]])))
-            for k in ("b", "z", "q", "value", "h_critic")}
+        critic_keys = ("b", "z", "q", "value", "h_critic")
+        if not self.config.critic_on_replay:
+            if critic_extra is None:
+                raise ValueError("this critic fits the counterfactual rows alone (critic_on_replay False): "
+                                 "give them as critic_extra")
+            c = {k: torch.from_numpy(np.ascontiguousarray(critic_extra[k])) for k in critic_keys}
+        else:
+            c = t if critic_extra is None else {
+                k: torch.from_numpy(np.ascontiguousarray(np.concatenate([batch[k], critic_extra[k]])))
+                for k in critic_keys}
+        own = len(t["value"]) if self.config.critic_on_replay else 0  # where the extra rows start in c
         paired = self.config.pair_weight > 0 and critic_extra is not None and "q_real" in critic_extra
         if paired and self.net_config.critic == "agents":
             # The agents' terms learn from the paired loss alone: in the value loss they are constants, so
@@ -114,7 +127,7 @@ class Learner:
             alt = v
         critic_loss = torch.mean((v - c["value"].float() / self.config.value_scale) ** 2)
         out = {"critic_loss": float(critic_loss.detach())}
-        pair = self.pair_loss(critic_extra, alt[len(t["value"]):]) if paired else None
+        pair = self.pair_loss(critic_extra, alt[own:]) if paired else None
         if pair is not None:
             out["pair_loss"] = float(pair.detach())
             critic_loss = critic_loss + self.config.pair_weight * pair

@@ -27,6 +27,16 @@ updates the critic is checked on the newest ``check_groups`` of them
 q-differences with the planner's, and its loss there), and with
 ``gate_generator`` the generator trains only while that check passes.
 
+The closed-loop signal (``signal="rollout"``). V-hat points the wrong way on
+the contested set (:mod:`leader.evaluation.alignment`). With this signal each
+q of a counterfactual decision, the real one included, is scored by a fork of
+the episode from the state before that decision, driven ``rollout_horizon``
+decisions with that q first and G's attention after it
+(:mod:`leader.learning.closed_loop_signal`); the critic fits the forks' cost
+(minus their discounted return) on those rows alone, the held-out groups and
+the critic check read the same cost, and G, lowering the critic as above,
+raises the closed-loop return.
+
 What V-hat means. The planner samples its K start states from q and weighs
 them by p/q (self-normalised), so V-hat is an estimate of the value under the
 belief b whatever q is; q changes which futures the K scenarios contain, not
@@ -133,6 +143,13 @@ class TrainConfig(RunConfig):
                                "(G's q, planned only in warm-up), ttc, resample (G's q with fresh noise), mix "
                                "(G's q half-way to uniform)")
     counterfactual_buffer: int = _f(20000, "capacity of the counterfactual samples' buffer [samples]")
+    signal: str = _f("vhat", "what the critic fits and the generator descends: vhat (the paper's: the planner's "
+                             "V-hat of each counterfactual q, and of the on-policy decisions) or rollout (the "
+                             "closed-loop signal: each counterfactual decision's q's, the real one included, "
+                             "scored by forks of the episode driven --rollout-horizon decisions; the critic "
+                             "fits their cost, minus the return, and G lowers it; leader/learning/"
+                             "closed_loop_signal.py)")
+    rollout_horizon: int = _f(12, "with --signal rollout: decisions each fork drives (3 per second)")
     holdout_every: int = _f(10, "hold out every this many counterfactual decisions of an episode for the critic "
                                 "check (never trained on; 0: none)")
     holdout_replans: int = _f(6, "searches per q of a held-out decision, the check reading their mean (the "
@@ -185,6 +202,13 @@ class TrainConfig(RunConfig):
                              f"not {self.counterfactual_q!r}")
         if self.holdout_replans < 1:
             raise ValueError(f"holdout_replans must be at least 1, not {self.holdout_replans}")
+        if self.signal not in actors_mod.SIGNALS:
+            raise ValueError(f"signal must be one of {', '.join(actors_mod.SIGNALS)}, not {self.signal!r}")
+        if self.rollout_horizon < 1:
+            raise ValueError(f"rollout_horizon must be at least 1 decision, not {self.rollout_horizon}")
+        if self.signal == "rollout" and not self.counterfactual_every:
+            raise ValueError("signal rollout scores the counterfactual decisions: counterfactual_every must be "
+                             "above 0")
         if self.gate_generator and not (self.counterfactual_every and self.holdout_every):
             raise ValueError("gate_generator needs held-out counterfactual decisions: counterfactual_every and "
                              "holdout_every above 0 (or --no-gate-generator)")
@@ -223,12 +247,13 @@ class TrainConfig(RunConfig):
     def learner(self) -> LearnerConfig:
         return LearnerConfig(lr_critic=self.lr_critic, lr_generator=self.lr_generator, batch=self.batch,
                              value_scale=self.value_scale, warm_start=self.warm_start,
-                             lr_warm_start=self.lr_warm_start, pair_weight=self.pair_weight)
+                             lr_warm_start=self.lr_warm_start, pair_weight=self.pair_weight,
+                             critic_on_replay=self.signal == "vhat")
 
 
 LEGACY = dict(mix=0.0, warm_start="none", counterfactual_every=0, gate_generator=False, holdout_replans=1, crowd="",
               light_rollouts=False, behaviours=False, lr_warm_start=None,
-              warm_start_gated=False, tilt=0.0, critic="flat", pair_weight=0.0)
+              warm_start_gated=False, tilt=0.0, critic="flat", pair_weight=0.0, signal="vhat", rollout_horizon=12)
 """For each field that runs saved before it existed lack: what those runs did. A resumed run's
 config.json takes its missing fields from here (the other fields of an old run are all saved, or,
 like holdout_every, do nothing without one of these), so an old run resumes doing what it did."""
@@ -442,7 +467,8 @@ class Trainer:
                                     counterfactual_every=config.counterfactual_every,
                                     alternatives=config.alternatives, holdout_every=config.holdout_every,
                                     holdout_replans=config.holdout_replans, crowd=config.crowd_overrides,
-                                    light_rollouts=config.light_rollouts)
+                                    light_rollouts=config.light_rollouts, signal=config.signal,
+                                    rollout_horizon=config.rollout_horizon)
         self.deterministic = config.actor_backend == "inprocess"
         self.backend = actors_mod.make_actors(config.actor_backend, spec, config.actors,
                                               self.counters["actor_episodes"], config.ray_address)
@@ -632,7 +658,9 @@ class Trainer:
         config, counters = self.config, self.counters
         t_budget = time.perf_counter() + (math.inf if self.deterministic else 0.5)
         target = int(config.updates_per_step * counters["env_steps"])
-        while (counters["updates"] < target and len(self.replay) >= min(config.batch, config.buffer_size)
+        # the closed-loop signal's critic fits the counterfactual rows alone: none yet, no update
+        ready = config.signal == "vhat" or (self.cf_replay is not None and len(self.cf_replay) > 0)
+        while (ready and counters["updates"] < target and len(self.replay) >= min(config.batch, config.buffer_size)
                and time.perf_counter() < t_budget):
             batch = self.replay.sample(config.batch, self.replay_rng)
             extra = (self.cf_replay.sample(config.batch, self.replay_rng)

@@ -124,3 +124,61 @@ def test_two_attentions_at_a_few_decisions_of_the_protocol_bit_for_bit():
     assert forks.shape == (2, 2, 4) and [w["t"] for w in where] == [0, 3]
     again, _ = alignment.rollouts_at_decisions(jobs, names, every=3, config=cfg)
     np.testing.assert_array_equal(forks, again)
+
+
+def test_the_actor_scores_every_q_of_a_decision_by_forks_that_repeat_the_real_episode():
+    from leader.learning import actors as actors_mod
+    from leader.learning.learner import Learner, LearnerConfig
+    from leader.learning.networks import NetConfig
+
+    net = NetConfig(hidden=16, generator_layers=2, critic_layers=2, noise_dim=4)
+    spec = actors_mod.ActorSpec(maps=("tjunction",), split="train", trials=5, max_episode_steps=20, net=net,
+                                seed=5, counterfactual_every=4, alternatives=("uniform", "resample"),
+                                signal="rollout", rollout_horizon=3)
+    learner = Learner(net, LearnerConfig(), seed=0)
+    w = {f"{name}.{k}": v.numpy().copy() for name, m in (("generator", learner.generator),
+                                                        ("critic", learner.critic))
+         for k, v in m.state_dict().items()}
+
+    def run():
+        actor = actors_mod.PlannerActor(spec, 0)
+        actor.run(num_steps=1, warmup=False, weights=w, version=0)  # decision 0, in an episode of G's
+        return actor, actor.run(num_steps=9, warmup=False)  # decisions 1-9
+
+    actor, res = run()
+    _, again = run()
+    cf = res.counterfactual
+    # decisions 4 and 8: the real q's row (no pair of its own) and its two alternatives, 3 forks of 3 decisions each
+    assert len(cf["value"]) == 6 and res.plans == 9 + 2 * 3 * 3
+    real = np.abs(cf["q_real"]).reshape(6, -1).sum(axis=1) == 0
+    assert real.tolist() == [True, False, False, True, False, False]
+    np.testing.assert_array_equal(cf["value_real"][~real], np.repeat(cf["value"][real], 2))
+    for k in cf:
+        np.testing.assert_array_equal(cf[k], again.counterfactual[k], err_msg=k)
+    # the real q's fork is the real episode's next 3 decisions: the forks touched no real stream
+    rewards = [r.reward for r in actor.episode.records[4:7]]
+    assert cf["value"][0] == pytest.approx(-sum(r * 0.95 ** k for k, r in enumerate(rewards)), abs=1e-5)
+    assert signal.critic_target(2.5) == -2.5
+
+
+def test_a_tiny_training_run_on_the_closed_loop_signal(tmp_path):
+    import json
+
+    from leader.learning import train as train_mod
+
+    config = train_mod.TrainConfig(backend="inprocess", actors=1, maps="tjunction", max_episode_steps=12, trials=4,
+                                   hidden=16, generator_layers=2, critic_layers=2, noise_dim=4, warmup_steps=12,
+                                   batch=4, buffer_size=200, chunk_steps=6, weights_every=5, log_seconds=0.2,
+                                   quiet=True, counterfactual_every=3, counterfactual_q="uniform,resample",
+                                   holdout_every=3, holdout_replans=2, check_every=2, check_groups=10,
+                                   gate_generator=False, signal="rollout", rollout_horizon=2, total_steps=36, out=str(tmp_path / "run"))
+    counters = train_mod.train(config)
+    assert counters["env_steps"] == 36 and counters["updates"] > 0
+    log = [json.loads(line) for line in (tmp_path / "run" / "log.jsonl").read_text().splitlines()]
+    assert any(r["generator_loss"] is not None for r in log)
+    # the held-out groups' q's scored by forks too (on this quiet map every fork costs the same: no correlation)
+    assert counters["critic_check"] is not None and counters["critic_check"]["groups"] >= 1
+    with pytest.raises(ValueError, match="counterfactual_every"):
+        train_mod.TrainConfig(signal="rollout", counterfactual_every=0, gate_generator=False)
+    with pytest.raises(ValueError, match="signal"):
+        train_mod.TrainConfig(signal="reward")

@@ -9,6 +9,7 @@ against it with the learner's generator step, must then move to q*.
 """
 
 import numpy as np
+import pytest
 import torch
 
 from leader.learning.learner import Learner, LearnerConfig
@@ -94,3 +95,51 @@ def test_critic_recovers_q_differences_and_generator_moves_to_the_best_q(one_thr
     end = distance_to_best(generator_q(learner, hb, hz))
     assert start > 0.3
     assert end < 0.3 * start and end < 0.15
+
+
+def closed_loop_return(b: np.ndarray, q: np.ndarray) -> np.ndarray:
+    """(S,) a known closed-loop return: a state's level, less the further q is from the safe q*."""
+    return -5.0 * b[:, 0] + 2.0 * b[:, 3] - SCALE * ((q - Q_STAR) ** 2).sum(axis=(1, 2))
+
+
+def train_on_returns(target, seed: int = 0) -> tuple[float, float]:
+    """G's distance to q* before and after the learner trains on the closed-loop signal's rows, each
+    row's value ``target(return)``, the critic reading those rows alone (as with --signal rollout)."""
+    torch.manual_seed(seed)
+    rng = np.random.default_rng(seed)
+    learner = Learner(NET, LearnerConfig(lr_critic=3e-3, lr_generator=1e-3, batch=128, critic_on_replay=False),
+                      seed=seed)
+    b, z = states(rng, 512)
+
+    def draw(train_generator: bool) -> None:
+        idx = rng.integers(0, len(b), size=128)
+        q = attentions(rng, 128)
+        rows = batch_of(b[idx], z[idx], q, np.vectorize(target)(closed_loop_return(b[idx], q)))
+        learner.update(batch_of(b[idx], z[idx], q, np.full(128, np.nan)), train_generator, critic_extra=rows)
+
+    for _ in range(600):
+        draw(train_generator=False)
+    hb, hz = states(rng, 400)
+    start = distance_to_best(generator_q(learner, hb, hz))
+    for _ in range(150):
+        draw(train_generator=True)
+    return start, distance_to_best(generator_q(learner, hb, hz))
+
+
+def test_on_the_closed_loop_signal_the_generator_moves_to_the_safer_q_and_with_the_sign_flipped_away(one_thread):
+    from leader.learning.closed_loop_signal import critic_target
+
+    # the on-policy rows' values are NaN: a critic that read them would fail, so it reads the signal's rows alone
+    start, end = train_on_returns(critic_target)
+    assert start > 0.3 and end < 0.3 * start and end < 0.15
+    start, end = train_on_returns(lambda ret: -critic_target(ret))
+    assert end > start
+
+
+def test_a_critic_of_the_signal_alone_needs_its_rows():
+    learner = Learner(NET, LearnerConfig(critic_on_replay=False), seed=0)
+    rng = np.random.default_rng(0)
+    b, z = states(rng, 4)
+    q = attentions(rng, 4)
+    with pytest.raises(ValueError, match="critic_extra"):
+        learner.update(batch_of(b, z, q, np.zeros(4)), train_generator=False)
