@@ -138,8 +138,8 @@ class ActorResult:
             ``q_ttc`` (TTC's q at warm-up steps, zeros after).
         counterfactual: the :data:`FIELDS` and :data:`PAIR_FIELDS` (the real plan's q and V-hat), one row per
             alternative q of the decisions not held out.
-        heldout: the held-out groups' rows (real and alternatives), with :data:`GROUP_FIELDS`;
-            ``group`` numbers this request's groups from 0.
+        heldout: the held-out groups' rows (real and alternatives), with :data:`GROUP_FIELDS` and
+            ``diff_var`` (the critic check's ceiling); ``group`` numbers this request's groups from 0.
         steps: decisions taken.
         episodes: metrics of the episodes finished in this request (dicts).
         at_boundary: True if the request ended at an episode's end.
@@ -367,7 +367,7 @@ class PlannerActor:
         return ActorResult(actor=self.actor_id, samples=_stack(rows, FIELDS + ("q_ttc",)), steps=decisions,
                            episodes=episodes, at_boundary=at_boundary, version=self.version, plan_seconds=time.perf_counter() - t0,
                            counterfactual=_stack(counterfactual, FIELDS + PAIR_FIELDS),
-                           heldout=_stack(heldout, FIELDS + GROUP_FIELDS), plans=plans,
+                           heldout=_stack(heldout, FIELDS + GROUP_FIELDS + ("diff_var",)), plans=plans,
                            counterfactual_seconds=cf_seconds)
 
     def _fork_costs(self, base, rec, qs: list[np.ndarray], plan_rng=None) -> tuple[list[float], int]:
@@ -400,16 +400,20 @@ class PlannerActor:
         """
         extra = self.spec.holdout_replans - 1
         if extra == 0:
-            return rows, 0
+            return [dict(r, diff_var=np.nan) for r in rows], 0
         streams = [np.random.SeedSequence([self._replan_seed, t, r]) for r in range(1, extra + 1)]
-        if base is not None:
-            sums, plans = np.array([r["value"] for r in rows], np.float64), 0
-            for s in streams:
+        values, plans = [[r["value"] for r in rows]], 0  # searches x rows
+        for s in streams:
+            if base is not None:
                 cost, n = self._fork_costs(base, rec, [r["q"] for r in rows], np.random.default_rng(s))
-                sums, plans = sums + np.asarray(cost), plans + n
-            return [dict(r, value=float(v) / (extra + 1)) for r, v in zip(rows, sums)], plans
-        return [dict(r, value=(r["value"] + sum(plan_with(planner, rec, r["q"], np.random.default_rng(s)).value
-                                                for s in streams)) / (extra + 1)) for r in rows], extra * len(rows)
+            else:
+                cost, n = [plan_with(planner, rec, r["q"], np.random.default_rng(s)).value for r in rows], len(rows)
+            values.append(cost)
+            plans += n
+        v = np.asarray(values, np.float64)
+        # each row's difference from the group's real row (row 0), search by search: its spread is the noise
+        diff_var = (v - v[:, :1]).var(axis=0, ddof=1)
+        return [dict(r, value=float(m), diff_var=float(d)) for r, m, d in zip(rows, v.mean(axis=0), diff_var)], plans
 
     def _warm_start_target(self, rec) -> np.ndarray:
         """DESPOT-TTC's q at a warm-up episode's step (the warm start's target; with behaviours, the

@@ -24,12 +24,14 @@ import numpy as np
 FIELDS = ("b", "z", "mask", "q", "value", "h_gen", "h_critic")
 GROUP_FIELDS = ("group", "real")
 """A held-out row's decision (an id shared by the real plan and its alternatives) and whether it is the real plan."""
-OPTIONAL_FIELDS = ("q_ttc", "q_real", "value_real")
+OPTIONAL_FIELDS = ("q_ttc", "q_real", "value_real", "diff_var")
 """Fields a buffer may hold beside its required ones, zero where a sample (or an older checkpoint) has
 none: ``q_ttc`` (N, M), DESPOT-TTC's attention at a warm-up step, the warm start's target
 (``LearnerConfig.warm_start``); ``q_real`` (N, M) and ``value_real``, a counterfactual row's real plan
 (its q and V-hat, same state and random numbers), for the critic's paired loss
-(``LearnerConfig.pair_weight``; an all-zero ``q_real`` marks a row without one)."""
+(``LearnerConfig.pair_weight``; an all-zero ``q_real`` marks a row without one); ``diff_var``, a
+held-out alternative row's variance of one search's difference from its group's real row, over the
+group's replans (NaN with one search; the critic check's ceiling, :mod:`leader.learning.critic_check`)."""
 PAIR_FIELDS = ("q_real", "value_real")
 """The counterfactual rows' real plan (:data:`OPTIONAL_FIELDS`)."""
 
@@ -85,7 +87,8 @@ class ReplayBuffer:
         layout = {"b": ((b_dim,), np.float32), "z": ((z_dim,), np.float32), "mask": ((n, m), np.bool_),
                   "q": ((n, m), np.float32), "value": ((), np.float32), "h_gen": ((hidden,), np.float32),
                   "h_critic": ((hidden,), np.float32), "group": ((), np.int64), "real": ((), np.bool_),
-                  "q_ttc": ((n, m), np.float32), "q_real": ((n, m), np.float32), "value_real": ((), np.float32)}
+                  "q_ttc": ((n, m), np.float32), "q_real": ((n, m), np.float32), "value_real": ((), np.float32),
+                  "diff_var": ((), np.float32)}
         self._data = {k: np.zeros((capacity, *layout[k][0]), layout[k][1]) for k in self.fields + self.optional}
         self.size = 0
         self.cursor = 0

@@ -165,6 +165,14 @@ class TrainConfig(RunConfig):
                                       "planner's")
     gate_sign: float = _f(0.75, "the check's least share of q-differences with the planner's sign")
     gate_min_groups: int = _f(20, "the check's least number of held-out decisions for a verdict")
+    gate_ceiling_share: float = _f(0.6, "above 0: the check's least correlation is this share of its own "
+                                        "ceiling, the best correlation any critic could reach with the "
+                                        "held-out means given the search's noise (measured from the "
+                                        "held-out replans), instead of --gate-correlation (0: the fixed one)")
+    gate_min_ceiling: float = _f(0.2, "with --gate-ceiling-share: a ceiling under this fails the check (the "
+                                      "held-out differences are mostly noise)")
+    gate_dead_band: float = _f(1.0, "held-out pairs whose planner difference is within this many standard "
+                                    "errors of zero count in no sign share (0: only exact zeros)")
     chunk_steps: int = _f(10, "decisions per actor request (an actor gets new weights between requests)")
     weights_every: int = _f(50, "learner updates between weight refreshes sent to the actors")
     export: str | None = _f(None, "write the networks of --out's last checkpoint (no replay, no optimiser) "
@@ -220,7 +228,8 @@ class TrainConfig(RunConfig):
 
     def gate(self) -> critic_check.GateConfig:
         return critic_check.GateConfig(min_correlation=self.gate_correlation, min_sign=self.gate_sign,
-                                       min_groups=self.gate_min_groups)
+                                       min_groups=self.gate_min_groups, ceiling_share=self.gate_ceiling_share,
+                                       min_ceiling=self.gate_min_ceiling, dead_band=self.gate_dead_band)
 
     @property
     def map_names(self) -> tuple[str, ...]:
@@ -253,7 +262,8 @@ class TrainConfig(RunConfig):
 
 LEGACY = dict(mix=0.0, warm_start="none", counterfactual_every=0, gate_generator=False, holdout_replans=1, crowd="",
               light_rollouts=False, behaviours=False, lr_warm_start=None,
-              warm_start_gated=False, tilt=0.0, critic="flat", pair_weight=0.0, signal="vhat", rollout_horizon=12)
+              warm_start_gated=False, tilt=0.0, critic="flat", pair_weight=0.0, signal="vhat", rollout_horizon=12,
+              gate_ceiling_share=0.0, gate_dead_band=0.0)
 """For each field that runs saved before it existed lack: what those runs did. A resumed run's
 config.json takes its missing fields from here (the other fields of an old run are all saved, or,
 like holdout_every, do nothing without one of these), so an old run resumes doing what it did."""
@@ -372,7 +382,7 @@ class TrainLog:
 
     def critic_check(self, result: dict, step: int) -> None:
         """TensorBoard scalars of one critic check (``critic_check/*``) at decision count ``step``."""
-        for k in ("corr", "sign", "groups", "val_loss", "passes"):
+        for k in ("corr", "sign", "groups", "val_loss", "passes", "ceiling", "needed_corr", "signed_pairs"):
             if result.get(k) is not None:
                 self.writer.add_scalar(f"critic_check/{k}", float(result[k]), step)
 
@@ -453,7 +463,7 @@ class Trainer:
                           if counterfactual else None)
         self.heldout = (ReplayBuffer(config.check_groups * (1 + len(config.alternatives)), net.b_dim, net.z_dim,
                                      net.num_slots, net.q_width, net.hidden, prefix="heldout", grouped=True,
-                                     optional=())
+                                     optional=("diff_var",))
                         if counterfactual and config.holdout_every else None)
         self.counters = dict(env_steps=0, episodes=0, updates=0, version=0, train_seconds=0.0,
                              actor_episodes=[0] * config.actors, plans=0, heldout_groups=0, critic_check=None)
@@ -640,9 +650,14 @@ class Trainer:
         """The critic check on the newest held-out groups: groups, pairs, corr, sign, val_loss, passes."""
         rows = self.heldout.rows()
         values, val_loss = self.learner.critic_values(rows)
-        result = critic_check.check(values, rows["value"], rows["group"], rows["real"])
+        config = self.config
+        # rows of an older checkpoint have no diff_var (zero-filled): those give no ceiling
+        diff_var = rows["diff_var"] if config.holdout_replans > 1 and np.any(rows["diff_var"] > 0) else None
+        result = critic_check.check(values, rows["value"], rows["group"], rows["real"], diff_var,
+                                    config.holdout_replans, config.gate_dead_band)
         result.update(val_loss=val_loss, updates=self.counters["updates"],
-                      passes=critic_check.passes(result, self.config.gate()))
+                      needed_corr=critic_check.needed_correlation(result, config.gate()),
+                      passes=critic_check.passes(result, config.gate()))
         return result
 
     def _generator_trains(self) -> bool:

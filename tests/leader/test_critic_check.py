@@ -58,8 +58,72 @@ def test_the_check_refuses_bad_groups():
     with pytest.raises(ValueError, match="min_sign"):
         critic_check.GateConfig(min_sign=1.5)
     empty = critic_check.check(critic[:0], planner[:0], group[:0], real[:0])
-    assert empty == dict(groups=0, pairs=0, corr=None, sign=None)
+    assert empty == dict(groups=0, pairs=0, corr=None, sign=None, signed_pairs=0, ceiling=None, noise_se=None)
     assert not critic_check.passes(empty, critic_check.GateConfig())
+
+
+def noisy_groups(signal_sd: float, noise_sd: float, replans: int, groups: int = 400, seed: int = 0):
+    """Held-out groups of one real row and one alternative whose expected difference is known.
+
+    Each group's true difference d ~ N(0, signal_sd); each of ``replans`` searches sees d plus
+    N(0, noise_sd); the planner's value is the mean. Returns the rows (group, real, planner),
+    ``diff_var`` (each row's variance of one search's difference over the replans) and d.
+    """
+    rng = np.random.default_rng(seed)
+    d = rng.normal(0.0, signal_sd, groups)
+    searches = d[:, None] + rng.normal(0.0, noise_sd, (groups, replans))
+    group = np.repeat(np.arange(groups), 2)
+    real = np.tile([True, False], groups)
+    planner = np.zeros(2 * groups)
+    planner[~real] = searches.mean(axis=1)
+    diff_var = np.zeros(2 * groups)
+    diff_var[~real] = searches.var(axis=1, ddof=1)
+    return group, real, planner, diff_var, d
+
+
+def test_the_gate_asks_for_a_share_of_its_own_ceiling():
+    replans = 6
+    group, real, planner, diff_var, d = noisy_groups(signal_sd=1.0, noise_sd=3.0, replans=replans)
+    # the best possible critic knows every expected difference; its correlation is the ceiling, not 1
+    best = np.zeros_like(planner)
+    best[~real] = d
+    result = critic_check.check(best, planner, group, real, diff_var, replans)
+    expected = np.sqrt(1.0 / (1.0 + 9.0 / replans))
+    assert result["ceiling"] == pytest.approx(expected, abs=0.06)
+    assert result["corr"] == pytest.approx(expected, abs=0.08) and result["corr"] < 0.75
+    assert result["noise_se"] == pytest.approx(3.0 / np.sqrt(replans), rel=0.1)
+    fixed = critic_check.GateConfig(min_correlation=0.8, min_sign=0.6, min_groups=20)
+    relative = critic_check.GateConfig(min_correlation=0.8, min_sign=0.6, min_groups=20, ceiling_share=0.6)
+    assert not critic_check.passes(result, fixed)  # the fixed gate cannot open, even for the best critic
+    assert critic_check.passes(result, relative)
+    assert critic_check.needed_correlation(result, relative) == pytest.approx(0.6 * result["ceiling"])
+    # a critic of half the signal and as much noise of its own falls under 60 % of the ceiling
+    rng = np.random.default_rng(1)
+    poor = np.zeros_like(planner)
+    poor[~real] = 0.2 * d + rng.normal(0.0, 1.0, len(d))
+    worse = critic_check.check(poor, planner, group, real, diff_var, replans)
+    assert worse["corr"] < 0.6 * worse["ceiling"] and not critic_check.passes(worse, relative)
+    # where the held-out differences are all noise, the ceiling is under min_ceiling: no pass
+    group, real, planner, diff_var, d = noisy_groups(signal_sd=0.0, noise_sd=3.0, replans=replans, groups=4000)
+    flat = critic_check.check(np.where(real, 0.0, planner), planner, group, real, diff_var, replans)
+    assert flat["ceiling"] < 0.2 and critic_check.needed_correlation(flat, relative) is None
+    assert not critic_check.passes(flat, relative)
+    # one search per q: no ceiling, the fixed correlation applies
+    one = critic_check.check(planner, planner, group, real, diff_var, replans=1)
+    assert one["ceiling"] is None and critic_check.needed_correlation(one, relative) == 0.8
+
+
+def test_the_dead_band_leaves_the_noise_signs_out():
+    replans = 4
+    group, real, planner, diff_var, d = noisy_groups(signal_sd=1.0, noise_sd=2.0, replans=replans, seed=2)
+    best = np.zeros_like(planner)
+    best[~real] = d
+    loose = critic_check.check(best, planner, group, real, diff_var, replans)
+    banded = critic_check.check(best, planner, group, real, diff_var, replans, dead_band=1.0)
+    assert banded["signed_pairs"] < loose["signed_pairs"] == 400
+    assert banded["sign"] > loose["sign"] + 0.05
+    with pytest.raises(ValueError, match="dead_band"):
+        critic_check.GateConfig(dead_band=-1.0)
 
 
 def gated_run(tmp_path, passes: bool, monkeypatch, warm_start_gated: bool = False):

@@ -195,11 +195,18 @@ def test_held_out_groups_planned_several_times_read_the_mean_and_leave_the_rest_
         z = actors_mod.encode_obs(rec.obs).tobytes()
         if z in rows:
             group = h3["group"][rows[z]]
+            searches = {}
             for i in np.flatnonzero(h3["group"] == group):
                 q = h3["q"][i].astype(np.float64) if not h3["real"][i] else rec.q
                 extra = [ep.episode.planner.plan(rec.obs, rec.belief, q, np.random.default_rng(
                     np.random.SeedSequence([ep._replan_seed, t, r]))).value for r in (1, 2)]
                 assert h3["value"][i] == pytest.approx((h1["value"][i] + sum(extra)) / 3, rel=1e-5)
+                searches[i] = np.array([h1["value"][i], *extra])
+            # the critic check's ceiling: each row's spread of its difference from the real row, search by search
+            real_row = next(i for i in searches if h3["real"][i])
+            for i, v in searches.items():
+                assert h3["diff_var"][i] == pytest.approx(np.var(v - searches[real_row], ddof=1), rel=1e-4, abs=1e-6)
+            assert np.isnan(h1["diff_var"]).all()
             break
     else:
         raise AssertionError("no held-out decision in 12 steps")
