@@ -429,7 +429,19 @@ def read_alignment(results_dir: str | os.PathLike) -> tuple[KeptSet, dict] | Non
         raise ResultsPageError(f"{path}: not the alignment check's values ({exc})") from None
     if vhat.ndim != 3 or vhat.shape[1] != len(names):
         raise ResultsPageError(f"{path}: vhat of shape {vhat.shape} does not fit {len(names)} attentions")
-    return kept, dict(vhat=vhat, attentions=names)
+    values = dict(vhat=vhat, attentions=names)
+    forks = folder / "rollouts.npz"  # the closed-loop signal at the same decisions, where it was measured
+    if forks.is_file():
+        try:
+            with np.load(forks) as data:
+                scores, fork_names = np.array(data["scores"]), [str(n) for n in data["attentions"]]
+        except (OSError, KeyError, ValueError) as exc:
+            raise ResultsPageError(f"{forks}: not the closed-loop signal's scores ({exc})") from None
+        if scores.ndim != 3 or scores.shape[1] != len(fork_names) or scores.shape[2] != 4:
+            raise ResultsPageError(f"{forks}: scores of shape {scores.shape} do not fit {len(fork_names)} "
+                                   "attentions x (return, at-fault, collisions, steps)")
+        values.update(rollouts=scores, rollout_attentions=fork_names)
+    return kept, values
 
 
 def alignment_section(kept: KeptSet, values: dict) -> list[str]:
@@ -462,6 +474,33 @@ def alignment_section(kept: KeptSet, values: dict) -> list[str]:
                    f"{tables.fmt(v['minus_reference'], v['minus_reference_ci'])} | {v['g_picks']:.0%} | "
                    + " | ".join(cells) + " |")
     verdict_text = s.get("verdict") or "no closed-loop runs kept: nothing to set V-hat against"
+    out += ["", f"Verdict: {verdict_text}.", ""]
+    if "rollouts" in values:
+        out += rollouts_lines(alignment.rollout_summary(values["rollouts"], values["rollout_attentions"],
+                                                        list(kept.rows)))
+    return out
+
+
+def rollouts_lines(s: dict) -> list[str]:
+    """The closed-loop signal's table (``rollouts.npz`` of ``leader eval --diagnose rollouts``): each
+    attention's forks from the same decisions, beside the same closed-loop runs."""
+    ref = tables.label(s["reference"])
+    out = [f"The closed-loop signal at {s['decisions']} decisions of {ref}'s episodes (`results/{ALIGNMENT}/"
+           f"rollouts.npz`, `leader eval --diagnose rollouts`): from each decision's world state, one fork per "
+           f"attention drives {s['horizon_steps']:.0f} decisions with it, every fork from the same world and "
+           f"planner streams (`leader train --signal rollout` trains on this signal). The return is the forks' "
+           f"discounted return (0.95 per decision); their forks differ at {s['decisions_differing']:.0%} of the "
+           "decisions. Mean ± 2 SEM.", "",
+           "| Attention | Fork return | Minus q = b, paired | Forks' at-fault collisions | Forks' at-fault rate "
+           "[/1000 steps] | Closed-loop at-fault rate |",
+           "|---|---|---|---|---|---|"]
+    for name in s["attentions"]:
+        v, loop = s["signal"][name], s["loop"].get(name)
+        out.append(f"| {tables.label(name)} | {tables.fmt(v['ret'], v['ret_ci'])} | "
+                   f"{tables.fmt(v['ret_minus_reference'], v['ret_minus_reference_ci'])} | {v['forks_at_fault']} | "
+                   f"{tables.fmt(v['at_fault_per_1000_steps'], v['at_fault_ci'])} | "
+                   f"{'n/a' if loop is None else tables.fmt(*loop['at_fault_per_1000_steps'])} |")
+    verdict_text = s.get("verdict") or "no closed-loop runs kept: nothing to set the forks against"
     return out + ["", f"Verdict: {verdict_text}.", ""]
 
 

@@ -367,3 +367,22 @@ def test_an_alignment_folder_without_its_values_is_named(results):
     with pytest.raises(results_page.ResultsPageError, match="alignment.npz: missing"):
         results_page.build_page(results)
     assert folder.is_dir()
+
+
+def test_the_closed_loop_signal_joins_the_alignment_check_where_it_was_measured(results):
+    import numpy as np
+
+    folder = _alignment_folder(results)
+    scores = np.zeros((3, 2, 4))
+    scores[..., 3] = 12
+    scores[:, 0, 0], scores[:, 1, 0] = [-30.0, -20.0, -25.0], [-5.0, -6.0, -4.0]  # q = b's forks do better
+    scores[0, 0, 1] = 1
+    np.savez_compressed(folder / "rollouts.npz", scores=scores, attentions=np.array(["uniform_beh", "belief_beh"]))
+    text = sections(results_page.build_page(results))["Fixture: alignment"]
+    assert "The closed-loop signal at 3 decisions of DESPOT-Belief + behaviours (q = b)'s episodes" in text
+    assert "one fork per attention drives 12 decisions" in text and "differ at 100% of the decisions" in text
+    assert "| DESPOT-Uniform + behaviours | -25.0 ± 5.8 | -20.0 ± 6.4 | 1 | 28 ± 56 | 25 |" in text
+    assert "G's direction (the highest mean return) is DESPOT-Belief + behaviours (q = b)" in text
+    np.savez_compressed(folder / "rollouts.npz", scores=scores[..., :2], attentions=np.array(["a", "b"]))
+    with pytest.raises(results_page.ResultsPageError, match="rollouts.npz: scores of shape"):
+        results_page.build_page(results)
