@@ -24,6 +24,10 @@ Values are in the reward's units: standing still for ever is worth
 ``-1 / (1 - gamma)`` (-100 at gamma = 0.99), a collision at the speed limit
 ``-COLLISION * (v_max^2 + COLLISION_BASE)`` (-730), so the default
 threshold of -200 reads "the critics foresee a loss the size of a collision".
+
+Plain SAC (``leader train-rl --algo sac``, :func:`make_sac`) is this learner
+with SAC's two critics and no abort: the same code path, so that the two
+differ in the abort and the ensemble's size only.
 """
 
 from __future__ import annotations
@@ -52,6 +56,8 @@ class ESACPolicy(SACPolicy):
         """Actions the policy chose (after warm-up, while training, and when evaluated)."""
         self.num_aborts = 0
         """Of those, how many the abort replaced by braking."""
+        self.value_sum = 0.0
+        """Sum of the pessimistic values of the proposed actions the abort judged (for the logs' mean)."""
 
     def _get_constructor_parameters(self) -> dict:
         return {**super()._get_constructor_parameters(), "abort_threshold": self.abort_threshold}
@@ -69,7 +75,9 @@ class ESACPolicy(SACPolicy):
         self.num_decisions += len(actions)
         if self.abort_threshold is None:
             return actions
-        unsafe = self.pessimistic_value(observation, actions) < self.abort_threshold
+        value = self.pessimistic_value(observation, actions)
+        self.value_sum += float(value.sum())
+        unsafe = value < self.abort_threshold
         self.num_aborts += int(unsafe.sum())
         return torch.where(unsafe[:, None], self.brake(actions), actions)
 
@@ -91,6 +99,11 @@ def make_esac(env, *, n_critics: int = 5, abort_threshold: float | None = DEFAUL
                 **sac_kwargs)
     model.set_logger(silent_logger())
     return model
+
+
+def make_sac(env, *, hidden: int = 256, **sac_kwargs) -> SAC:
+    """Plain SAC on ``env``: :func:`make_esac` with SAC's two critics (the minimum of the twin) and no abort."""
+    return make_esac(env, n_critics=2, abort_threshold=None, hidden=hidden, **sac_kwargs)
 
 
 def silent_logger() -> Logger:

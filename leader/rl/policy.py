@@ -125,6 +125,11 @@ def load_esac(seed: int = 0, checkpoint=None) -> RLPolicy:
     return load_policy("esac", checkpoint)
 
 
+def load_sac(seed: int = 0, checkpoint=None) -> RLPolicy:
+    """The policy of a ``leader train-rl --algo sac`` run (plain SAC, the ablation; ``seed`` unused)."""
+    return load_policy("sac", checkpoint)
+
+
 def load_smbpo(seed: int = 0, checkpoint=None) -> RLPolicy:
     """The ``smbpo`` planner's policy (``seed`` unused: the policy acts deterministically)."""
     return load_policy("smbpo", checkpoint)

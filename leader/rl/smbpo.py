@@ -13,11 +13,20 @@ The method:
   redo the simulator's oriented-box test from clipped, scaled features, so it is learned.
 - Imagined rollouts (:func:`imagine`) of horizon ``H`` from states of the real replay, each step from
   a member drawn at random per state; a rollout stops at the first predicted unsafe state.
-- A collision is the unsafe state, and it absorbs: its value is ``-C / (1 - gamma)`` with
-  ``C = (r_max - r_min) / gamma^H - r_max`` (:func:`penalty`), ``r_max`` and ``r_min`` the largest and
-  smallest reward of the *safe* real transitions seen so far (the paper's bounds are those of the
-  task's reward; this environment's reward also charges collisions, which the absorbing value
-  replaces, so the collision steps are left out of the range). A transition into an unsafe state has
+- A collision is the unsafe state, and it absorbs: its value is ``-C / (1 - gamma)`` with, by
+  default, ``C = (r_max - r_min) / gamma^H - r_max`` (:func:`penalty`), ``r_max`` and ``r_min`` the
+  largest and smallest reward of the *safe* real transitions seen so far (the paper's bounds are those of
+  the task's reward; this environment's reward also charges collisions, which the absorbing value
+  replaces, so the collision steps are left out of the range). That C is the paper's bound, the form
+  used here: with an unsafe state reached at step t <= H, the trajectory is worth at most
+  ``r_max (1 - gamma^t) / (1 - gamma) - gamma^t C / (1 - gamma)``, a safe one at least
+  ``r_min / (1 - gamma)``, and the first is the lower for every t <= H exactly when
+  ``C > (r_max - r_min) / gamma^H - r_max`` (Thomas et al. 2021, section 4, the condition of their
+  Theorem 1 on the H-step-irrecoverable states). It is the lowest C with that guarantee; here C is set
+  to it (``SMBPOConfig.penalty_c = 0``) or to a fixed value (``penalty_c > 0``), and the logs give both.
+  With this environment's safe rewards in [-1.1, 0] (the speed term and the action cost), gamma = 0.99
+  and H = 10, the bound is 1.1 / 0.99^10 = 1.217, an absorbing value of -121.7 against the -100 of
+  standing still for ever. A transition into an unsafe state has
   the target ``r + gamma * (-C / (1 - gamma))`` (:func:`absorbing_target`), on real and imagined data
   alike (the real episode drives on after a collision, as the planners' do, but for the critic the
   collision ends it).
@@ -83,6 +92,8 @@ class SMBPOConfig:
         rollout_batch: start states of imagined rollouts per training call (per vector step).
         imagined_capacity: transitions the imagined replay holds (the newest).
         unsafe_threshold: a predicted unsafe probability at or above this counts as a collision.
+        penalty_c: the collision penalty C [reward units per step]; 0: the paper's bound from the reward
+            range seen so far (:func:`penalty`, the module docstring).
     """
 
     horizon: int = 10
@@ -96,6 +107,7 @@ class SMBPOConfig:
     rollout_batch: int = 32
     imagined_capacity: int = 10_000
     unsafe_threshold: float = 0.5
+    penalty_c: float = 0.0
 
     def __post_init__(self):
         for name in ("horizon", "ensemble_size", "model_period", "model_updates", "model_batch", "model_hidden",
@@ -106,6 +118,8 @@ class SMBPOConfig:
             raise ValueError(f"SMBPOConfig.real_ratio must be in [0, 1], not {self.real_ratio!r}")
         if not (self.model_lr > 0 and 0.0 < self.unsafe_threshold < 1.0):
             raise ValueError("SMBPOConfig: model_lr must be positive and unsafe_threshold in (0, 1)")
+        if not self.penalty_c >= 0.0:
+            raise ValueError(f"SMBPOConfig.penalty_c must be non-negative (0: the bound), not {self.penalty_c!r}")
 
 
 # ---------------------------------------------------------------------- the absorbing unsafe state
@@ -317,6 +331,26 @@ class UnsafeClassifier(nn.Module):
         return losses
 
 
+def classifier_rates(predicted: np.ndarray, unsafe: np.ndarray) -> dict:
+    """How a collision classifier's calls compare with what happened on real transitions.
+
+    Args:
+        predicted: (T,) bool, the classifier said unsafe.
+        unsafe: (T,) bool, a collision happened.
+
+    Returns:
+        ``false_positive_rate`` (predicted a collision where none happened, per safe transition),
+        ``true_positive_rate`` (per collision), ``predicted_share`` (of all) and ``collision_share`` (of
+        all); a rate is None where its class is empty.
+    """
+    predicted, unsafe = np.asarray(predicted, dtype=bool), np.asarray(unsafe, dtype=bool)
+    safe = ~unsafe
+    return dict(false_positive_rate=float((predicted & safe).sum() / safe.sum()) if safe.any() else None,
+                true_positive_rate=float((predicted & unsafe).sum() / unsafe.sum()) if unsafe.any() else None,
+                predicted_share=float(predicted.mean()) if len(predicted) else None,
+                collision_share=float(unsafe.mean()) if len(unsafe) else None)
+
+
 # ---------------------------------------------------------------------- imagined rollouts
 @dataclass(frozen=True)
 class Imagined:
@@ -419,6 +453,8 @@ class SMBPO(SAC):
         self.model_rng = np.random.default_rng(numpy_seed)
         self.torch_rng = torch.Generator().manual_seed(int(torch_seed.generate_state(1)[0]))
         self.model_losses: dict[str, float] = {}
+        self.fit_log: list[dict] = []
+        """One row per model fit (env steps, C, its bound, the classifier's rates); the trainer drains it."""
 
     # What the real replay does not hold: the collision labels and the reward range.
     def _store_transition(self, replay_buffer, buffer_action, new_obs, reward, dones, infos) -> None:
@@ -432,10 +468,37 @@ class SMBPO(SAC):
                                  max(self.reward_range[1], float(safe_rewards.max()))]
 
     @property
-    def penalty(self) -> float:
-        """C from the reward range so far (0 before any safe transition)."""
+    def penalty_bound(self) -> float:
+        """The paper's lowest C (:func:`penalty`) from the reward range so far (0 before any safe transition)."""
         r_min, r_max = self.reward_range
         return penalty(r_max, r_min, self.gamma, self.smbpo.horizon) if r_min <= r_max else 0.0
+
+    @property
+    def penalty(self) -> float:
+        """The C charged: ``SMBPOConfig.penalty_c``, or where that is 0 :attr:`penalty_bound`."""
+        return self.smbpo.penalty_c if self.smbpo.penalty_c > 0 else self.penalty_bound
+
+    @property
+    def unsafe_logit(self) -> float:
+        """The classifier's logit at or above which a state counts as unsafe."""
+        p = self.smbpo.unsafe_threshold
+        return math.log(p / (1.0 - p))
+
+    @torch.no_grad()
+    def predict_unsafe(self, next_obs: np.ndarray, chunk: int = 4096) -> np.ndarray:
+        """(T,) bool: the classifier calls these (real) next observations unsafe."""
+        x = torch.as_tensor(next_obs, dtype=torch.float32)
+        return np.concatenate([(self.classifier(x[i:i + chunk]) >= self.unsafe_logit).numpy()
+                               for i in range(0, len(x), chunk)]) if len(x) else np.zeros(0, dtype=bool)
+
+    def _recent(self, rows: int) -> tuple[np.ndarray, np.ndarray]:
+        """The next observations and collision labels of the newest ``rows`` replay rows (all envs), flat."""
+        b = self.replay_buffer
+        n = b.buffer_size if b.full else b.pos
+        rows = min(int(rows), n)
+        idx = (b.pos - 1 - np.arange(rows)) % b.buffer_size
+        return (b.next_observations[idx].reshape(rows * self.n_envs, -1),
+                self.unsafe_labels[idx].reshape(rows * self.n_envs))
 
     def _real(self) -> tuple[np.ndarray, ...]:
         """The filled part of the real replay, flat over envs: obs, actions, next obs, rewards (T, 1), unsafe."""
@@ -449,15 +512,34 @@ class SMBPO(SAC):
                 flat(self.unsafe_labels))
 
     def fit_models(self) -> None:
-        """Fit the dynamics ensemble and the unsafe classifier to the real replay."""
+        """Fit the dynamics ensemble and the unsafe classifier to the real replay.
+
+        Also measures the classifier on real transitions (:func:`classifier_rates`), kept in
+        ``model_losses``: ``heldout_*`` of the classifier before this fit on the transitions gathered
+        since the last fit (which it was not trained on), ``fit_*`` of the refitted one on what it was
+        trained on (at most :data:`STATISTICS_SAMPLE` of it).
+        """
         s = self.smbpo
+        heldout = {}
+        if self.last_model_fit is not None:
+            new_rows = (int(self.num_timesteps) - self.last_model_fit) // self.n_envs
+            if new_rows > 0:
+                recent_obs, recent_unsafe = self._recent(new_rows)
+                heldout = classifier_rates(self.predict_unsafe(recent_obs), recent_unsafe)
         obs, actions, next_obs, rewards, unsafe = self._real()
         nll = self.dynamics.fit((obs, actions, next_obs, rewards), s.model_updates, s.model_batch,
                                 self.dynamics_optimizer, self.model_rng)
         bce = self.classifier.fit(next_obs, unsafe, s.model_updates, s.model_batch, self.classifier_optimizer,
                                   self.model_rng)
+        some = self.model_rng.choice(len(next_obs), size=min(len(next_obs), STATISTICS_SAMPLE), replace=False)
+        fitted = classifier_rates(self.predict_unsafe(next_obs[some]), unsafe[some])
         self.last_model_fit = int(self.num_timesteps)
-        self.model_losses = dict(model_nll=nll[-1], unsafe_loss=bce[-1])
+        self.model_losses = dict(model_nll=nll[-1], unsafe_loss=bce[-1],
+                                 **{f"heldout_{k}": v for k, v in heldout.items()},
+                                 **{f"fit_{k}": v for k, v in fitted.items()})
+        self.fit_log.append(dict(env_steps=self.last_model_fit, penalty_c=self.penalty,
+                                 penalty_bound=self.penalty_bound, r_min=self.reward_range[0],
+                                 r_max=self.reward_range[1], **self.model_losses))
 
     @torch.no_grad()
     def rollout(self) -> Imagined:
@@ -465,7 +547,7 @@ class SMBPO(SAC):
         s = self.smbpo
         obs = self._real()[0]
         start = torch.as_tensor(obs[self.model_rng.integers(len(obs), size=s.rollout_batch)])
-        threshold = math.log(s.unsafe_threshold / (1.0 - s.unsafe_threshold))
+        threshold = self.unsafe_logit
         batch = imagine(start, s.horizon, act=lambda o: self.actor(o, deterministic=False),
                         step=lambda o, a, m: self.dynamics.sample(o, a, m, self.torch_rng),
                         is_unsafe=lambda o: self.classifier(o) >= threshold, num_members=s.ensemble_size,
@@ -539,6 +621,7 @@ class SMBPO(SAC):
         for key, values in (("critic_loss", critic_losses), ("actor_loss", actor_losses), ("ent_coef", ent_coefs)):
             self.logger.record(f"train/{key}", float(np.mean(values)))
         for key, value in (*self.model_losses.items(), ("penalty_c", self.penalty),
+                           ("penalty_bound", self.penalty_bound),
                            ("imagined_unsafe_share", float(self.imagined.unsafe[: self.imagined.size].mean()))):
             self.logger.record(f"train/{key}", value)
 

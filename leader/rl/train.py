@@ -12,7 +12,12 @@ Run folder (``--out``), as ``leader train``'s (:class:`leader.learning.train.Tra
     last.pt        full checkpoint, written atomically: networks, optimisers, the replay's filled part,
                    counters (torch.load(weights_only=True) reads it; no code runs on loading)
     curves.csv     one row per finished episode (the columns of leader train's learning curves)
-    log.jsonl      one line per log interval: counters, losses, steps per second, abort share
+    log.jsonl      one line per log interval: counters, losses, steps per second, the interval's mean speed
+                   (``interval_mean_speed``, over every environment step of the interval), ESAC's abort
+                   share and mean pessimistic value of the proposed actions, SMBPO's C and its bound
+                   and its classifier's rates (:data:`SMBPO_LOSSES`)
+    model_fits.jsonl  smbpo: one line per model fit: C, the paper's bound of C, the reward range, the
+                   classifier's false-positive rate on real transitions (held out and fitted)
     config.json    the RLConfig of the run
     tb/            TensorBoard: charts/episodic_return, charts/collision_rate, charts/mean_speed,
                    charts/episodic_length per episode; losses/*, charts/sps, charts/abort_share, ... per interval
@@ -30,6 +35,7 @@ ESAC run with the default networks) instead of the replay's hundreds;
 
     leader train-rl --algo esac --maps magic,meskel,highway --hours 2 --out runs/esac
     leader train-rl --algo smbpo --maps magic,meskel,highway --hours 2 --out runs/smbpo
+    leader train-rl --algo sac --maps magic,meskel,highway --hours 2 --out runs/sac
     leader train-rl --out runs/esac --export esac.pt
 """
 
@@ -51,14 +57,16 @@ from leader.learning.run_config import RunConfig, out_field
 from leader.learning.run_config import config_field as _f
 from leader.metrics import episode_metrics
 
-ALGOS = ("esac", "smbpo")
+ALGOS = ("esac", "smbpo", "sac")
 CHECKPOINT = "last.pt"
 FORMAT = "leader-rl-checkpoint-v1"
 POLICY_FORMAT = "leader-rl-policy-v1"
 """An exported policy (:func:`export_policy`): the networks evaluation uses and the run's metadata."""
 EXPORTED_META = ("counters", "config", "num_timesteps", "n_updates", "episode_num", "aborts", "decisions", "commit",
                  "commits")
-SMBPO_LOSSES = ("model_nll", "unsafe_loss", "penalty_c", "imagined_unsafe_share")
+SMBPO_LOSSES = ("model_nll", "unsafe_loss", "penalty_c", "penalty_bound", "imagined_unsafe_share",
+                "heldout_false_positive_rate", "heldout_true_positive_rate", "fit_false_positive_rate",
+                "fit_true_positive_rate", "fit_collision_share")
 """What SMBPO logs beyond SAC (log.jsonl columns and TensorBoard ``losses/`` tags, where present)."""
 REPLAY_FIELDS = ("observations", "next_observations", "actions", "rewards", "dones", "timeouts")
 
@@ -71,14 +79,15 @@ class RLConfig(RunConfig):
     """
 
     out: str = out_field("runs/esac")
-    algo: str = _f("esac", "the algorithm: esac or smbpo")
+    algo: str = _f("esac", "the algorithm: esac, smbpo, or sac (plain SAC: ESAC's learner with SAC's two "
+                           "critics and no abort)")
     maps: str = _f("magic,meskel,highway", "comma-separated maps (names or scene files), one environment each")
     split: str = _f("train", "which routes of the maps: train or test")
     max_episode_steps: int = _f(240, "episode length cap [decisions, 3 per second]")
     crowd: str = _f("", "crowd settings merged onto every route's own, NAME=VALUE,... (sim2d.crowd.CrowdConfig "
                         "fields) or stress (the stress set's p_inattentive, p_cut_in, p_nonyielding, "
                         "p_cross = 0.3); empty: each route's own crowd")
-    n_critics: int = _f(5, "esac: critics in the ensemble (N); smbpo has SAC's two")
+    n_critics: int = _f(5, "esac: critics in the ensemble (N); smbpo and sac have SAC's two")
     abort_threshold: float = _f(-200.0, "the Leave-No-Trace abort brakes when the ensemble minimum of Q of the "
                                         "proposed action is below this [reward units]")
     abort: bool = _f(True, "use the safety abort (off: SAC with N critics)")
@@ -97,6 +106,10 @@ class RLConfig(RunConfig):
     model_updates: int = _f(200, "smbpo: gradient steps per model fit")
     model_hidden: int = _f(200, "smbpo: width of the models' two hidden layers")
     rollout_batch: int = _f(32, "smbpo: imagined rollouts started per vector-environment step")
+    penalty_c: float = _f(0.0, "smbpo: the collision penalty C [reward units per step], the absorbing value "
+                               "-C/(1-gamma); 0: the paper's bound (r_max - r_min)/gamma^H - r_max")
+    unsafe_threshold: float = _f(0.5, "smbpo: the collision classifier's probability at or above which a state "
+                                      "counts as unsafe")
     threads: int = _f(1, "torch threads", runtime=True)
     export: str | None = _f(None, "write the policy of --out's last checkpoint (the actor and, for the abort, "
                                   "the critics; no replay, no optimisers) to this file and exit", runtime=True)
@@ -133,13 +146,14 @@ class RLConfig(RunConfig):
 
         return SMBPOConfig(horizon=self.horizon, ensemble_size=self.ensemble, real_ratio=self.real_ratio,
                            model_period=self.model_period, model_updates=self.model_updates,
-                           model_hidden=self.model_hidden, rollout_batch=self.rollout_batch)
+                           model_hidden=self.model_hidden, rollout_batch=self.rollout_batch,
+                           penalty_c=self.penalty_c, unsafe_threshold=self.unsafe_threshold)
 
 
 def resolve_config(given: dict) -> RLConfig:
     """The config of a run from the options typed (``--resume``: the run's own, runtime fields aside)."""
     # Runs saved before --crowd existed drove each route's own crowd.
-    return leader_train.resolve_config(given, RLConfig, legacy=dict(crowd=""))
+    return leader_train.resolve_config(given, RLConfig, legacy=dict(crowd="", penalty_c=0.0, unsafe_threshold=0.5))
 
 
 def make_vec_env(config: RLConfig):
@@ -163,7 +177,10 @@ def make_model(config: RLConfig, env):
         from leader.rl.smbpo import make_smbpo
 
         return make_smbpo(env, smbpo=config.smbpo(), **sac)
-    from leader.rl.esac import make_esac
+    from leader.rl.esac import make_esac, make_sac
+
+    if config.algo == "sac":
+        return make_sac(env, **sac)
 
     return make_esac(env, n_critics=config.n_critics, abort_threshold=config.abort_threshold if config.abort else None,
                      **sac)
@@ -176,6 +193,9 @@ def policy_kwargs(config: RLConfig) -> dict:
 
         return smbpo.policy_kwargs(config.hidden)
     from leader.rl import esac
+
+    if config.algo == "sac":
+        return esac.policy_kwargs(2, None, config.hidden)
 
     return esac.policy_kwargs(config.n_critics, config.abort_threshold if config.abort else None, config.hidden)
 
@@ -330,6 +350,8 @@ class RLTrainer:
             (self.out / "config.json").write_text(json.dumps(asdict(config), indent=1))
         self.log_files = leader_train.TrainLog(self.out, self.counters["episodes"], self.counters["env_steps"],
                                                config.resume)
+        self.fit_file = open(self.out / "model_fits.jsonl", "a" if config.resume else "w") \
+            if config.algo == "smbpo" else None
         self.recent: deque = deque(maxlen=20)
         self._episodes: list[dict] = []
 
@@ -343,6 +365,8 @@ class RLTrainer:
         self.last_checkpoint_steps = self.log_steps = self.model.num_timesteps
         self.log_updates = self.model._n_updates
         self.log_aborts = (self.model.policy.num_aborts, self.model.policy.num_decisions)
+        self.log_value_sum = self.model.policy.value_sum
+        self.interval_speed = [0.0, 0]  # sum of the speeds after each environment step of the interval, count
         self._episodes = [self._new_episode(info) for info in self.env.reset_infos]
 
     @staticmethod
@@ -356,6 +380,8 @@ class RLTrainer:
         for i, (r, done, info) in enumerate(zip(rewards, dones, infos)):
             ep = self._episodes[i]
             ep["rewards"].append(float(r))
+            self.interval_speed[0] += float(info["speed"])
+            self.interval_speed[1] += 1
             for key, name in (("actions", "action"), ("speeds", "speed"), ("collisions", "collisions"),
                               ("positions", "ego_xy")):
                 ep[key].append(info[name])
@@ -407,19 +433,30 @@ class RLTrainer:
         def mean(key):
             return float(np.mean([r[key] for r in recent])) if recent else None
 
+        judged = decisions if policy.abort_threshold is not None else 0
+        speed_sum, speed_count = self.interval_speed
         row = dict(env_steps=c["env_steps"], episodes=c["episodes"], updates=c["updates"],
                    wall_s=round(c["train_seconds"], 1), buffer=self.model.replay_buffer.size(),
                    sps=(c["env_steps"] - self.log_steps) / dt, updates_per_second=(c["updates"] - self.log_updates) / dt,
                    critic_loss=values.get("train/critic_loss"), actor_loss=values.get("train/actor_loss"),
                    ent_coef=values.get("train/ent_coef"), recent_reward=mean("reward"),
                    recent_collision_rate=mean("collisions_per_1000_steps"), recent_mean_speed=mean("mean_speed"),
-                   abort_share=(policy.num_aborts - self.log_aborts[0]) / decisions if decisions else None)
-        self.log_files.interval(row)
+                   interval_mean_speed=speed_sum / speed_count if speed_count else None,
+                   policy_decisions=decisions,
+                   abort_share=(policy.num_aborts - self.log_aborts[0]) / judged if judged else None,
+                   pessimistic_value=(policy.value_sum - self.log_value_sum) / judged if judged else None)
         for key in SMBPO_LOSSES:
             if values.get(f"train/{key}") is not None:
                 row[key] = values[f"train/{key}"]
+        self.log_files.interval(row)
+        for fit in getattr(self.model, "fit_log", ()):  # SMBPO: one line per model fit
+            self.fit_file.write(json.dumps(fit) + "\n")
+        if getattr(self.model, "fit_log", None):
+            self.fit_file.flush()
+            self.model.fit_log.clear()
         for key, tag in (("actor_loss", "losses/actor_loss"), ("ent_coef", "losses/ent_coef"),
-                         ("abort_share", "charts/abort_share"),
+                         ("abort_share", "charts/abort_share"), ("pessimistic_value", "charts/pessimistic_value"),
+                         ("interval_mean_speed", "charts/interval_mean_speed"),
                          *((key, f"losses/{key}") for key in SMBPO_LOSSES)):
             if row.get(key) is not None:
                 self.log_files.writer.add_scalar(tag, row[key], c["env_steps"])
@@ -429,9 +466,15 @@ class RLTrainer:
             self.print_fn(f"[{row['wall_s'] / 60:6.1f} min] steps {row['env_steps']:>7} eps {row['episodes']:>5} "
                           f"upd {row['updates']:>7} Lc {fmt(row['critic_loss'])} La {fmt(row['actor_loss'])} "
                           f"R {fmt(row['recent_reward'])} col/1k {fmt(row['recent_collision_rate'])} "
-                          f"v {fmt(row['recent_mean_speed'])} abort {fmt(row['abort_share'])} sps {row['sps']:.1f}")
+                          f"v {fmt(row['recent_mean_speed'])} v_int {fmt(row['interval_mean_speed'])} "
+                          f"abort {fmt(row['abort_share'])} Qmin {fmt(row['pessimistic_value'])} "
+                          + (f"C {fmt(row.get('penalty_c'))}/{fmt(row.get('penalty_bound'))} "
+                             f"fp {fmt(row.get('heldout_false_positive_rate'))} " if 'penalty_c' in row else "")
+                          + f"sps {row['sps']:.1f}")
         self.last_log, self.log_steps, self.log_updates = now, c["env_steps"], c["updates"]
         self.log_aborts = (policy.num_aborts, policy.num_decisions)
+        self.log_value_sum = policy.value_sum
+        self.interval_speed = [0.0, 0]
 
     def checkpoint(self) -> Path:
         self._sync_counters()
@@ -467,6 +510,8 @@ class RLTrainer:
             self.checkpoint()
         finally:
             self.log_files.close()
+            if self.fit_file is not None:
+                self.fit_file.close()
             self.env.close()
         return dict(self.counters)
 
