@@ -536,10 +536,29 @@ class SMBPO(SAC):
         self.last_model_fit = int(self.num_timesteps)
         self.model_losses = dict(model_nll=nll[-1], unsafe_loss=bce[-1],
                                  **{f"heldout_{k}": v for k, v in heldout.items()},
-                                 **{f"fit_{k}": v for k, v in fitted.items()})
+                                 **{f"fit_{k}": v for k, v in fitted.items()},
+                                 **self.reward_model_check(obs[some], actions[some], rewards[some, 0], unsafe[some]))
         self.fit_log.append(dict(env_steps=self.last_model_fit, penalty_c=self.penalty,
                                  penalty_bound=self.penalty_bound, r_min=self.reward_range[0],
                                  r_max=self.reward_range[1], **self.model_losses))
+
+    @torch.no_grad()
+    def reward_model_check(self, obs: np.ndarray, actions: np.ndarray, rewards: np.ndarray,
+                           unsafe: np.ndarray) -> dict:
+        """How the ensemble's reward head reads real safe transitions (whose reward is a function of the speed
+        and the action, with no noise): ``reward_error_safe``, the mean absolute error of the ensemble's mean
+        prediction; ``reward_std_safe``, the mean predicted standard deviation (what imagined rewards are
+        drawn with); ``reward_positive_safe``, the share of draws above 0 (no real reward is)."""
+        safe = ~np.asarray(unsafe, dtype=bool)
+        if not safe.any():
+            return {}
+        o, a = (torch.as_tensor(x[safe], dtype=torch.float32) for x in (obs, actions))
+        r = torch.as_tensor(rewards[safe], dtype=torch.float32)
+        mean, logvar = self.dynamics(o, a)
+        std = torch.exp(0.5 * logvar[..., -1])
+        draws = mean[..., -1] + std * torch.randn(std.shape, generator=self.torch_rng)
+        return dict(reward_error_safe=float((mean[..., -1].mean(0) - r).abs().mean()),
+                    reward_std_safe=float(std.mean()), reward_positive_safe=float((draws > 0).float().mean()))
 
     @torch.no_grad()
     def rollout(self) -> Imagined:
@@ -622,7 +641,8 @@ class SMBPO(SAC):
             self.logger.record(f"train/{key}", float(np.mean(values)))
         for key, value in (*self.model_losses.items(), ("penalty_c", self.penalty),
                            ("penalty_bound", self.penalty_bound),
-                           ("imagined_unsafe_share", float(self.imagined.unsafe[: self.imagined.size].mean()))):
+                           ("imagined_unsafe_share", float(self.imagined.unsafe[: self.imagined.size].mean())),
+                           ("imagined_reward_std", float(self.imagined.rewards[: self.imagined.size].std()))):
             self.logger.record(f"train/{key}", value)
 
     # The state a checkpoint adds to SAC's (leader.rl.train saves and restores it).

@@ -17,7 +17,8 @@ Run folder (``--out``), as ``leader train``'s (:class:`leader.learning.train.Tra
                    share and mean pessimistic value of the proposed actions, SMBPO's C and its bound
                    and its classifier's rates (:data:`SMBPO_LOSSES`)
     model_fits.jsonl  smbpo: one line per model fit: C, the paper's bound of C, the reward range, the
-                   classifier's false-positive rate on real transitions (held out and fitted)
+                   classifier's false-positive rate on real transitions (held out and fitted), the reward
+                   model's error and spread on real safe transitions (:meth:`leader.rl.smbpo.SMBPO.reward_model_check`)
     config.json    the RLConfig of the run
     tb/            TensorBoard: charts/episodic_return, charts/collision_rate, charts/mean_speed,
                    charts/episodic_length per episode; losses/*, charts/sps, charts/abort_share, ... per interval
@@ -66,7 +67,8 @@ EXPORTED_META = ("counters", "config", "num_timesteps", "n_updates", "episode_nu
                  "commits")
 SMBPO_LOSSES = ("model_nll", "unsafe_loss", "penalty_c", "penalty_bound", "imagined_unsafe_share",
                 "heldout_false_positive_rate", "heldout_true_positive_rate", "fit_false_positive_rate",
-                "fit_true_positive_rate", "fit_collision_share")
+                "fit_true_positive_rate", "fit_collision_share", "reward_error_safe", "reward_std_safe",
+                "reward_positive_safe", "imagined_reward_std")
 """What SMBPO logs beyond SAC (log.jsonl columns and TensorBoard ``losses/`` tags, where present)."""
 REPLAY_FIELDS = ("observations", "next_observations", "actions", "rewards", "dones", "timeouts")
 

@@ -115,6 +115,8 @@ def test_the_logs_carry_the_abort_share_the_speed_and_smbpo_s_c_and_classifier(t
     for fit in fits:
         assert fit["penalty_c"] == pytest.approx(smbpo.penalty(fit["r_max"], fit["r_min"], 0.99, 2))
         assert 0.0 <= fit["fit_false_positive_rate"] <= 1.0
+        assert fit["reward_error_safe"] >= 0.0 and fit["reward_std_safe"] > 0.0
+        assert 0.0 <= fit["reward_positive_safe"] <= 1.0
     assert all(0.0 <= f["heldout_false_positive_rate"] <= 1.0 for f in fits[1:])  # from the second fit on
 
 
