@@ -398,6 +398,8 @@ PLANNERS: tuple[PlannerSpec, ...] = (
                 episode="leader.evaluation.oracle:YieldingOracleEpisode", attention="oracle", behaviours="truth"),
     PlannerSpec("esac", "ESAC (RL)", "leader.rl.policy:load_esac", in_view=False, policy=True),
     PlannerSpec("smbpo", "SMBPO (RL)", "leader.rl.policy:load_smbpo", in_view=False, policy=True),
+    PlannerSpec("sac", "SAC (RL, the ablation)", "leader.rl.policy:load_sac", in_view=False,
+                policy=True),
 )
 """Every planner, in the order that choices and tables list them."""
 

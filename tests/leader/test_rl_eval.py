@@ -71,10 +71,17 @@ def test_an_esac_checkpoint_gets_rows_equal_to_a_direct_rollout(esac_run, tmp_pa
 
 
 def test_rl_policies_are_never_attentions_and_need_their_checkpoint(esac_run, tmp_path):
+    from leader.learning.checkpoint import CheckpointError
+
     assert "esac" not in attention.planner_names() and "smbpo" in attention.planner_names(evaluation=True)
-    for name in ("esac", "smbpo"):
+    for name in ("esac", "smbpo", "sac"):
         with pytest.raises(ValueError, match="driving policy, not an attention"):
             attention.make_attention(name, evaluation=True)
+    # plain SAC, the ablation, is evaluated as the other two are; an ESAC run is not one
+    from leader.rl.policy import load_sac
+
+    with pytest.raises(CheckpointError, match="trained with --algo esac, not sac"):
+        load_sac(checkpoint=esac_run)
     with pytest.raises(ValueError, match="--rl-checkpoint esac="):
         protocol.ProtocolConfig(planners=("uniform", "esac"))
     with pytest.raises(ValueError, match="not an RL policy planner"):
