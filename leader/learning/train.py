@@ -750,7 +750,8 @@ class Trainer:
         if check:
             def fmt(v):
                 return "-" if v is None else f"{v:.2f}"
-            out += (f" check corr {fmt(check['corr'])} sign {fmt(check['sign'])} n {check['groups']} "
+            out += (f" check corr {fmt(check['corr'])} (needs {fmt(check.get('needed_corr'))} of ceiling "
+                    f"{fmt(check.get('ceiling'))}) sign {fmt(check['sign'])} n {check['groups']} "
                     f"Lval {fmt(check['val_loss'])} {'pass' if check['passes'] else 'fail'}")
         return out
 
