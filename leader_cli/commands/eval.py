@@ -91,7 +91,7 @@ def add_arguments(p) -> None:
                    help="scenarios per search, K, for every planner (default: the planner's own, 5)")
     flags.add_field(p, config, "checkpoint", "LEADER checkpoint (default: the shipped one)")
     p.add_argument("--rl-checkpoint", default=None, metavar="NAME=PATH,...",
-                   help="the trained policy of each RL planner listed (esac, smbpo): a leader train-rl checkpoint, "
+                   help="the trained policy of each RL planner listed (esac, smbpo, sac): a leader train-rl checkpoint, "
                         "run folder or exported policy (train-rl --export), e.g. esac=runs/esac/last.pt,"
                         "smbpo=runs/smbpo")
     p.add_argument("--mix", type=float, default=None,

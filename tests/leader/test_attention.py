@@ -146,5 +146,5 @@ def test_resolve_says_what_is_wrong_and_what_is_valid():
             attention.resolve(planner, behaviours)
         assert str(raised.value).startswith(message), str(raised.value)
     # The RL policies are not offered outside the evaluation, even there not as an attention.
-    for name in ("esac", "smbpo"):
+    for name in ("esac", "smbpo", "sac"):
         assert name not in attention.attention_names(evaluation=True) and name in attention.planner_names(True)
