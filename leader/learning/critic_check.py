@@ -45,6 +45,9 @@ class GateConfig:
         min_ceiling: with ``ceiling_share``, a ceiling under this fails the check.
         dead_band: pairs whose planner difference is within this many standard errors (of a mean
             of R searches) of zero count in no sign share (0: only exact zeros are left out).
+        min_z: the correlation must also lie this many standard errors above zero (Fisher's
+            z, atanh(corr) sqrt(pairs - 3)): a share of a low ceiling is no pass where the pairs
+            cannot tell it from none (0: no such test).
     """
 
     min_correlation: float = 0.5
@@ -53,8 +56,11 @@ class GateConfig:
     ceiling_share: float = 0.0
     min_ceiling: float = 0.2
     dead_band: float = 0.0
+    min_z: float = 0.0
 
     def __post_init__(self):
+        if not self.min_z >= 0.0:
+            raise ValueError(f"min_z must be non-negative, not {self.min_z}")
         if not 0.0 <= self.ceiling_share <= 1.0:
             raise ValueError(f"ceiling_share must lie in [0, 1], not {self.ceiling_share}")
         if not 0.0 <= self.min_ceiling <= 1.0:
@@ -159,5 +165,7 @@ def needed_correlation(result: dict, gate: GateConfig) -> float | None:
 def passes(result: dict, gate: GateConfig) -> bool:
     """Whether a :func:`check` result opens the gate."""
     needed = needed_correlation(result, gate)
-    return (result["groups"] >= gate.min_groups and result["corr"] is not None and result["sign"] is not None
-            and needed is not None and result["corr"] >= needed and result["sign"] >= gate.min_sign)
+    if result["corr"] is None or result["sign"] is None or needed is None or result["groups"] < gate.min_groups:
+        return False
+    z = float(np.arctanh(min(result["corr"], 1.0 - 1e-12))) * np.sqrt(max(result["pairs"] - 3, 1))
+    return result["corr"] >= needed and result["sign"] >= gate.min_sign and z >= gate.min_z

@@ -171,6 +171,8 @@ class TrainConfig(RunConfig):
                                         "held-out replans), instead of --gate-correlation (0: the fixed one)")
     gate_min_ceiling: float = _f(0.2, "with --gate-ceiling-share: a ceiling under this fails the check (the "
                                       "held-out differences are mostly noise)")
+    gate_min_z: float = _f(2.0, "the check's correlation must also lie this many standard errors above zero "
+                                "(Fisher's z over the held-out pairs; 0: no such test)")
     gate_dead_band: float = _f(1.0, "held-out pairs whose planner difference is within this many standard "
                                     "errors of zero count in no sign share (0: only exact zeros)")
     chunk_steps: int = _f(10, "decisions per actor request (an actor gets new weights between requests)")
@@ -229,7 +231,8 @@ class TrainConfig(RunConfig):
     def gate(self) -> critic_check.GateConfig:
         return critic_check.GateConfig(min_correlation=self.gate_correlation, min_sign=self.gate_sign,
                                        min_groups=self.gate_min_groups, ceiling_share=self.gate_ceiling_share,
-                                       min_ceiling=self.gate_min_ceiling, dead_band=self.gate_dead_band)
+                                       min_ceiling=self.gate_min_ceiling, dead_band=self.gate_dead_band,
+                                       min_z=self.gate_min_z)
 
     @property
     def map_names(self) -> tuple[str, ...]:
@@ -263,7 +266,7 @@ class TrainConfig(RunConfig):
 LEGACY = dict(mix=0.0, warm_start="none", counterfactual_every=0, gate_generator=False, holdout_replans=1, crowd="",
               light_rollouts=False, behaviours=False, lr_warm_start=None,
               warm_start_gated=False, tilt=0.0, critic="flat", pair_weight=0.0, signal="vhat", rollout_horizon=12,
-              gate_ceiling_share=0.0, gate_dead_band=0.0)
+              gate_ceiling_share=0.0, gate_dead_band=0.0, gate_min_z=0.0)
 """For each field that runs saved before it existed lack: what those runs did. A resumed run's
 config.json takes its missing fields from here (the other fields of an old run are all saved, or,
 like holdout_every, do nothing without one of these), so an old run resumes doing what it did."""

@@ -108,6 +108,13 @@ def test_the_gate_asks_for_a_share_of_its_own_ceiling():
     flat = critic_check.check(np.where(real, 0.0, planner), planner, group, real, diff_var, replans)
     assert flat["ceiling"] < 0.2 and critic_check.needed_correlation(flat, relative) is None
     assert not critic_check.passes(flat, relative)
+    # a share of a low ceiling that the pairs cannot tell from no correlation: no pass with min_z
+    weak = dict(groups=61, pairs=120, corr=0.15, sign=0.8, ceiling=0.2)
+    lenient = critic_check.GateConfig(min_sign=0.6, ceiling_share=0.6)
+    assert critic_check.passes(weak, lenient)
+    assert not critic_check.passes(weak, critic_check.GateConfig(min_sign=0.6, ceiling_share=0.6, min_z=2.0))
+    assert critic_check.passes(dict(weak, pairs=400), critic_check.GateConfig(min_sign=0.6, ceiling_share=0.6,
+                                                                              min_z=2.0))
     # one search per q: no ceiling, the fixed correlation applies
     one = critic_check.check(planner, planner, group, real, diff_var, replans=1)
     assert one["ceiling"] is None and critic_check.needed_correlation(one, relative) == 0.8
