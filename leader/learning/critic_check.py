@@ -168,4 +168,4 @@ def passes(result: dict, gate: GateConfig) -> bool:
     if result["corr"] is None or result["sign"] is None or needed is None or result["groups"] < gate.min_groups:
         return False
     z = float(np.arctanh(min(result["corr"], 1.0 - 1e-12))) * np.sqrt(max(result["pairs"] - 3, 1))
-    return result["corr"] >= needed and result["sign"] >= gate.min_sign and z >= gate.min_z
+    return bool(result["corr"] >= needed and result["sign"] >= gate.min_sign and z >= gate.min_z)

@@ -26,7 +26,7 @@ TINY = dict(backend="inprocess", actors=1, maps="straight", max_episode_steps=20
 # Counterfactual decisions, held-out groups and a gate loose enough to open within a tiny run.
 TINY_COUNTERFACTUAL = dict(TINY, counterfactual_every=3, holdout_every=2, holdout_replans=3, counterfactual_buffer=300,
                            check_every=5, check_groups=20, gate_generator=True, gate_correlation=-1.0, gate_sign=0.0,
-                           gate_min_groups=2)
+                           gate_min_groups=2, gate_ceiling_share=0.0, gate_min_z=0.0)
 
 
 def tiny_args(**over) -> list[str]:
