@@ -109,4 +109,4 @@ def test_every_command_of_the_tutorial_runs(tmp_path):
     planners = {r["planner"] for r in rows if "planner" in r}
     assert planners == {"uniform", "ttc", "leader"} and all(r["map"] == "my" for r in rows if "planner" in r)
     assert "DESPOT-TTC" in (tmp_path / "results" / "my" / "table.md").read_text()
-    assert "Traceback" not in out
+    assert "Traceback" not in out, out  # the whole output, to tell where a stop went wrong
