@@ -167,23 +167,32 @@ def summary(vhat: np.ndarray, names, rows: list[dict] | None = None) -> dict:
         out["vhat"][name] = dict(mean=m, ci=e, minus_reference=d, minus_reference_ci=de, g_picks=float(picks[k]))
     # G descends the expected V-hat: its direction is the attention of the lowest mean, not the one that
     # wins the most single decisions (those are mostly the search's noise)
-    g_choice = names[int(np.argmin(mean.mean(axis=0)))]
-    out["g_choice"] = g_choice
+    out["g_choice"] = names[int(np.argmin(mean.mean(axis=0)))]
     if rows:
-        loop = closed_loop(rows, names, names[ref])
-        out["loop"] = loop
-        both = [n for n in names if n in loop]
-        at_fault = [loop[n]["at_fault_per_1000_steps"][0] for n in both]
-        out["rank_correlation"] = spearman([out["vhat"][n]["mean"] for n in both], at_fault)
-        if both:
-            safest = both[int(np.argmin(at_fault))]
-            lo = loop[safest]["at_fault_per_1000_steps"]
-            out["safest"] = safest
-            if g_choice in loop:
-                mine = loop[g_choice]["at_fault_per_1000_steps"]
-                out["g_choice_among_safest"] = bool(mine[0] - mine[1] <= lo[0] + lo[1])
-        out["verdict"] = verdict(out)
+        against_loop(out, rows, lambda n: out["vhat"][n]["mean"])
     return out
+
+
+def against_loop(out: dict, rows: list[dict], signal_of, **words) -> tuple[list[str], list[float]]:
+    """A summary ``out`` (its ``attentions``, ``reference`` and ``g_choice``) set against the closed-loop
+    run log ``rows``: adds ``loop``, ``rank_correlation`` (``signal_of(name)``, oriented so that a lower
+    value means the safer direction, against the at-fault rates), ``safest``, ``g_choice_among_safest``
+    and the ``verdict`` (:func:`verdict` with ``words``). Returns the attentions found in the log and
+    their at-fault rates."""
+    names, g_choice = out["attentions"], out["g_choice"]
+    loop = out["loop"] = closed_loop(rows, names, out["reference"])
+    both = [n for n in names if n in loop]
+    at_fault = [loop[n]["at_fault_per_1000_steps"][0] for n in both]
+    out["rank_correlation"] = spearman([signal_of(n) for n in both], at_fault)
+    if both:
+        safest = both[int(np.argmin(at_fault))]
+        lo = loop[safest]["at_fault_per_1000_steps"]
+        out["safest"] = safest
+        if g_choice in loop:
+            mine = loop[g_choice]["at_fault_per_1000_steps"]
+            out["g_choice_among_safest"] = bool(mine[0] - mine[1] <= lo[0] + lo[1])
+    out["verdict"] = verdict(out, **words)
+    return both, at_fault
 
 
 def rollouts_at_decisions(jobs, names=ALIGNMENT_ATTENTIONS, every: int = 8, config=None,
@@ -250,25 +259,13 @@ def rollout_summary(scores: np.ndarray, names, rows: list[dict] | None = None) -
         out["signal"][name] = dict(ret=m, ret_ci=e, ret_minus_reference=d, ret_minus_reference_ci=de,
                                    at_fault_per_1000_steps=f, at_fault_ci=fe, at_fault_minus_reference=fd,
                                    at_fault_minus_reference_ci=fde, forks_at_fault=int(at_fault[:, k].sum()))
-    g_choice = names[int(np.argmax(ret.mean(axis=0)))]
-    out["g_choice"] = g_choice
+    out["g_choice"] = names[int(np.argmax(ret.mean(axis=0)))]
     if rows:
-        loop = closed_loop(rows, names, names[ref])
-        out["loop"] = loop
-        both = [n for n in names if n in loop]
-        closed = [loop[n]["at_fault_per_1000_steps"][0] for n in both]
         # above 0: a higher return in the forks goes with fewer at-fault collisions in the full episodes
-        out["rank_correlation"] = spearman([-out["signal"][n]["ret"] for n in both], closed)
+        both, closed = against_loop(out, rows, lambda n: -out["signal"][n]["ret"], signal="the closed-loop signal",
+                                    value="return", above="higher return")
         out["rank_correlation_at_fault"] = spearman([out["signal"][n]["at_fault_per_1000_steps"] for n in both],
                                                     closed)
-        if both:
-            safest = both[int(np.argmin(closed))]
-            lo = loop[safest]["at_fault_per_1000_steps"]
-            out["safest"] = safest
-            if g_choice in loop:
-                mine = loop[g_choice]["at_fault_per_1000_steps"]
-                out["g_choice_among_safest"] = bool(mine[0] - mine[1] <= lo[0] + lo[1])
-        out["verdict"] = verdict(out, signal="the closed-loop signal", value="return", above="higher return")
     return out
 
 
